@@ -4,7 +4,9 @@ From every scene of `evaluate_prediction` (one per second, the recorded state at
 vehicle is driven by the model for `horizon` seconds (the rollout: everyone reacts to everyone's
 predicted motion, no ground truth after t0) and measured:
 * collision rate: share of scenes whose rollout has a collision (2D overlap or two conflicting
-  vehicles in one zone, `Prediction.collision`);
+  vehicles in one zone, `Prediction.collision`), split by kind: `zone_collision_rate` (two
+  conflicting vehicles in one zone at once) and `overlap_collision_rate` (rectangles overlap
+  between vehicles that do not conflict in a zone: rear-end and side-by-side);
 * share of vehicle-samples outside [0, 1.1 v_max] (v_max: the speed limit at the vehicle);
 * mean |v - v_max| [m/s] over vehicle-samples.
 Samples count while the vehicle is on its route (s <= the route's exit).
@@ -29,12 +31,13 @@ from coopcli.prediction.scene_index import build_scene_index
 def closed_loop_eval(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Mapping[str, DriverModel],
                      params: EvalParams = EvalParams(), horizon: float = 20.0,
                      on_scene: Callable[[int, int], None] | None = None) -> dict[str, dict]:
-    """{model: {scenes, collision_rate, share_outside_speed_range, mean_abs_v_minus_vmax}}."""
+    """{model: {scenes, collision_rate, zone_collision_rate, overlap_collision_rate,
+    share_outside_speed_range, mean_abs_v_minus_vmax, horizon_s}}."""
     tr = prepare_tracks(tracks, scenario)
     events = conflict_events(tr, scenario)
     idx = build_scene_index(scenario)
     s_exit = np.array([r.s_exit for r in scenario.routes], dtype=float)
-    acc = {m: {"scenes": 0, "collisions": 0, "n": 0, "out": 0, "dev": 0.0} for m in drivers}
+    acc = {m: {"scenes": 0, "collisions": 0, "zone": 0, "overlap": 0, "n": 0, "out": 0, "dev": 0.0} for m in drivers}
     recs = [g for _, g in tr.groupby("recording_id", sort=True)]
     plans = [_scene_times(g, params) for g in recs]
     total, done = sum(len(p) for p in plans), 0
@@ -53,11 +56,15 @@ def closed_loop_eval(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Mappi
                     a = acc[name]
                     a["scenes"] += 1
                     a["collisions"] += int(pr.collision[0])
+                    a["zone"] += int(pr.zone_conflict[0].any())
+                    a["overlap"] += int((pr.overlap[0] & ~pr.zone_conflict[0]).any())
                     a["n"] += int(on.sum())
                     a["out"] += int(np.sum(on & ((v < 0) | (v > 1.1 * vm))))
                     a["dev"] += float(np.abs(v - vm)[on].sum())
             if on_scene:
                 on_scene(done, total)
     return {m: {"scenes": a["scenes"], "collision_rate": a["collisions"] / max(a["scenes"], 1),
+                "zone_collision_rate": a["zone"] / max(a["scenes"], 1),
+                "overlap_collision_rate": a["overlap"] / max(a["scenes"], 1),
                 "share_outside_speed_range": a["out"] / max(a["n"], 1),
                 "mean_abs_v_minus_vmax": a["dev"] / max(a["n"], 1), "horizon_s": horizon} for m, a in acc.items()}

@@ -11,14 +11,23 @@ Per step (dt = 0.2 s, the rollout's step), for every vehicle:
   vehicle drives its own route, as in label extraction);
 * action: acceleration [m/s^2], clipped to [-b_max, a_max]; ballistic integration as in the
   rollout (v' = max(v + a dt, 0)).
-* reward (`RewardParams`, the paper's two terms): `speed_weight * (1 - min(|v' - v_max| / v_max, 1))`
-  (1 at the speed limit, 0 standing or at twice the limit), minus `collision_penalty` when the
-  vehicle is at fault in a collision. At fault: its rectangle overlaps another vehicle's and it
-  did not have right of way over that vehicle and was not hit from behind by it (so: running
-  into a prioritized vehicle, into its leader, or between vehicles without a rule); or it
-  occupies a zone together with a vehicle that has right of way there. The speed term is
-  positive so that ending an episode is never attractive (with a negative per-step reward a
-  collision would cut the losses); a collision forfeits all future reward plus the penalty.
+* reward (`RewardParams`, the paper's two terms plus one shaping term):
+  `speed_weight * (1 - min(|v' - v_max| / v_max, 1))` (1 at the speed limit, 0 standing or at
+  twice the limit); minus `collision_penalty` when the vehicle is at fault in a collision; minus
+  `violation_penalty` when it runs a halt line it was told to stop at (the previous step's
+  must_stop with d_stop, and it could have stopped there at b_max) -- the immediate cause of
+  most zone collisions, so the credit is not left to the long-delayed collision term.
+  At fault (the right-of-way rules of the rollout, `prediction.rollout`, which the closed-loop
+  evaluation counts collisions by): its rectangle overlaps another vehicle's and it did not have
+  right of way over that vehicle and was not hit from behind by it (so: running into a
+  prioritized vehicle, into its leader, or between vehicles without a rule); or it occupies a
+  zone together with a conflicting vehicle that has right of way over it there, or that was
+  inside before it entered ("nobody enters an occupied zone": without this rule a prioritized
+  vehicle could barge into an occupied zone unpunished, and the shared policy learns to).
+  The speed term is positive so that ending an episode is never attractive (with a negative
+  per-step reward a collision would cut the losses); a collision forfeits all future reward plus
+  the penalty. The default penalty (100) is the discounted return of driving at the limit
+  forever at gamma 0.99 (1 / (1 - gamma)): no time saved can pay for a collision.
 Resets: a vehicle that collides (at fault or not) and one 20 m past its route's exit are
 reinserted on a random route at least 45 m before its first zone (further back until the gaps
 are safe), speed capped at 30 km/h (DESIGN.md's simulation rule). Collision at fault:
@@ -56,11 +65,12 @@ N_FEATURES = 9
 @dataclass(frozen=True)
 class RewardParams:
     speed_weight: float = 1.0  # [-] per step, at the speed limit
-    collision_penalty: float = 10.0  # [-] once, for a collision at fault
+    collision_penalty: float = 100.0  # [-] once, for a collision at fault (= 1 / (1 - 0.99))
+    violation_penalty: float = 10.0  # [-] once, for running a halt line it could have stopped at
 
     def __post_init__(self) -> None:
-        if self.speed_weight < 0 or self.collision_penalty < 0:
-            raise ValueError("speed_weight and collision_penalty must be >= 0")
+        if min(self.speed_weight, self.collision_penalty, self.violation_penalty) < 0:
+            raise ValueError("speed_weight, collision_penalty and violation_penalty must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -94,8 +104,9 @@ class Scene:
 @dataclass(frozen=True)
 class StepResult:
     """Flat over agents (E * N,): obs (E*N, 9) after the step (reinserted vehicles: their new
-    state); reward; terminated / truncated; collided (in any collision), at_fault;
-    terminal_obs (E*N, 9): the observation before a reset (where terminated | truncated);
+    state); reward; terminated / truncated; collided (in any collision), at_fault; violation
+    (ran a halt line, see the module docstring); terminal_obs (E*N, 9): the observation before
+    a reset (where terminated | truncated);
     v, v_max [m/s] after the step (before resets)."""
 
     obs: np.ndarray
@@ -104,6 +115,7 @@ class StepResult:
     truncated: np.ndarray
     collided: np.ndarray
     at_fault: np.ndarray
+    violation: np.ndarray
     terminal_obs: np.ndarray
     v: np.ndarray
     v_max: np.ndarray
@@ -121,6 +133,7 @@ class _SceneSim:
         self.length = sc.length.astype(float).copy()
         self.width = sc.width.astype(float).copy()
         self.t = 0.0
+        self.inside_z: np.ndarray | None = None  # (N, Z + 1) bool: i inside zone z at the last observation
         self.rebuild()
 
     def rebuild(self) -> None:
@@ -179,6 +192,11 @@ class MultiAgentEnv:
         """Apply accelerations (E*N,) [m/s^2] for one step dt."""
         a = np.clip(np.asarray(actions, dtype=float).reshape(self.n_agents), -self.cfg.b_max, self.cfg.a_max)
         n, dt, rp = self.n, self.cfg.dt, self.cfg.reward
+        # halt lines in force before the step: must_stop with d_stop, stoppable at b_max
+        d_halt = self._obs[:, 0].astype(float)
+        v_before = np.concatenate([sim.v for sim in self.sims])
+        could_stop = (self._obs[:, 6] > 0.5) & (v_before ** 2 / (2.0 * self.cfg.b_max) <= d_halt)
+        travelled = np.empty(self.n_agents)
         v_after = np.empty(self.n_agents)
         vmax_after = np.empty(self.n_agents)
         collided = np.zeros(self.n_agents, dtype=bool)
@@ -193,7 +211,8 @@ class MultiAgentEnv:
             halting = v_new < 0.0
             tau = np.where(halting, sim.v / np.maximum(-ae, 1e-6), dt)
             v_new = np.maximum(v_new, 0.0)
-            sim.s = sim.s + 0.5 * (sim.v + v_new) * tau
+            travelled[sl] = 0.5 * (sim.v + v_new) * tau
+            sim.s = sim.s + travelled[sl]
             sim.v = v_new
             sim.t += dt
             c, f = self._collisions(sim, lead_j)
@@ -207,7 +226,8 @@ class MultiAgentEnv:
             v_after[sl] = sim.v
         vmax_after[:] = self._vmax
         speed = 1.0 - np.minimum(np.abs(v_after - vmax_after) / np.maximum(vmax_after, 0.1), 1.0)
-        reward = rp.speed_weight * speed - rp.collision_penalty * fault
+        violation = could_stop & (travelled > d_halt + 1e-6)
+        reward = rp.speed_weight * speed - rp.collision_penalty * fault - rp.violation_penalty * violation
         terminated = fault.copy()
         truncated = (collided | leave | timeout) & ~terminated
         done = terminated | truncated
@@ -224,8 +244,8 @@ class MultiAgentEnv:
             obs = self.observe()
         else:
             obs = obs_now
-        return StepResult(obs, reward.astype(np.float32), terminated, truncated, collided, fault, terminal_obs,
-                          v_after, vmax_after)
+        return StepResult(obs, reward.astype(np.float32), terminated, truncated, collided, fault, violation,
+                          terminal_obs, v_after, vmax_after)
 
     # -- internals -----------------------------------------------------------------------
     def _new_sim(self, scene: Scene) -> _SceneSim:
@@ -256,10 +276,20 @@ class MultiAgentEnv:
         d_hold = halt_distance(inter, view, front)
         f = acc_features(idx, inter, s, v, front, lead, view, d_hold, stop_entry, nz, ALL_ACC_INPUTS, flat)
         # zone fault: i inside a zone (front past the stop line, rear before the target line)
-        # while a vehicle with right of way there is inside too
+        # together with a conflicting vehicle that has right of way there or that was inside
+        # before i entered (i was not inside at the last observation)
         rear = s - hl
-        inside_i = (front >= inter.c_stop_i) & (rear <= inter.c_target_i)
-        zf = np.any(inside_i & view.inside_j & inter.c_j_prio & inter.c_valid, axis=0)[:, 0]
+        cv = inter.c_valid[..., 0]
+        inside_i = ((front >= inter.c_stop_i) & (rear <= inter.c_target_i))[..., 0] & cv  # (Cm, N)
+        cz = np.where(cv, inter.c_zone, idx.n_zones)  # padding -> the spare column
+        rows = np.broadcast_to(np.arange(len(sim.s))[None, :], cz.shape)
+        inside_z = np.zeros((len(sim.s), idx.n_zones + 1), dtype=bool)
+        inside_z[rows[inside_i], cz[inside_i]] = True
+        prev = inside_z if sim.inside_z is None else sim.inside_z
+        entered_now = ~prev[rows, cz]
+        both = inside_i & view.inside_j[..., 0]
+        zf = np.any(both & (inter.c_j_prio[..., 0] | entered_now), axis=0)
+        sim.inside_z = inside_z
         return f.matrix()[:, 0, :], f.v_max[:, 0].astype(float), zf
 
     def _leader_index(self, sim: _SceneSim) -> np.ndarray:

@@ -28,6 +28,7 @@ import numpy as np
 import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
@@ -41,11 +42,13 @@ class PPOConfig:
     n_steps: int = 64  # per agent and rollout
     batch_size: int = 1024
     n_epochs: int = 5
-    lr: float = 3e-4
+    lr: float = 1e-4  # SB3's 3e-4 let the policy drift away from its bc init within a few updates
+    clip_range: float = 0.1  # SB3: 0.2; small steps away from the init policy
+    target_kl: float | None = 0.03  # stop an update's epochs early past this KL
     gamma: float = 0.99
     gae_lambda: float = 0.95
     ent_coef: float = 0.0
-    log_std_init: float = -0.5  # initial action std exp(-0.5) = 0.61 m/s^2
+    log_std_init: float = -1.0  # initial action std exp(-1) = 0.37 m/s^2 (about bc's own error)
     seed: int = 0
     checkpoint_every: int = 0  # rollouts between checkpoints (0: none)
     # GAIL
@@ -57,6 +60,8 @@ class PPOConfig:
     def __post_init__(self) -> None:
         if min(self.total_steps, self.n_steps, self.batch_size, self.n_epochs) < 1 or not self.lr > 0:
             raise ValueError("total_steps, n_steps, batch_size, n_epochs >= 1 and lr > 0")
+        if not (0 < self.clip_range and 0 < self.gamma <= 1 and (self.target_kl is None or self.target_kl > 0)):
+            raise ValueError("clip_range > 0, 0 < gamma <= 1, target_kl > 0 or None")
 
 
 class AgentVecEnv(VecEnv):
@@ -70,7 +75,7 @@ class AgentVecEnv(VecEnv):
         act_space = gym.spaces.Box(-env.cfg.b_max, env.cfg.a_max, (1,), dtype=np.float32)
         super().__init__(env.n_agents, obs_space, act_space)
         self._actions = np.zeros(env.n_agents)
-        self.stats = {"steps": 0, "at_fault": 0, "speed_term": 0.0}
+        self.stats = {"steps": 0, "at_fault": 0, "violations": 0, "speed_term": 0.0}
 
     def norm(self, x: np.ndarray) -> np.ndarray:
         return ((x - self.mean) / self.std).astype(np.float32)
@@ -89,8 +94,11 @@ class AgentVecEnv(VecEnv):
         for k in np.nonzero(done)[0]:
             infos[k] = {"terminal_observation": term_obs[k], "TimeLimit.truncated": bool(r.truncated[k])}
         self.stats["steps"] += self.num_envs
+        rp = self.env.cfg.reward
         self.stats["at_fault"] += int(r.at_fault.sum())
-        self.stats["speed_term"] += float(r.reward.sum() + self.env.cfg.reward.collision_penalty * r.at_fault.sum())
+        self.stats["violations"] += int(r.violation.sum())
+        self.stats["speed_term"] += float(r.reward.sum() + rp.collision_penalty * r.at_fault.sum()
+                                          + rp.violation_penalty * r.violation.sum())
         return self.norm(r.obs), r.reward.astype(np.float32), done, infos
 
     def close(self) -> None:
@@ -179,9 +187,12 @@ def make_model(venv: AgentVecEnv, cfg: PPOConfig, gail: bool, init: MLPAcc | Non
     n_envs = venv.num_envs
     model = cls("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=min(cfg.batch_size, cfg.n_steps * n_envs),
                 n_epochs=cfg.n_epochs, learning_rate=cfg.lr, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+                clip_range=cfg.clip_range, target_kl=cfg.target_kl,
                 ent_coef=cfg.ent_coef, seed=cfg.seed, device=device, verbose=0,
                 policy_kwargs=dict(net_arch=dict(pi=[16, 16], vf=[64, 64]), activation_fn=th.nn.Tanh,
                                    log_std_init=cfg.log_std_init))
+    # SB3's default logger makes a /tmp/SB3-<date> folder per model; progress goes through our callback
+    model.set_logger(Logger(folder=None, output_formats=[]))
     if init is not None:
         load_policy(model, init, venv.mean, venv.std)
     return model
@@ -229,7 +240,7 @@ class ProgressCallback(BaseCallback):
         super().__init__()
         self.total, self.on_rollout, self.save, self.ckpt_dir, self.every = total, on_rollout, save, ckpt_dir, every
         self.rollouts = 0
-        self._last = {"steps": 0, "at_fault": 0, "speed_term": 0.0}
+        self._last = {"steps": 0, "at_fault": 0, "violations": 0, "speed_term": 0.0}
         self.history: list[dict] = []
 
     def _on_step(self) -> bool:
@@ -240,6 +251,7 @@ class ProgressCallback(BaseCallback):
         st = self.training_env.stats
         d = st["steps"] - self._last["steps"]
         info = {"steps": int(self.num_timesteps), "collisions_per_1k_steps": 1000.0 * (st["at_fault"] - self._last["at_fault"]) / max(d, 1),
+                "violations_per_1k_steps": 1000.0 * (st["violations"] - self._last["violations"]) / max(d, 1),
                 "mean_speed_reward": (st["speed_term"] - self._last["speed_term"]) / max(d, 1)}
         if hasattr(self.model, "disc_log"):
             info.update(self.model.disc_log)
@@ -304,7 +316,8 @@ def run_training(label_dirs: list[Path], maps: list, gap, output: Path, *, gail:
             "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__},
             "env": {"maps": [m.name for m in maps], "scenes_per_map": scenes_per_map, "n_vehicles": env_cfg.n_vehicles,
                     "dt": env_cfg.dt, "episode_s": env_cfg.episode_s,
-                    "speed_weight": env_cfg.reward.speed_weight, "collision_penalty": env_cfg.reward.collision_penalty},
+                    "speed_weight": env_cfg.reward.speed_weight, "collision_penalty": env_cfg.reward.collision_penalty,
+                    "violation_penalty": env_cfg.reward.violation_penalty},
             "init": None if init is None else "given"}
     output = Path(output)
 
