@@ -26,7 +26,7 @@ def synth_dataset_cmd(
     fmt: Annotated[SynthFormat, typer.Option("--format", help="layout: ind | opendd | interaction")] = SynthFormat.ind,
     minutes: Annotated[float, typer.Option(help="total recorded traffic [min]")] = 10.0,
     recording_minutes: Annotated[float, typer.Option(help="length of each recording [min]")] = 2.0,
-    vehicles: Annotated[int, typer.Option(min=1, help="vehicles in the scene at once (sets the arrival rate)")] = 10,
+    vehicles: Annotated[str, typer.Option(help="vehicles in the scene at once, MIN-MAX (drawn per recording) or N (sets the demand)")] = "3-10",
     pos_noise: Annotated[float, typer.Option(help="position noise std per axis [m]")] = 0.2,
     heading_noise: Annotated[float, typer.Option(help="heading noise std [deg]")] = 2.0,
     border_margin: Annotated[float, typer.Option(help="field of view = scene radius + this [m]")] = 10.0,
@@ -39,8 +39,13 @@ def synth_dataset_cmd(
     from coopcli.map.scenario_io import load_scenario
 
     check_output(output, force)
+    lo, sep, hi = vehicles.partition("-")
     try:
-        params = SynthParams(minutes=minutes, recording_minutes=recording_minutes, n_vehicles=vehicles,
+        n_min, n_max = int(lo), int(hi if sep else lo)
+    except ValueError:
+        raise UsageError(f"--vehicles takes N or MIN-MAX (integers), got {vehicles!r}") from None
+    try:
+        params = SynthParams(minutes=minutes, recording_minutes=recording_minutes, min_vehicles=n_min, max_vehicles=n_max,
                              pos_noise=pos_noise, heading_noise_deg=heading_noise, border_margin=border_margin,
                              pedestrians=pedestrians, seed=seed)
     except ValueError as e:
@@ -48,7 +53,9 @@ def synth_dataset_cmd(
     scenario = load_scenario(map_file)
 
     def on_recording(r) -> None:
-        typer.echo(f"recording {r.index:02d}: seed {r.seed}, {r.vehicles} vehicles, {r.trips_per_hour:.0f} veh/h")
+        stall = "" if r.stall_free else f" (no stall-free try in {r.tries}: kept the shortest stand)"
+        typer.echo(f"recording {r.index:02d}: seed {r.seed}, demand {r.demand} in the scene, {r.vehicles} vehicles, "
+                   f"{r.trips_per_hour:.0f} veh/h, longest stand {r.longest_stand:.0f} s{stall}")
 
     recs = write_synth_dataset(scenario, fmt.value, output, params, on_recording)
     hint = f" --offset={-OPENDD_OFFSET[0]:.0f},{-OPENDD_OFFSET[1]:.0f}" if fmt is SynthFormat.opendd else ""

@@ -3,18 +3,35 @@ written in a real dataset's exact layout (`coop synth-dataset`).
 
 NOT real driving data: these recordings exist so the whole learning pipeline (import -> labels ->
 train -> evaluate) can run and be checked without a download, and to train the shipped default
-weights.
+weights. No rule below depends on the map: every map gets the same demand and the same checks.
 
-* Traffic: `simulate_run(scenario, "none", cav_share=0.0, seed, SimConfig(duration=recording_s,
-  n_vehicles=n_vehicles))` (every vehicle an HDV of `coopcli.simulation.hdv`). The simulator keeps
-  `n_vehicles` = 10 vehicles in the scene and reinserts a vehicle that left (continuous traffic), so
-  the arrival rate is set by the scene's capacity: 10 vehicles in a ~100 m scene is the paper's
-  setting and gives ~600-1600 veh/h on the shipped maps (the paper's none-planner average: 1180
-  veh/h). The measured rate is reported per recording (`SynthRecording.trips_per_hour`).
+* Traffic: `simulate_run(scenario, "none", cav_share=0.0, sim_seed, SimConfig(duration=recording_s,
+  n_vehicles=n))` (every vehicle an HDV of `coopcli.simulation.hdv`). The simulator keeps `n`
+  vehicles in the scene and reinserts a vehicle that left at once on the same route, so the demand
+  is set by `n` and the scene's capacity.
+* Demand, drawn per recording: `n` uniform in [`min_vehicles`, `max_vehicles`] = [3, 10]. A fixed
+  `n` = 10 (the paper's planner setting) keeps the major road busy all the time; because each slot
+  is reinserted at once on its own route, the priority stream is nearly periodic (one vehicle per
+  slot every trip time, ~5 s apart on main-road) and the minor approach of main-road and the
+  narrowing never found a gap in whole recordings: one-class gap labels, nothing to learn or
+  to evaluate. Varying the demand between recordings (~200-1600 veh/h) gives light and heavy
+  traffic, so the minor approaches both wait and go. 10 is the top of the range because it is
+  the paper's scene density; 3 still has a conflict in most recordings.
+* Stall checks, per try; a try that fails either is replaced by the next simulator seed (a new
+  demand draw too), at most `MAX_TRIES` = 10 tries:
+  - full stall: >= 95 % of the vehicle samples of the last 30 s below 0.3 m/s (the HDV model can
+    deadlock);
+  - partial stall: some vehicle stands (below 0.3 m/s, within one trip) for more than
+    `max_stand` = 45 s. The HDV model has no impatience (its critical gap does not shrink while it
+    waits) and the simulator's deadlock breaker only fires when every waiter yields to a standing
+    vehicle, so a minor-road driver facing the periodic stream above, or one arm of a
+    right-before-left junction that locks while another keeps moving, would stand until the
+    recording ends. Such waits are artefacts of the model, not driving to learn from; 45 s is
+    well beyond the longest ordinary waits of the model in light traffic (a few gaps of 5 s).
+  When every try fails, the try with the shortest longest standing time is kept and synth.json
+  says so (`stall_free: false`).
 * Recordings: `minutes` are split into recordings of `recording_minutes` = 2 min, each its own run
-  with seed `seed * 1000 + k` (so validation by recording works). A run whose traffic is stuck
-  (>= 95 % of the vehicle samples of its last 30 s below 0.3 m/s: the HDV model can deadlock) is
-  replaced by the next seed (at most 5 tries).
+  (simulator seed `seed * 100000 + 100 * k + try`), so validation by recording works.
 * Sensor: linear interpolation to the layout's frame rate (inD 25 Hz, openDD 29.97 Hz, INTERACTION
   10 Hz), then Gaussian noise, independent per sample, seeded: position 0.2 m per axis, heading
   2 deg, speed 0.1 m/s (drone detections are accurate to ~0.1-0.3 m).
@@ -55,14 +72,16 @@ OPENDD_OFFSET = (603000.0, 5802000.0)  # [m] UTM 32N = map + this (import with -
 STALL_SPEED = 0.3  # [m/s]
 STALL_SHARE = 0.95
 STALL_WINDOW = 30.0  # [s]
-MAX_TRIES = 5
+MAX_TRIES = 10
 
 
 @dataclass(frozen=True)
 class SynthParams:
     minutes: float = 10.0  # [min] total
     recording_minutes: float = 2.0  # [min] per recording
-    n_vehicles: int = 10  # vehicles in the scene at once (the simulator reinserts)
+    min_vehicles: int = 3  # vehicles in the scene at once, drawn per recording in [min, max]
+    max_vehicles: int = 10  # (the simulator reinserts)
+    max_stand: float = 45.0  # [s] a try with a vehicle standing longer is replaced
     pos_noise: float = 0.2  # [m] std per axis
     heading_noise_deg: float = 2.0  # [deg] std
     speed_noise: float = 0.1  # [m/s] std
@@ -71,8 +90,12 @@ class SynthParams:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (self.minutes > 0 and self.recording_minutes > 0 and self.n_vehicles >= 1):
-            raise ValueError("minutes, recording_minutes > 0 and n_vehicles >= 1")
+        if not (self.minutes > 0 and self.recording_minutes > 0):
+            raise ValueError("minutes and recording_minutes must be > 0")
+        if not 1 <= self.min_vehicles <= self.max_vehicles:
+            raise ValueError(f"vehicles: need 1 <= min <= max, got {self.min_vehicles}-{self.max_vehicles}")
+        if not self.max_stand > 0:
+            raise ValueError("max_stand must be > 0")
         if min(self.pos_noise, self.heading_noise_deg, self.speed_noise, self.border_margin) < 0 or self.pedestrians < 0:
             raise ValueError("noise, border_margin and pedestrians must be >= 0")
 
@@ -86,10 +109,14 @@ class SynthRecording:
     """tracks: canonical table (map frame, seconds from the recording start on the frame grid)."""
 
     index: int
-    seed: int
+    seed: int  # simulator seed of the kept try
     tracks: pd.DataFrame
     trips_per_hour: float
-    vehicles: int
+    vehicles: int  # vehicle tracks in the recording
+    demand: int  # vehicles kept in the scene (the drawn n)
+    longest_stand: float  # [s] longest standing time of one vehicle within one trip
+    tries: int
+    stall_free: bool
 
 
 def _resample(tr: pd.DataFrame, rate: float) -> pd.DataFrame:
@@ -134,22 +161,52 @@ def _pedestrians(scenario: ScenarioMap, n: int, duration: float, rate: float, rn
 
 
 def _stalled(run) -> bool:
+    """>= STALL_SHARE of the vehicle samples of the last STALL_WINDOW below STALL_SPEED."""
     n = int(round(STALL_WINDOW / max(float(run.t[1] - run.t[0]), 1e-9))) if len(run.t) > 1 else 0
     on = run.trip[-n:] >= 0
     v = run.v[-n:][on]
     return bool(len(v)) and float(np.mean(v < STALL_SPEED)) >= STALL_SHARE
 
 
+def longest_stand(run) -> float:
+    """[s] longest run of consecutive samples in which one vehicle (one trip) is below STALL_SPEED."""
+    if len(run.t) < 2:
+        return 0.0
+    dt = float(run.t[1] - run.t[0])
+    # stand[t, k]: slot k holds a trip and stands at sample t; a new trip restarts the count
+    stand = (run.trip >= 0) & (run.v < STALL_SPEED)
+    same = np.vstack([np.zeros((1, stand.shape[1]), bool), run.trip[1:] == run.trip[:-1]])
+    count = np.zeros(stand.shape[1])
+    best = 0.0
+    for t in range(stand.shape[0]):  # time loop only
+        count = np.where(stand[t], np.where(same[t], count, 0.0) + 1.0, 0.0)
+        best = max(best, float(count.max()))
+    return max(best - 1.0, 0.0) * dt
+
+
+def _traffic(scenario: ScenarioMap, index: int, params: SynthParams):
+    """(run, sim seed, demand, longest stand, tries, stall_free) of the first try that passes both
+    stall checks (else the try with the shortest longest stand)."""
+    duration = params.recording_minutes * 60.0
+    best = None
+    for k in range(MAX_TRIES):
+        rng = np.random.default_rng([params.seed, index, k, 11])
+        n = int(rng.integers(params.min_vehicles, params.max_vehicles + 1))
+        sim_seed = params.seed * 100_000 + 100 * index + k
+        run = simulate_run(scenario, "none", 0.0, sim_seed, SimConfig(duration=duration, n_vehicles=n))
+        stand = longest_stand(run)
+        ok = stand <= params.max_stand and not _stalled(run)
+        if ok:
+            return run, sim_seed, n, stand, k + 1, True
+        if best is None or stand < best[3]:
+            best = (run, sim_seed, n, stand)
+    return (*best, MAX_TRIES, False)
+
+
 def synth_recording(scenario: ScenarioMap, index: int, fmt: str, params: SynthParams = SynthParams()) -> SynthRecording:
     """One recording (see the module docstring)."""
     duration = params.recording_minutes * 60.0
-    cfg = SimConfig(duration=duration, n_vehicles=params.n_vehicles)
-    seed = params.seed * 1000 + index
-    for k in range(MAX_TRIES):
-        run = simulate_run(scenario, "none", 0.0, seed + 100 * k, cfg)
-        if not _stalled(run):
-            break
-    seed = seed + 100 * k
+    run, seed, demand, stand, tries, stall_free = _traffic(scenario, index, params)
     rng = np.random.default_rng([params.seed, index, 7])
     rate = FRAME_RATES[fmt]
     tr = _resample(tracks_table(run), rate)
@@ -170,7 +227,8 @@ def synth_recording(scenario: ScenarioMap, index: int, fmt: str, params: SynthPa
     tr = make_tracks({c: tr[c].to_numpy() for c in tr.columns}, where=f"synthetic recording {index}")
     done = np.isfinite(run.trip_t_end).sum()
     vehicles = int(tr.loc[tr["agent_class"] == "car", "track_id"].nunique())
-    return SynthRecording(index, int(seed), tr, float(done / duration * 3600.0), vehicles)
+    return SynthRecording(index, int(seed), tr, float(done / duration * 3600.0), vehicles, demand, stand, tries,
+                          stall_free)
 
 
 def write_synth_dataset(scenario: ScenarioMap, fmt: str, out_dir: Path, params: SynthParams = SynthParams(),
@@ -211,8 +269,9 @@ def write_synth_dataset(scenario: ScenarioMap, fmt: str, out_dir: Path, params: 
         "map": scenario.name, "format": fmt, "frame_rate": FRAME_RATES[fmt],
         "opendd_utm_offset": list(OPENDD_OFFSET) if fmt == "opendd" else None,
         "params": asdict(params),
-        "recordings": [{"index": r.index, "seed": r.seed, "trips_per_hour": round(r.trips_per_hour, 1),
-                        "vehicles": r.vehicles} for r in recs],
+        "recordings": [{"index": r.index, "seed": r.seed, "demand": r.demand, "trips_per_hour": round(r.trips_per_hour, 1),
+                        "vehicles": r.vehicles, "longest_stand_s": round(r.longest_stand, 1), "tries": r.tries,
+                        "stall_free": r.stall_free} for r in recs],
     }
     atomic_write_text(out_dir / "synth.json", json.dumps(meta, indent=2) + "\n")
     return recs

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from coopcli.datasets.importer import import_dataset
-from coopcli.experiments.synth_dataset import OPENDD_OFFSET, SynthParams, synth_recording, write_synth_dataset
+from coopcli.experiments import synth_dataset
+from coopcli.experiments.synth_dataset import OPENDD_OFFSET, SynthParams, longest_stand, synth_recording, write_synth_dataset
 from coopcli.map.scenario_io import load_scenario
 from tests.prediction.scenes import MAPS
 
@@ -22,6 +26,9 @@ def test_written_layout_imports_and_associates(tmp_path, fmt, name):
     assert len(recs) == 2
     meta = json.loads((tmp_path / "rec" / "synth.json").read_text())
     assert meta["synthetic"] is True and len(meta["recordings"]) == 2
+    for rec in meta["recordings"]:
+        assert TINY.min_vehicles <= rec["demand"] <= TINY.max_vehicles and rec["tries"] >= 1
+        assert rec["longest_stand_s"] <= TINY.max_stand or not rec["stall_free"]
     offset = (-OPENDD_OFFSET[0], -OPENDD_OFFSET[1]) if fmt == "opendd" else (0.0, 0.0)
     tracks, reports = import_dataset(tmp_path / "rec", m, offset=offset)
     assert len(reports) == 2
@@ -44,3 +51,59 @@ def test_noise_border_and_frame_grid():
     car = t[t["agent_class"] == "car"]
     jitter = np.diff(car.groupby("track_id")["x"].diff().dropna().to_numpy())
     assert 0.1 < np.std(jitter) < 1.0  # ~0.2 m white noise -> second differences ~0.5 m
+
+
+def _run(v: np.ndarray, trip: np.ndarray, dt: float = 0.1) -> SimpleNamespace:
+    return SimpleNamespace(t=np.arange(len(v)) * dt, v=v, trip=trip)
+
+
+def test_longest_stand_counts_one_trip_of_one_slot():
+    v = np.full((100, 2), 10.0)
+    trip = np.tile([0, 1], (100, 1))
+    v[10:41, 0] = 0.0  # slot 0 stands 30 steps = 3.0 s
+    v[50:100, 1] = 0.0  # slot 1 stands from step 50, but its trip changes at step 70
+    trip[70:, 1] = 2
+    assert longest_stand(_run(v, trip)) == pytest.approx(3.0)
+    trip[70:, 1] = 1  # the same trip: 49 steps standing
+    assert longest_stand(_run(v, trip)) == pytest.approx(4.9)
+    trip[:, 1] = -1  # an empty slot never stands
+    assert longest_stand(_run(v, trip)) == pytest.approx(3.0)
+
+
+def test_partial_stall_is_replaced_by_the_next_seed(monkeypatch):
+    m = load_scenario(MAPS / "t-junction.json")
+    stands = iter([100.0, 60.0, 2.0])
+    monkeypatch.setattr(synth_dataset, "longest_stand", lambda run: next(stands))
+    r = synth_recording(m, 1, "interaction", TINY)
+    assert r.tries == 3 and r.stall_free and r.longest_stand == 2.0
+    assert r.seed == TINY.seed * 100_000 + 100 * 1 + 2
+    assert TINY.min_vehicles <= r.demand <= TINY.max_vehicles
+
+
+def test_no_stall_free_try_keeps_the_shortest_stand(monkeypatch):
+    m = load_scenario(MAPS / "t-junction.json")
+    stands = iter([90.0, 50.0, *([70.0] * (synth_dataset.MAX_TRIES - 2))])
+    monkeypatch.setattr(synth_dataset, "longest_stand", lambda run: next(stands))
+    r = synth_recording(m, 0, "interaction", TINY)
+    assert not r.stall_free and r.tries == synth_dataset.MAX_TRIES
+    assert r.longest_stand == 50.0 and r.seed == TINY.seed * 100_000 + 1
+
+
+def test_demand_is_drawn_per_recording():
+    m = load_scenario(MAPS / "t-junction.json")
+    p = SynthParams(minutes=0.1, recording_minutes=0.1, min_vehicles=2, max_vehicles=9, seed=4)
+    demands = {synth_recording(m, k, "interaction", p).demand for k in range(6)}
+    assert demands <= set(range(2, 10)) and len(demands) > 1
+    fixed = SynthParams(minutes=0.1, recording_minutes=0.1, min_vehicles=4, max_vehicles=4)
+    assert synth_recording(m, 0, "interaction", fixed).demand == 4
+    with pytest.raises(ValueError, match="min <= max"):
+        SynthParams(min_vehicles=5, max_vehicles=3)
+
+
+@pytest.mark.parametrize("bad", ["abc", "3-x", "5-2", "0"])
+def test_cli_rejects_bad_vehicles(tmp_path, bad):
+    res = subprocess.run([sys.executable, "-m", "coopcli.cli.main", "synth-dataset", "--map", str(MAPS / "t-junction.json"),
+                          "--vehicles", bad, "-o", str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 2 and len(lines) == 1 and lines[0].startswith("coop: error: "), res.stderr
+    assert not (tmp_path / "o").exists()

@@ -1,0 +1,258 @@
+"""The whole data pipeline on synthetic recordings of every shipped map (issue 5, done-when 2).
+
+    .venv/bin/python bench/synthetic_pipeline.py [--maps main-road,narrowing] [--train 6] [--test 2]
+        [--recording-minutes 2] [--seed 1] [--epochs 60] [--jobs 1] [--work DIR] [--save-models DIR]
+
+Per map: `write_synth_dataset` (train + test recordings; layout inD for main-road and
+right-before-left, INTERACTION for t-junction and narrowing, openDD for the roundabouts, so every
+reader and its frame handling is exercised) -> `import_dataset` (training recordings and held-out
+recordings separately, as `coop import-dataset --recordings`) -> `extract_labels` -> one MLP_gap and
+one MLP_acc trained on the training labels of all selected maps (`train_gap` / `train_acc`, as
+`coop train gap|acc labels/`) -> `coop evaluate-prediction` on the held-out recordings of each map,
+once with unknown routes (the default: HDVs on their entry's most conflicting route) and once with
+`--known-routes`. The held-out recordings are never used for training.
+
+Prints one table per map (association share, label counts, MLP_gap held-out accuracy beside the
+majority class and the critical-gap rule, RMSE@10 s learned / idm / cv, crossing-order accuracy
+learned / idm / arrival order in both route modes) and, as the LAST line, one JSON object:
+`{"association_min": x, "gap_beats_baselines": {map: bool}, "gap_accuracy": {...}, "rmse_10s": {...},
+"crossing_order": {...}, "seconds": x, ...}`. Exit code 1 when a map fails the done-when criterion
+(association < 95 % or MLP_gap not above both baselines), 2 on bad arguments.
+
+`--save-models DIR` writes the trained models (DIR/gap, DIR/acc) with `training_data` metadata that
+says they are synthetic: this is how the shipped `models/gap` and `models/acc` are made.
+The run is pinned to one core per job (bench/pinning.py). Scratch files go to --work (default: a
+temporary folder, removed at the end).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+MAPS = ("main-road", "t-junction", "right-before-left", "roundabout-3", "roundabout-4", "roundabout-5", "narrowing")
+FORMAT = {"main-road": "ind", "right-before-left": "ind", "t-junction": "interaction", "narrowing": "interaction",
+          "roundabout-3": "opendd", "roundabout-4": "opendd", "roundabout-5": "opendd"}
+MIN_ASSOCIATION = 0.95  # done-when 2
+
+
+def selection(fmt: str, first: int, last: int) -> str:
+    """--recordings of synthetic recordings first..last (0-based): openDD tables are rdb1_1...."""
+    k = 1 if fmt == "opendd" else 0
+    return f"{first + k}-{last + k}"
+
+
+def prepare_map(name: str, work: Path, n_train: int, n_test: int, rec_min: float, seed: int) -> dict:
+    """Synthesize, import and label one map; returns its figures (JSON-able)."""
+    from coopcli.datasets.importer import import_dataset
+    from coopcli.experiments.synth_dataset import OPENDD_OFFSET, SynthParams, write_synth_dataset
+    from coopcli.labels import extract_labels, write_labels
+    from coopcli.map.scenario_io import load_scenario
+
+    t0 = time.perf_counter()
+    m = load_scenario(REPO / "maps" / f"{name}.json")
+    fmt = FORMAT[name]
+    rec_dir = work / "rec" / name
+    params = SynthParams(minutes=(n_train + n_test) * rec_min, recording_minutes=rec_min, seed=seed)
+    recs = write_synth_dataset(m, fmt, rec_dir, params)
+    offset = (-OPENDD_OFFSET[0], -OPENDD_OFFSET[1]) if fmt == "opendd" else (0.0, 0.0)
+    out = {"map": name, "format": fmt,
+           "recordings": [{"demand": r.demand, "veh_per_h": round(r.trips_per_hour), "longest_stand_s": round(r.longest_stand, 1),
+                           "stall_free": r.stall_free} for r in recs]}
+    entered = assoc = 0
+    for part, (a, b) in (("train", (0, n_train - 1)), ("test", (n_train, n_train + n_test - 1))):
+        tracks, reports = import_dataset(rec_dir, m, fmt, selection(fmt, a, b), offset)
+        entered += sum(r.summary.vehicles_in_scene for r in reports)
+        assoc += sum(r.summary.associated for r in reports)
+        path = work / "tracks" / name / f"{part}.parquet"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tracks.to_parquet(path)
+        labels = extract_labels(tracks, m)
+        write_labels(labels, work / "labels" / part / name)
+        g = labels.gap
+        out[part] = {"recordings": len(reports), "events": len(labels.events), "precedence": len(labels.precedence),
+                     "gap": len(g), "gap_i_first": int(g["i_first"].sum()) if len(g) else 0, "acc": len(labels.acc)}
+    out["vehicles_in_scene"], out["associated"] = entered, assoc
+    out["association"] = assoc / entered if entered else float("nan")
+    out["prepare_s"] = round(time.perf_counter() - t0, 1)
+    return out
+
+
+def evaluate_map(name: str, work: Path, models: Path, known_routes: bool) -> dict:
+    """`coop evaluate-prediction` on the map's held-out tracks; summary, RMSE and produced files."""
+    out_dir = work / "eval" / ("known" if known_routes else "assumed") / name
+    cmd = [str(Path(sys.executable).parent / "coop"), "evaluate-prediction", "--tracks", str(work / "tracks" / name / "test.parquet"),
+           "--map", str(REPO / "maps" / f"{name}.json"), "--models", str(models), "-o", str(out_dir), "--force"]
+    if known_routes:
+        cmd.append("--known-routes")
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
+    if res.returncode != 0:
+        raise RuntimeError(f"evaluate-prediction failed on {name}: {res.stderr.strip().splitlines()[-1:]}")
+    summary = json.loads((out_dir / "summary.json").read_text())
+    import pandas as pd
+
+    rmse = pd.read_csv(out_dir / "rmse.csv")
+    at10 = rmse[rmse["horizon_s"] == 10].set_index("model")["rmse_m"].to_dict()
+    return {"summary": summary, "rmse_10s": {k: round(float(v), 2) for k, v in at10.items()},
+            "files": {f: (out_dir / f).is_file() for f in ("report.md", "rmse.png", "rmse.csv", "summary.json")},
+            "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def train_models(work: Path, names: list[str], epochs: int, seed: int, synth_seed: int, n_train: int, n_test: int,
+                 rec_min: float, out: Path) -> dict:
+    """MLP_gap and MLP_acc on the training labels of `names`, saved to out/gap, out/acc."""
+    from coopcli.models.train_mlp import TrainConfig, save_trained, train_acc, train_gap
+
+    dirs = [work / "labels" / "train" / n for n in names]
+    cfg = TrainConfig(epochs=epochs, seed=seed)
+    note = {
+        "synthetic": True,
+        "note": "NOT real driving data: trained on `coop synth-dataset` recordings (simulator HDV model, demand 3-10 "
+                "vehicles drawn per recording, 0.2 m position / 2 deg heading / 0.1 m/s speed noise, tracks clipped at "
+                "scene radius + 10 m)",
+        "made_by": f"bench/synthetic_pipeline.py --seed {synth_seed} --train {n_train} --test {n_test} "
+                   f"--recording-minutes {rec_min:g} --epochs {epochs}",
+        "maps": names, "recordings_per_map": n_train, "recording_minutes": rec_min, "synth_seed": synth_seed,
+        "held_out_for_evaluation": f"recordings {n_train}-{n_train + n_test - 1} of each map (0-based; openDD tables +1)",
+        "labels_note": "labels with right-censored orders (docs/labels.md)", "docs": "docs/evaluation.md",
+    }
+    val = {}
+    for kind, fn in (("gap", train_gap), ("acc", train_acc)):
+        tr = fn(dirs, cfg)
+        # fingerprint paths relative to the work folder, so the metadata does not name a temp dir
+        fp = tr.meta["training_data"]
+        fp["files"] = {str(Path(k).relative_to(work)): v for k, v in fp["files"].items()}
+        tr.meta["training_data"] = {**note, "labels_fingerprint": fp}
+        save_trained(tr, out / kind)
+        val[kind] = tr.meta["validation"]
+    return val
+
+
+def _f(x, nd: int = 3) -> str:
+    return "-" if x is None else f"{x:.{nd}f}"
+
+
+def report(p: dict, ev: dict, kn: dict) -> tuple[str, bool]:
+    """Readable table of one map and whether MLP_gap beats both gap baselines there."""
+    s, k = ev["summary"], kn["summary"]
+    ga = {m: s[m]["gap_acceptance_accuracy"] for m in ("learned", "majority_class", "critical_gap")}
+    beats = None not in ga.values() and ga["learned"] > ga["majority_class"] and ga["learned"] > ga["critical_gap"]
+    tr, te = p["train"], p["test"]
+    lines = [
+        f"== {p['map']} ({p['format']}, {tr['recordings']} train + {te['recordings']} held-out recordings; demand per recording "
+        f"{[r['demand'] for r in p['recordings']]}, veh/h {[r['veh_per_h'] for r in p['recordings']]}, longest stand "
+        f"{max(r['longest_stand_s'] for r in p['recordings']):.0f} s"
+        f"{'' if all(r['stall_free'] for r in p['recordings']) else ', NOT all stall-free'})",
+        f"  association            {p['associated']}/{p['vehicles_in_scene']} = {100 * p['association']:.1f} %",
+        f"  labels train / test    events {tr['events']} / {te['events']}, precedence {tr['precedence']} / {te['precedence']}, "
+        f"gap {tr['gap']} ({tr['gap_i_first']} i first) / {te['gap']} ({te['gap_i_first']} i first), acc {tr['acc']} / {te['acc']}",
+        f"  gap acceptance (test)  MLP_gap {_f(ga['learned'])}  majority {_f(ga['majority_class'])}  critical gap "
+        f"{_f(ga['critical_gap'])}  -> {'beats both' if beats else 'DOES NOT beat both'}",
+        f"  RMSE@10 s [m]          assumed routes: learned {_f(ev['rmse_10s'].get('learned'), 1)} idm {_f(ev['rmse_10s'].get('idm'), 1)} "
+        f"cv {_f(ev['rmse_10s'].get('cv'), 1)}; known routes: learned {_f(kn['rmse_10s'].get('learned'), 1)} "
+        f"idm {_f(kn['rmse_10s'].get('idm'), 1)}",
+        f"  crossing order         assumed routes: learned {_f(s['learned']['crossing_order_accuracy'])} idm "
+        f"{_f(s['idm']['crossing_order_accuracy'])}; known routes: learned {_f(k['learned']['crossing_order_accuracy'])} idm "
+        f"{_f(k['idm']['crossing_order_accuracy'])}; arrival order {_f(s['arrival_order']['crossing_order_accuracy'])} "
+        f"({s['learned']['order_scenes']} order scenes)",
+        f"  outputs                {', '.join(f for f, ok in ev['files'].items() if ok)}"
+        f"{'' if all(ev['files'].values()) else ' (MISSING: ' + ', '.join(f for f, ok in ev['files'].items() if not ok) + ')'}",
+    ]
+    return "\n".join(lines), bool(beats)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--maps", default=",".join(MAPS), help="comma-separated shipped map names (default: all 7)")
+    ap.add_argument("--train", type=int, default=6, help="training recordings per map")
+    ap.add_argument("--test", type=int, default=2, help="held-out recordings per map")
+    ap.add_argument("--recording-minutes", type=float, default=2.0)
+    ap.add_argument("--seed", type=int, default=1, help="seed of the synthetic recordings")
+    ap.add_argument("--epochs", type=int, default=60)
+    ap.add_argument("--train-seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=1, help="maps processed in parallel")
+    ap.add_argument("--work", type=Path, default=None, help="keep the intermediate files here")
+    ap.add_argument("--save-models", type=Path, default=None, help="write the trained models to DIR/gap, DIR/acc")
+    args = ap.parse_args()
+    names = [n.strip() for n in args.maps.split(",") if n.strip()]
+    bad = [n for n in names if n not in MAPS]
+    if bad or not names:
+        print(f"synthetic_pipeline: error: unknown map(s) {', '.join(bad) or '(none)'}; shipped: {', '.join(MAPS)}", file=sys.stderr)
+        return 2
+    if args.train < 2 or args.test < 1 or args.recording_minutes <= 0 or args.epochs < 1 or args.jobs < 1:
+        print("synthetic_pipeline: error: need --train >= 2 (validation split by recording), --test >= 1, "
+              "--recording-minutes > 0, --epochs >= 1, --jobs >= 1", file=sys.stderr)
+        return 2
+    from pinning import pin
+
+    print(pin(",".join(str(c) for c in range(args.jobs))))
+    t0 = time.perf_counter()
+    tmp = None if args.work else tempfile.TemporaryDirectory(prefix="coop-synth-pipeline-")
+    work = (args.work or Path(tmp.name)).resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    try:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            prep = list(pool.map(prepare_map, names, [work] * len(names), [args.train] * len(names),
+                                 [args.test] * len(names), [args.recording_minutes] * len(names), [args.seed] * len(names)))
+            t_prep = time.perf_counter() - t0
+            models = work / "models"
+            val = train_models(work, names, args.epochs, args.train_seed, args.seed, args.train, args.test,
+                               args.recording_minutes, models)
+            t_train = time.perf_counter() - t0 - t_prep
+            ev = list(pool.map(evaluate_map, names, [work] * len(names), [models] * len(names), [False] * len(names)))
+            kn = list(pool.map(evaluate_map, names, [work] * len(names), [models] * len(names), [True] * len(names)))
+        if args.save_models:
+            import shutil
+
+            for kind in ("gap", "acc"):
+                dst = args.save_models / kind
+                dst.mkdir(parents=True, exist_ok=True)
+                for f in (models / kind).iterdir():
+                    shutil.copy2(f, dst / f.name)
+        beats = {}
+        for p, e, k in zip(prep, ev, kn):
+            text, beats[p["map"]] = report(p, e, k)
+            print(text)
+        vg, va = val["gap"], val["acc"]
+        print(f"== training (all {len(names)} maps, validation by recording inside train): MLP_gap accuracy "
+              f"{vg['val_accuracy']:.3f} (constant {vg['baseline_accuracy']:.3f}), MLP_acc RMSE {va['val_rmse']:.3f} m/s^2 "
+              f"(constant {va['baseline_rmse']:.3f}); prepare {t_prep:.0f} s, train {t_train:.0f} s")
+        assoc_min = min(p["association"] for p in prep)
+        summary = {
+            "association_min": round(assoc_min, 4),
+            "gap_beats_baselines": beats,
+            "gap_accuracy": {p["map"]: {m: e["summary"][m]["gap_acceptance_accuracy"] for m in ("learned", "majority_class", "critical_gap")}
+                             for p, e in zip(prep, ev)},
+            "test_gap_samples": {p["map"]: [p["test"]["gap"], p["test"]["gap_i_first"]] for p in prep},
+            "rmse_10s": {p["map"]: e["rmse_10s"] for p, e in zip(prep, ev)},
+            "rmse_10s_known_routes": {p["map"]: k["rmse_10s"] for p, k in zip(prep, kn)},
+            "crossing_order": {p["map"]: {m: e["summary"][m]["crossing_order_accuracy"] for m in ("learned", "idm", "arrival_order")}
+                               for p, e in zip(prep, ev)},
+            "crossing_order_known_routes": {p["map"]: {m: k["summary"][m]["crossing_order_accuracy"] for m in ("learned", "idm")}
+                                            for p, k in zip(prep, kn)},
+            "outputs_ok": all(all(e["files"].values()) for e in ev + kn),
+            "train_val": {"gap_accuracy": round(vg["val_accuracy"], 4), "gap_constant": round(vg["baseline_accuracy"], 4),
+                          "acc_rmse": round(va["val_rmse"], 4), "acc_constant": round(va["baseline_rmse"], 4)},
+            "seconds": round(time.perf_counter() - t0, 1),
+        }
+        print(json.dumps(summary))
+        ok = assoc_min >= MIN_ASSOCIATION and all(beats.values()) and summary["outputs_ok"]
+        return 0 if ok else 1
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
