@@ -40,6 +40,7 @@ def simulate_cmd(
     save_tracks: Annotated[Optional[Path], typer.Option(help="folder for each run: <run id>.npz (whole run, for coop render), .parquet (canonical tracks) and _ind/ (inD layout)")] = None,
     progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
     simulator: Annotated[str, typer.Option(help="native | sumo (HDVs by SUMO, CAVs and planner by coop; needs pip install 'coopcli[sumo]'); sumo enters the run id")] = "native",
+    prediction_models: Annotated[Optional[Path], typer.Option("--prediction-models", help="folder with gap/ and acc/ (MLP_gap, MLP_acc) for the planner's prediction instead of IDM + rule gap acceptance; its path and file hash enter the run id")] = None,
 ) -> None:
     """Simulate maps x planners x CAV shares x seeds into a results store; a rerun does only what is missing."""
     from coopcli.experiments import SweepSpec, load_spec_file, parse_floats, run_sweep
@@ -74,7 +75,7 @@ def simulate_cmd(
         cav_shares=(cav_share,) if cav_share is not None else parse_floats(cav_shares, "--cav-shares") if cav_shares else None,
         seeds=_seeds_option(seeds, preset),
         duration=duration, dt=dt, latency=latency, n_vehicles=n_vehicles,
-        sim=_sim_table(file_values, realtime, simulator),
+        sim=_sim_table(file_values, realtime, simulator, prediction_models),
         planner=_planner_table(file_values, realtime, fallback),
     )
     _check_planners(spec.planners)
@@ -91,13 +92,16 @@ def simulate_cmd(
         typer.echo(f"{summary.error} run(s) failed: see the error column of {output}; rerun to retry them", err=True)
 
 
-def _sim_table(file_values: dict, realtime: bool, simulator: str) -> dict | None:
-    """The [simulation] table with --realtime and --simulator applied (native is left out, so the run
-    ids of native sweeps stay as they were); None when neither option changes it."""
-    from coopcli.experiments.runner import check_simulator
+def _sim_table(file_values: dict, realtime: bool, simulator: str, prediction_models: Path | None = None) -> dict | None:
+    """The [simulation] table with --realtime, --simulator and --prediction-models applied (native and
+    the default prediction are left out, so the run ids of other sweeps stay as they were); None when
+    no option changes it."""
+    from coopcli.experiments.runner import PREDICTION_MODELS, check_simulator, prediction_models_setting
 
     check_simulator(simulator)
     extra = ({"realtime": True} if realtime else {}) | ({"simulator": simulator} if simulator != "native" else {})
+    if prediction_models is not None:
+        extra[PREDICTION_MODELS] = prediction_models_setting(prediction_models)
     return {**file_values.get("sim", {}), **extra} if extra else None
 
 

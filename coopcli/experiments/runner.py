@@ -14,7 +14,9 @@ and its error text; the sweep goes on (and a rerun tries it again).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
+import hashlib
 import json
 import os
 import socket
@@ -121,7 +123,10 @@ def simulate_with_options(scenario: ScenarioMap, planner: str, cav_share: float,
     log_path = options.pop("log_plans", None)
     simulator = options.pop("simulator", "native")
     map_path = options.pop("map_path", None)
+    pred = options.pop(PREDICTION_MODELS, None)
     config = build_sim_config(sim_config, options)
+    if pred is not None:
+        config = dataclasses.replace(config, prediction_driver=prediction_driver(pred))
     if simulator == "sumo":  # SUMO co-simulation (optional extra): same SimRun, meta["simulator"] == "sumo"
         from coopcli.simulation.sumo import simulate_run_sumo
 
@@ -140,7 +145,9 @@ def check_sim_config(options: dict) -> None:
     """Fail up front (not once per run) when the simulator is missing or rejects the settings."""
     _, sim_config = require_simulator()
     check_simulator(options.get("simulator", "native"))
-    options = {k: v for k, v in options.items() if k not in ("log_plans", "simulator")}
+    if PREDICTION_MODELS in options:
+        prediction_driver(options[PREDICTION_MODELS])
+    options = {k: v for k, v in options.items() if k not in ("log_plans", "simulator", PREDICTION_MODELS)}
     try:
         build_sim_config(sim_config, options)
     except (TypeError, ValueError) as e:
@@ -148,6 +155,51 @@ def check_sim_config(options: dict) -> None:
 
 
 SIMULATORS = ("native", "sumo")
+PREDICTION_MODELS = "prediction_models"  # sim option: {"path", "sha256"} of a gap/ + acc/ folder
+
+
+def _models_sha256(model_dir: Path) -> str:
+    h = hashlib.sha256()
+    for sub in ("gap", "acc"):
+        for name in ("model.json", "model.safetensors"):
+            p = model_dir / sub / name
+            try:
+                data = p.read_bytes()
+            except OSError as e:
+                raise SweepError(f"cannot read prediction model: {e.strerror or e}", path=str(p)) from None
+            h.update(f"{sub}/{name}:{len(data)}:".encode())
+            h.update(data)
+    return h.hexdigest()
+
+
+def prediction_models_setting(model_dir: str | Path) -> dict[str, str]:
+    """The sim option of `coop simulate --prediction-models DIR` (DIR holds gap/ and acc/): the
+    absolute folder and the SHA-256 of its model files. Both enter the run id, so other weights
+    make other runs; the models are loaded once here, so a bad folder fails the sweep up front."""
+    d = Path(model_dir).resolve()
+    setting = {"path": str(d), "sha256": _models_sha256(d)}
+    prediction_driver(setting)
+    return setting
+
+
+def prediction_driver(setting: Any):
+    """The planner's prediction driver (MLP_acc + MLP_gap) of a `prediction_models_setting`."""
+    if not (isinstance(setting, dict) and set(setting) == {"path", "sha256"}):
+        raise SweepError("prediction_models must come from `coop simulate --prediction-models DIR`")
+    return _load_prediction_driver(str(setting["path"]), str(setting["sha256"]))
+
+
+@functools.lru_cache(maxsize=4)
+def _load_prediction_driver(path: str, sha256: str):
+    from coopcli.models.model_files import load_model
+    from coopcli.models.protocol import Driver
+
+    if _models_sha256(Path(path)) != sha256:
+        raise SweepError("the prediction models changed since the sweep was set up", path=path)
+    gap, acc = load_model(Path(path) / "gap"), load_model(Path(path) / "acc")
+    if gap.kind != "gap" or acc.kind != "acc":
+        raise SweepError("--prediction-models: gap/ must hold an MLP_gap and acc/ an MLP_acc", path=path)
+    return Driver(acc.model, gap.model)
 
 
 def check_simulator(name: str) -> None:
