@@ -172,10 +172,22 @@ def _overlaps_any(idx: SceneIndex, r: int, s: float, length: float, width: float
 def reinsert_position(idx: SceneIndex, r: int, v: float, hl: float, before: float, routes: np.ndarray,
                       ss: np.ndarray, vs: np.ndarray, hls: np.ndarray, step: float = 1.0) -> float | None:
     """Centre s on route r with the front >= `before` metres before the first zone, moved back in
-    `step` metres until the gaps to every vehicle on a shared path are safe; None if none fits."""
-    s = first_stop(idx)[r] - before - hl
+    `step` metres until the gaps to every vehicle on a shared path are safe; None if none fits.
+
+    A route that starts less than `before` before its first zone (maps drawn only a few tens of
+    metres around a real junction, e.g. inD bendplatz) reinserts at its start: without this its
+    vehicles were never reinserted and the scene emptied after one trip each. Give such a
+    vehicle at most `reinsert_speed` (it must be able to stop before the zone)."""
+    s = max(first_stop(idx)[r] - before - hl, hl)
     while s >= hl:
         if gap_ok(idx, r, s, v, hl, routes, ss, vs, hls):
             return float(s)
         s -= step
     return None
+
+
+def reinsert_speed(idx: SceneIndex, r: int, s: float, hl: float, v: float) -> float:
+    """[m/s] v capped so that a vehicle reinserted at centre s on route r can stop SPAWN_MIN_BEFORE
+    before its first stop line at B_SPAWN (binds only where the route starts close to its first zone)."""
+    room = max(float(first_stop(idx)[r]) - (s + hl) - SPAWN_MIN_BEFORE, 0.0)
+    return float(min(v, np.sqrt(2.0 * B_SPAWN * room)))

@@ -31,7 +31,7 @@ from coopcli.simulation.kernels import decide as decide_kernel
 from coopcli.simulation.kernels import decide_numpy
 from coopcli.simulation.perception import map_tables, perceive
 from coopcli.simulation.run import CollisionKind, SimRun
-from coopcli.simulation.scenario_sampling import SimScenario, reinsert_position, sample_scenario
+from coopcli.simulation.scenario_sampling import SimScenario, reinsert_position, reinsert_speed, sample_scenario
 
 BIG = 1e9  # [m] "no obstacle" in masked minima
 HDV_MODEL_NAME = "idm+stochastic-gap (coopcli.simulation.hdv)"
@@ -139,8 +139,11 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
 
     def start_trip(k: int, t: float) -> None:
         trip[k] = len(trips["slot"])
+        # a reinserted vehicle on a route that starts inside the scene (a real map drawn only up to
+        # the junction) is in the scene from its insertion on: that is its entry
+        entered = t > 0 and bool(s[k] >= s_entry[route[k]])
         for key, val in (("slot", k), ("route", int(route[k])), ("cav", bool(cav[k])), ("t_start", t),
-                         ("t_end", np.nan), ("entered", False)):
+                         ("t_end", np.nan), ("entered", entered)):
             trips[key].append(val)
         pass_of[k] = -1
         for z in np.nonzero(mt.on_zone[route[k]])[0]:
@@ -270,7 +273,9 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
         s, v = np.where(valid, s_new, s), np.where(valid, v_new, 0.0)
         # trip ends and reinsertion
         t1 = (step + 1) * dt
-        gone = valid & (s > np.minimum(sx + cfg.exit_margin, route_len[route] - 0.5))
+        # a route may end at its exit border (real maps drawn up to the scene edge): then the vehicle
+        # leaves once past the border, never before it (the trip would not count as completed)
+        gone = valid & (s > np.maximum(np.minimum(sx + cfg.exit_margin, route_len[route] - 0.5), sx))
         changed = False
         if gone.any():
             valid &= ~gone
@@ -283,6 +288,7 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
             if pos_i is None:
                 continue
             s[i], valid[i], a[i], t_slow[i] = pos_i, True, 0.0, 0.0
+            v[i] = reinsert_speed(idx, int(route[i]), pos_i, float(hl[i]), float(v[i]))
             a_buf[:, i] = 0.0
             start_trip(int(i), t1)
             man.t_min[i] = -np.inf

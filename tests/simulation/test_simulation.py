@@ -205,3 +205,28 @@ def test_dense_sampling_falls_back_to_standing_queues():
     for k in range(sc.n):
         o = np.arange(sc.n) != k
         assert gap_ok(idx, int(sc.route[k]), sc.s[k], sc.v[k], hl[k], sc.route[o], sc.s[o], sc.v[o], hl[o], headway=0.0)
+
+
+def test_short_approaches_reinsert_and_complete_trips():
+    """inD bendplatz is drawn only ~30 m before its zones and its routes end at the exit border:
+    vehicles must still be reinserted (at the route start, slow enough to stop before the zone),
+    and every trip that left the scene must count as completed and, inserted inside the scene, as entered."""
+    m = load_scenario(REPO / "maps" / "real" / "ind" / "bendplatz.json")
+    idx = scene_index(m)
+    stop0 = first_stop(idx)
+    assert np.all(stop0 - 45.0 < 2 * 2.25)  # no route has room for the 45 m rule
+    run = simulate_run(m, "none", 0.0, seed=0, config=SimConfig(duration=30.0))
+    later = np.nonzero(run.trip_t_start > 0)[0]
+    assert len(later) >= 10
+    for k in later:
+        step = int(np.argmax(run.trip == k) // run.trip.shape[1])
+        slot = run.trip_slot[k]
+        front = run.s[step, slot] + 0.5 * run.length[slot]
+        room = stop0[run.trip_route[k]] - front - 5.0
+        assert room >= 0 and run.v[step, slot] <= np.sqrt(2 * 2.0 * room) + 1e-9
+        if run.s[step, slot] >= m.routes[run.trip_route[k]].s_entry:
+            assert run.trip_entered_scene[k]
+    # a slot's every trip but its last has ended (left past the exit border)
+    for slot in range(run.trip.shape[1]):
+        ks = np.nonzero(run.trip_slot == slot)[0]
+        assert np.all(np.isfinite(run.trip_t_end[ks[:-1]]))
