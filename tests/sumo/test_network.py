@@ -12,11 +12,9 @@ pytestmark = pytest.mark.skipif(not sumo_available(), reason=f"SUMO is not insta
 
 ROOT = Path(__file__).resolve().parents[2]
 MAPS = sorted(ROOT.glob("maps/*.json")) + sorted(ROOT.glob("maps/real/*/*.json"))
-# netconvert's net does not match the coop routes on these (measured; docs/sumo.md): the check must say so
-KNOWN_MISMATCH = {
-    "narrowing": "one shared lane for both directions: SUMO has no connection for it",
-    "frankenburg": "3.1 m", "heckstrasse": "8.7 m", "rdb1": "15.7 m", "rdb2": "2.1 m+", "rdb6": "45 m",
-}
+LANELET2 = ROOT.parent / "shared/maps/lanelet2/mapping_example.osm"
+# refused, with the reason the check must give (docs/sumo.md)
+REFUSED = {"narrowing": "driven in both directions"}
 
 
 def test_every_shipped_map_is_listed():
@@ -26,28 +24,52 @@ def test_every_shipped_map_is_listed():
 @pytest.mark.parametrize("path", MAPS, ids=lambda p: p.stem)
 def test_route_mapping(path: Path):
     from coopcli.map.scenario_io import load_scenario
-    from coopcli.simulation.sumo.network import TOLERANCE, SumoMapError, build_net, check_mapping
+    from coopcli.simulation.sumo.network import TOLERANCE, SumoMapError, scene_net
 
     m = load_scenario(path)
-    if path.stem in KNOWN_MISMATCH:
-        with pytest.raises(SumoMapError):
-            check_mapping(build_net(m, path), m)
+    if path.stem in REFUSED:
+        with pytest.raises(SumoMapError, match=REFUSED[path.stem]):
+            scene_net(m, path)
         return
-    net = check_mapping(build_net(m, path), m)
+    net = scene_net(m, path)
     assert len(net.routes) == len(m.routes)  # every route found
     for rm in net.routes:
-        assert rm.edges and rm.max_dev <= TOLERANCE
+        assert rm.edges and rm.max_dev <= TOLERANCE and not rm.off_s
         assert rm.covered[1] > rm.covered[0]  # the zones inside it: check_mapping
 
 
-def test_lanelet2_scene_is_refused_clearly():
+def test_plain_net_edges_are_the_route_lanes():
+    """The net written from coop's lanes: a route's SUMO edges are its own lanes, centimetres off."""
+    from coopcli.map.scenario_io import load_scenario
+    from coopcli.simulation.sumo.network import build_net
+    from coopcli.simulation.sumo.plain import edge_id
+
+    m = load_scenario(ROOT / "maps/main-road.json")
+    net = build_net(m, source="plain")
+    for r, rm in zip(m.routes, net.routes):
+        assert rm.edges == (edge_id(r.lane_ids[0]), edge_id(r.lane_ids[-1]))  # the junction lane is a connection
+        assert rm.max_dev < 0.05
+
+
+def test_lanelet2_scene_maps_through_the_plain_net():
+    from coopcli.map.importer import ImportOptions, import_map
+    from coopcli.simulation.sumo.network import TOLERANCE, scene_net
+
+    if not LANELET2.is_file():
+        pytest.skip(f"{LANELET2} not present")
+    m = import_map(LANELET2, ImportOptions(origin=(49.0, 8.4), junction="c1"))
+    net = scene_net(m)
+    assert net.source == "plain" and max(rm.max_dev for rm in net.routes) <= TOLERANCE
+
+
+def test_opendrive_source_refuses_a_lanelet2_scene_clearly():
     from dataclasses import replace
 
     from coopcli.map.scenario_io import load_scenario
     from coopcli.simulation.sumo.network import SumoMapError, opendrive_file
 
     m = load_scenario(ROOT / "maps/main-road.json")
-    with pytest.raises(SumoMapError, match="Lanelet2 is not supported yet"):
+    with pytest.raises(SumoMapError, match="no OpenDRIVE file"):
         opendrive_file(replace(m, source={**m.source, "format": "lanelet2"}))
 
 
@@ -60,6 +82,8 @@ def test_net_offset_is_applied():
 
     path = ROOT / "maps/real/ind/bendplatz.json"
     m = load_scenario(path)
-    net = build_net(m, path)
-    assert np.linalg.norm(net.offset) > 1.0  # this net is shifted
-    assert np.allclose(net.to_map(net.to_sumo(m.routes[0].centerline[:3])), m.routes[0].centerline[:3])
+    for source in ("plain", "opendrive"):
+        net = build_net(m, path, source=source)
+        assert np.linalg.norm(net.offset) > 1.0  # this net is shifted
+        assert np.allclose(net.to_map(net.to_sumo(m.routes[0].centerline[:3])), m.routes[0].centerline[:3])
+        assert net.routes[0].max_dev < 0.5  # the shifted route lies on its SUMO lanes

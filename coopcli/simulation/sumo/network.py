@@ -1,13 +1,15 @@
-"""The scene's OpenDRIVE file as a SUMO net, and each coop route as a SUMO edge sequence.
+"""The scene as a SUMO net, and each coop route as a SUMO edge sequence.
 
-`netconvert --opendrive-files` writes the net; SUMO shifts every coordinate by the net offset
-(`location netOffset`), so a map point p lies at `p - frame.offset + net_offset` in SUMO.
-Each route's centreline is sampled every `SAMPLE_DS` metres and every sample is matched to the
-nearest SUMO lane whose direction agrees within 45 degrees; the normal edges hit, in order and
-joined by shortest paths where a junction was skipped, are the SUMO route. The check: every route
-maps to a connected edge sequence, and every sample inside the SUMO net lies within
-`TOLERANCE` of the route's lanes (normal and internal junction lanes of its connections).
-Lanelet2 scenes are not supported yet (no OpenDRIVE file to convert).
+Two sources (`scene_net` takes the first that passes the check): "plain", the net written from
+coop's own lanes (plain.py: a route's edges are its lanes, so it is known, not matched), and
+"opendrive", `netconvert --opendrive-files` of the scene's OpenDRIVE file. SUMO shifts every
+coordinate by the net offset (`location netOffset`), so a map point p lies at
+`p - frame.offset + net_offset` in SUMO. On an OpenDRIVE net each route's centreline is sampled
+every `SAMPLE_DS` metres and every sample is matched to the nearest SUMO lane whose direction
+agrees within 45 degrees; the normal edges hit, in order and joined by shortest paths where a
+junction was skipped, are the SUMO route. The check (both sources): every route maps to a
+connected edge sequence, and every sample inside the SUMO net lies within `TOLERANCE` of the
+route's lanes (normal and internal junction lanes of its connections).
 """
 
 from __future__ import annotations
@@ -29,8 +31,10 @@ from coopcli.simulation.sumo.env import binary, sumo_home
 SAMPLE_DS = 1.0  # [m] spacing of the route samples matched to SUMO lanes
 SEARCH_RADIUS = 4.0  # [m] lanes farther from a sample are not candidates
 MAX_HEADING_DIFF = math.radians(45.0)  # [rad]
-VERSION = 2  # of the route mapping (enters the cache key)
+VERSION = 4  # of the route mapping (enters the cache key)
 TOLERANCE = 1.5  # [m] max distance of a route sample to its SUMO lanes (the documented check)
+SOURCES = ("plain", "opendrive")
+SPLIT_ROUNDS = 4  # plain nets: rebuilds with badly drawn junctions written as edges
 
 
 class SumoMapError(CoopError):
@@ -50,6 +54,7 @@ class RouteMapping:
     max_dev: float
     mean_dev: float
     covered: tuple[float, float]
+    off_s: tuple[float, ...] = ()  # [m] arc lengths of the samples farther than TOLERANCE from the lanes
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,7 @@ class SumoNet:
     routes: tuple[RouteMapping, ...]
     # normal lanes of the routes' edges: lane id -> (edge id, lane index, length [m], shape (K, 2) in SUMO coordinates)
     lanes: dict = field(default_factory=dict)
+    source: str = "opendrive"  # "plain" (from coop's lanes) or "opendrive" (netconvert of the .xodr)
 
     def to_sumo(self, xy: np.ndarray) -> np.ndarray:
         return np.asarray(xy, dtype=float) + self.offset
@@ -73,8 +79,8 @@ def opendrive_file(m: ScenarioMap, map_path: Path | None = None) -> Path:
     """The OpenDRIVE file the scene was imported from (next to its JSON, or its recorded path)."""
     src = m.source or {}
     if src.get("format") != "opendrive":
-        raise SumoMapError(f"scene '{m.name}' comes from {src.get('format', 'an unknown format')}: the SUMO "
-                           "co-simulation supports OpenDRIVE scenes only (Lanelet2 is not supported yet)")
+        raise SumoMapError(f"scene '{m.name}' comes from {src.get('format', 'an unknown format')}: it has no "
+                           "OpenDRIVE file for netconvert (the plain net from its own lanes needs none)")
     name = Path(str(src.get("file", "")))
     candidates = [name] if name.is_absolute() else []
     if map_path is not None:
@@ -122,11 +128,34 @@ def _read_net(path: str):
     return sumolib.net.readNet(path, withInternal=True)
 
 
-def build_net(m: ScenarioMap, map_path: Path | None = None, out_dir: Path | None = None) -> SumoNet:
-    """Convert the scene's OpenDRIVE file and map every route onto SUMO edges (raises when one fails)."""
+def build_net(m: ScenarioMap, map_path: Path | None = None, out_dir: Path | None = None,
+              source: str = "plain") -> SumoNet:
+    """The scene's SUMO net (`source`: "plain" = written from coop's own lanes, plain.py; "opendrive" =
+    netconvert of its OpenDRIVE file) with every route mapped onto SUMO edges (raises when one fails)."""
+    from coopcli.simulation.sumo.plain import netconvert_plain, split_candidates
+
+    if source not in SOURCES:
+        raise SumoMapError(f"unknown SUMO net source '{source}' (one of {', '.join(SOURCES)})")
+    if source == "opendrive":
+        return _build(m, netconvert(opendrive_file(m, map_path), out_dir), source)
+    # plain: a junction whose connections netconvert does not draw along coop's paths (it cuts the
+    # edges back to one node: a whole roundabout as one OpenDRIVE junction) is written as edges instead
+    split: frozenset[str] = frozenset()
+    for _ in range(SPLIT_ROUNDS):
+        out = _build(m, netconvert_plain(m, out_dir, split), source, split)
+        more = split | split_candidates(m, out, split)
+        if more == split:
+            break
+        split = more
+    return out
+
+
+def _build(m: ScenarioMap, net_file: Path, source: str, split: frozenset[str] = frozenset()) -> SumoNet:
+    """Map every route of `m` onto the converted net (cached beside the net file)."""
     import pickle
 
-    net_file = netconvert(opendrive_file(m, map_path), out_dir)
+    from coopcli.simulation.sumo.plain import route_edges
+
     key = hashlib.sha256(repr((VERSION, [(r.id, r.centerline.tobytes()) for r in m.routes], m.frame.offset)).encode()).hexdigest()[:16]
     cache = net_file.with_name(net_file.name.replace(".net.xml", f".routes-{key}.pkl"))
     if cache.is_file():
@@ -137,10 +166,12 @@ def build_net(m: ScenarioMap, map_path: Path | None = None, out_dir: Path | None
     net = _read_net(str(net_file))
     offset = np.asarray(net.getLocationOffset(), dtype=float) - np.asarray(m.frame.offset, dtype=float)
     seg = _segments(net)
-    routes = tuple(_map_route(net, m, r, offset, seg) for r in range(len(m.routes)))
+    # the plain net's edges are coop's lanes: its routes are known, only their deviation is measured
+    routes = tuple(_map_route(net, m, r, offset, seg, route_edges(m, r, split) if source == "plain" else None)
+                   for r in range(len(m.routes)))
     lanes = {ln.getID(): (e, ln.getIndex(), float(ln.getLength()), np.asarray(ln.getShape(), dtype=float))
              for rm in routes for e in rm.edges for ln in net.getEdge(e).getLanes()}
-    out = SumoNet(net_file=net_file, offset=offset, routes=routes, lanes=lanes)
+    out = SumoNet(net_file=net_file, offset=offset, routes=routes, lanes=lanes, source=source)
     tmp = cache.with_suffix(f".tmp{id(out)}")
     tmp.write_bytes(pickle.dumps(out))
     tmp.replace(cache)
@@ -184,7 +215,10 @@ def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(((p[:, None, :] - q) ** 2).sum(axis=-1))
 
 
-def _map_route(net, m: ScenarioMap, r: int, offset: np.ndarray, seg: _Segments | None = None) -> RouteMapping:
+def _map_route(net, m: ScenarioMap, r: int, offset: np.ndarray, seg: _Segments | None = None,
+               known: tuple[str, ...] | None = None) -> RouteMapping:
+    """Route r on the net: its edges matched from the samples (or `known`, checked to be connected),
+    its lanes, and the distance of its samples to them."""
     route = m.routes[r]
     seg = seg or _segments(net)
     s_samp = np.arange(0.0, route.length, SAMPLE_DS)
@@ -201,8 +235,8 @@ def _map_route(net, m: ScenarioMap, r: int, offset: np.ndarray, seg: _Segments |
     best = np.argmin(dist, axis=1)
     found = np.isfinite(dist[np.arange(len(xy)), best])
     hit_lane = [net.getLane(seg.ids[seg.lane[ks[k]]]) if f else None for k, f in zip(best, found)]
-    edges: list = []
-    for lane in hit_lane:
+    edges: list = [] if known is None else [net.getEdge(e) for e in known]
+    for lane in hit_lane if known is None else ():
         if lane is None:
             continue
         e = lane.getEdge()
@@ -219,7 +253,7 @@ def _map_route(net, m: ScenarioMap, r: int, offset: np.ndarray, seg: _Segments |
         if e in joined[-1].getOutgoing():
             joined.append(e)
             continue
-        path, _ = net.getShortestPath(joined[-1], e)
+        path, _ = net.getShortestPath(joined[-1], e) if known is None else (None, None)
         if path is None:
             raise SumoMapError(f"route {route.id} of '{m.name}': SUMO edges {joined[-1].getID()} -> {e.getID()} "
                                "are not connected")
@@ -230,7 +264,8 @@ def _map_route(net, m: ScenarioMap, r: int, offset: np.ndarray, seg: _Segments |
     dev = _point_segment(xy[inside], seg.a[ks[own]], seg.b[ks[own]]).min(axis=1) if own.any() else np.full(len(inside), np.inf)
     return RouteMapping(route=r, edges=tuple(e.getID() for e in joined), lanes=tuple(lanes),
                         max_dev=float(dev.max()), mean_dev=float(dev.mean()),
-                        covered=(float(s_samp[inside[0]]), float(s_samp[inside[-1]])))
+                        covered=(float(s_samp[inside[0]]), float(s_samp[inside[-1]])),
+                        off_s=tuple(float(x) for x in s_samp[inside][dev > TOLERANCE]))
 
 
 def _route_lanes(net, edges: list) -> list[str]:
@@ -261,3 +296,18 @@ def check_mapping(net: SumoNet, m: ScenarioMap, tolerance: float = TOLERANCE) ->
         if lines and not (rm.covered[0] <= min(a for a, _ in lines) and max(b for _, b in lines) <= rm.covered[1]):
             raise SumoMapError(f"route {route.id} of '{m.name}': its conflict zones lie outside the SUMO net")
     return net
+
+
+def scene_net(m: ScenarioMap, map_path: Path | None = None, out_dir: Path | None = None) -> SumoNet:
+    """The checked SUMO net of the scene: written from coop's own lanes ("plain"), or netconvert's
+    OpenDRIVE import where only that one passes `check_mapping`; SumoMapError (the plain net's
+    reason) when neither does."""
+    try:
+        return check_mapping(build_net(m, map_path, out_dir, "plain"), m)
+    except SumoMapError as plain_error:
+        if (m.source or {}).get("format") != "opendrive":
+            raise
+        try:
+            return check_mapping(build_net(m, map_path, out_dir, "opendrive"), m)
+        except SumoMapError:
+            raise plain_error from None
