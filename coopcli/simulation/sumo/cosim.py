@@ -49,7 +49,8 @@ from coopcli.simulation.simulate import (
     scene_index,
 )
 from coopcli.simulation.sumo.env import binary, sumo_version, traci_module
-from coopcli.simulation.sumo.network import SumoNet, build_net, check_mapping
+from coopcli.simulation.sumo.network import SumoNet, scene_net
+from coopcli.simulation.sumo.shield import shield_speed
 
 CAV_SPEED_MODE = 33  # bit 0: safe speed to the leader; bit 5: disregard right of way in junctions; bits 1-4 off
 SUMO_SPEED_MODE = 31  # SUMO's default (full junction logic): a CAV handed to SUMO by the gridlock fallback
@@ -58,6 +59,7 @@ GRIDLOCK_HAND = 5.0  # [s]
 HDV_MODEL_NAME = "SUMO Krauss + SUMO junction model (coopcli.simulation.sumo)"
 PROJECT_BACK = 3.0  # [m] a vehicle's new arc length is searched in [s_prev - this, s_prev + v dt + PROJECT_AHEAD]
 PROJECT_AHEAD = 6.0  # [m]
+EMERGENCY_EXTRA = 2.0  # [m/s^2] a CAV's emergency deceleration in SUMO: b_max + this
 
 _NETS: dict[tuple[int, str], tuple[ScenarioMap, SumoNet]] = {}
 
@@ -67,7 +69,7 @@ def sumo_net(m: ScenarioMap, map_path: Path | None = None) -> SumoNet:
     key = (id(m), str(map_path))
     hit = _NETS.get(key)
     if hit is None or hit[0] is not m:
-        hit = (m, check_mapping(build_net(m, map_path), m))
+        hit = (m, scene_net(m, map_path))
         _NETS[key] = hit
     return hit[1]
 
@@ -98,7 +100,7 @@ class _Sumo:
         vt.setMinGap("cav", cp.s0)
         vt.setAccel("cav", cp.a_max)
         vt.setDecel("cav", cp.b_max)
-        vt.setEmergencyDecel("cav", cp.b_max + 2.0)
+        vt.setEmergencyDecel("cav", cp.b_max + EMERGENCY_EXTRA)
         vt.setImperfection("cav", 0.0)
         vt.setTau("cav", cp.T)
         self.routes_added: set[str] = set()
@@ -237,7 +239,8 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     seen_pairs: set[tuple[int, int]] = set()
     trip = np.full(n, -1, dtype=np.intp)
     cycles: dict[str, list] = {k: [] for k in ("t", "ms", "overrun", "fallback")}
-    n_aborts = n_violations = n_deadlocks = n_insert_wait = n_handed = 0
+    n_aborts = n_violations = n_deadlocks = n_insert_wait = n_handed = n_shield = 0
+    pose = {"x": np.zeros(n), "y": np.zeros(n), "h": np.zeros(n)}  # centre poses SUMO reported last
     t_cav_stand = np.zeros(n)  # [s] how long each CAV has been commanded to stand
     handed = np.zeros(n)  # [s] a CAV is driven by SUMO until this time (gridlock fallback)
     t_wait = np.zeros(n)
@@ -288,6 +291,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
             valid = present
             rec["s"][step], rec["v"][step], rec["a"][step] = s, v, a
             rec["x"][step], rec["y"][step], rec["heading"][step] = cx, cy, h
+            pose["x"], pose["y"], pose["h"] = cx, cy, h
             rec_route[step] = route
             rec_trip[step] = np.where(valid, trip, -1)
             record_collisions(cx, cy, h, length, width, valid, trip, cav, t_now, seen_pairs, colls)
@@ -325,6 +329,9 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
                 s, v, hl, length, pf, cav & valid, mt.v_cap[route], p_reach, p_tc, p_tf, hp.v_floor_major, cp.a_reach,
                 cp.a_max, t, per.conflict, per.j_prio, per.j_stop, per.j_target, per.i_stop, per.i_target, per.i_hold,
                 per.l_valid, per.l_lo, per.l_hi, per.l_off, man.nc, man.priority, man.t_min, release, yields)
+            # SUMO drives the HDVs: coop's guess that an HDV yields is no evidence that it will (a deadlock
+            # pick ignoring "yielding" HDVs drove in front of a priority HDV that did not yield)
+            yields = yields & cav
             has_lead = d_lead < 0.5e9
             waiting = valid & cav & (v < V_STAND) & (d_halt <= cfg.deadlock_line) & (d_halt <= d_lead) & yields
             t_wait = np.where(waiting, t_wait + dt, 0.0)
@@ -339,6 +346,13 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
                 step, s, v, np.where(cav, a_cmd, a), t_slow, valid, hl, cav, v0, d_halt, d_lead, has_lead, v[jl], pf,
                 p_s0, p_margin, p_a, p_b, p_T, p_bmax, a_buf, lag, cp.jerk_max, cp.b_max, cp.a_max, dt, SLOW_SPEED,
                 per.i_stop, per.i_target, pass_of, s_entry[route], s_exit[route])
+            # the shield: a CAV can always stop before every other vehicle's present footprint (shield.py)
+            cap = shield_speed(idx, route, s, v, pose["x"], pose["y"], pose["h"], length, width, valid, cav,
+                               cp.b_max, cp.b_max + EMERGENCY_EXTRA, dt)
+            capped = cav & valid & (cap < v_cmd - 1e-6)
+            n_shield += int(capped.sum())
+            v_cmd = np.where(capped, cap, v_cmd)
+            a_out = np.where(capped, (v_cmd - v) / dt, a_out)
             a_cmd = np.where(cav, a_out, 0.0)
             # gridlock fallback: SUMO's HDVs do not know coop's zones and can stand inside them, and a CAV
             # never enters an occupied zone; a CAV told to stand for GRIDLOCK_WAIT goes under SUMO's rules
@@ -351,7 +365,8 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
                 sim.tc.vehicle.setSpeedMode(vids[i], SUMO_SPEED_MODE)
             for i in np.nonzero(cav & valid)[0]:
                 if handed[i] > t:
-                    sim.tc.vehicle.setSpeed(vids[i], -1.0)  # SUMO drives
+                    # SUMO drives (-1), within the shield's cap where something stands in the way
+                    sim.tc.vehicle.setSpeed(vids[i], float(cap[i]) if np.isfinite(cap[i]) else -1.0)
                     continue
                 if handed[i] > 0:
                     handed[i] = 0.0
@@ -427,7 +442,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
         "latency": cfg.latency, "realtime": cfg.realtime, "simulator": "sumo",
         "sumo": {"version": _version(), "api": traci_module().__name__, "cav_speed_mode": CAV_SPEED_MODE,
                  "max_route_dev_m": max(r.max_dev for r in net.routes), "insert_wait_steps": n_insert_wait,
-                 "gridlock_handovers": n_handed, "departures_slowed": sim.n_slowed},
+                 "gridlock_handovers": n_handed, "departures_slowed": sim.n_slowed, "shield_steps": n_shield},
         "hdv_model": {"name": HDV_MODEL_NAME, "hash": cfg.hdv.digest()},
         "cav_model": {"name": "constraint-honouring IDM (coopcli.simulation.cav) via libsumo setSpeed",
                       "hash": model_digest(cfg.cav)},

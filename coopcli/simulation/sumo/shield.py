@@ -1,0 +1,68 @@
+"""A geometric safety shield for the CAVs in SUMO: never drive into another vehicle's footprint.
+
+SUMO's HDVs do not stop where coop's HDV model stops: a left turner waits inside the junction at
+SUMO's internal waiting position, a queue can stand across a diverge. coop's conflict-zone logic
+does not see such a footprint when it lies outside the zone lines, and SUMO's own junction logic
+(the gridlock fallback) misses it where netconvert's net has no foe relation between the two
+internal lanes (measured: main-road, seed 0 at 40 % CAVs). The shield caps each CAV's speed so it
+can still stop `MARGIN` before the first point of its path where its rectangle (widened by `PAD`) would overlap the
+current rectangle of any other vehicle: v <= sqrt(2 b_max (d - MARGIN)), and never brakes harder
+than `emergency` (the CAV's emergency deceleration in SUMO), so the command stays physical.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+SAMPLE_DS = 0.5  # [m] spacing of the CAV's future centre positions that are tested
+MARGIN = 1.0  # [m] the CAV stops this far before the first overlap
+LOOK_EXTRA = 4.0  # [m] looked ahead beyond the stopping distance at b_max
+PAD = 0.5  # [m] on each side of the tested rectangle: SUMO's lanes lie up to a few tenths off coop's route
+
+
+def overlap(ax, ay, ah, al, aw, bx, by, bh, bl, bw) -> np.ndarray:
+    """hit[m, n]: rectangle m of A (centre ax, ay [m], heading ah [rad], length al, width aw: (M,))
+    overlaps rectangle n of B (N,) (separating-axis test on the four axes of the pair)."""
+    dx = bx[None, :] - ax[:, None]
+    dy = by[None, :] - ay[:, None]
+    hit = np.ones(dx.shape, dtype=bool)
+    ca, sa, cb, sb = np.cos(ah)[:, None], np.sin(ah)[:, None], np.cos(bh)[None, :], np.sin(bh)[None, :]
+    for ux, uy in ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb)):
+        # half extents of both rectangles projected on the axis u (M, N)
+        ra = 0.5 * al[:, None] * np.abs(ca * ux + sa * uy) + 0.5 * aw[:, None] * np.abs(-sa * ux + ca * uy)
+        rb = 0.5 * bl[None, :] * np.abs(cb * ux + sb * uy) + 0.5 * bw[None, :] * np.abs(-sb * ux + cb * uy)
+        hit &= np.abs(dx * ux + dy * uy) <= ra + rb
+    return hit
+
+
+def shield_speed(idx, route: np.ndarray, s: np.ndarray, v: np.ndarray, x: np.ndarray, y: np.ndarray,
+                 h: np.ndarray, length: np.ndarray, width: np.ndarray, valid: np.ndarray, cav: np.ndarray,
+                 b_max: float, emergency: float, dt: float) -> np.ndarray:
+    """(N,) [m/s] speed cap of every vehicle (inf for non-CAVs and where nothing is in the way).
+
+    route, s (N,): coop route and centre arc length [m]; x, y, h (N,): current centre pose in the map
+    frame [m, rad] (SUMO's); length, width (N,) [m]; valid, cav (N,) bool; b_max, emergency [m/s^2]."""
+    n = len(s)
+    cap = np.full(n, np.inf)
+    for i in np.nonzero(cav & valid)[0]:
+        others = valid.copy()
+        others[i] = False
+        if not others.any():
+            continue
+        look = v[i] * v[i] / (2.0 * b_max) + MARGIN + LOOK_EXTRA
+        d = np.arange(SAMPLE_DS, look + SAMPLE_DS, SAMPLE_DS)  # (K,) [m] ahead of the centre
+        px, py, ph = idx.pose_xyh(np.full(len(d), route[i]), s[i] + d)
+        k = np.ones(len(d))
+        # hit[k, j]: the CAV at s + d[k] (padded) overlaps vehicle j where j stands now
+        hit = overlap(px, py, ph, k * (length[i] + 2 * PAD), k * (width[i] + 2 * PAD), x[others], y[others], h[others],
+                      length[others], width[others])
+        # a vehicle it already touches at its present pose is not "ahead" (a collision SUMO resolves)
+        now = overlap(x[i:i + 1], y[i:i + 1], h[i:i + 1], length[i:i + 1], width[i:i + 1], x[others],
+                      y[others], h[others], length[others], width[others])[0]
+        hit &= ~now[None, :]
+        rows = np.nonzero(hit.any(axis=1))[0]
+        if not len(rows):
+            continue
+        free = d[rows[0]] - SAMPLE_DS  # [m] the CAV's centre can advance this far
+        cap[i] = max(np.sqrt(2.0 * b_max * max(free - MARGIN, 0.0)), v[i] - emergency * dt, 0.0)
+    return cap
