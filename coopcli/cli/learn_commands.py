@@ -217,9 +217,41 @@ def _fmt(x) -> str:
     return "-" if x is None or (isinstance(x, float) and x != x) else f"{x:.3f}"
 
 
-def _markdown(res, scenario_name: str, tracks: list[Path], models_dir: Path) -> str:
+ROUTE_MODES = {
+    False: "assumed routes: the predictor does not know an HDV's route and drives it on its entry's most "
+           "conflicting route (DESIGN.md; the default)",
+    True: "known routes (`--known-routes`): the predictor drives every vehicle on its observed route",
+}
+
+
+def _route_modes_md(res, other, known_routes: bool) -> list[str]:
+    """report.md section: crossing order and RMSE@10 s of each predictor in both route modes."""
+    from coopcli.evaluation.prediction_eval import OVERALL
+
+    first, second = ("known", "assumed") if known_routes else ("assumed", "known")
+    a, b = res.rmse_at_seconds(), other.rmse_at_seconds()
+    h = int(a["horizon_s"].max()) if len(a) else 0  # the longest whole-second horizon
+    lines = ["", "## Both route modes (`--both-routes`)", "",
+             f"| model | crossing order, {first} | crossing order, {second} | RMSE@{h} s {first} [m] | RMSE@{h} s {second} [m] |",
+             "|---|---|---|---|---|"]
+    r1 = a[a["horizon_s"] == h].set_index("model")["rmse_m"]
+    r2 = b[b["horizon_s"] == h].set_index("model")["rmse_m"]
+    for m, d in res.summary[OVERALL].items():
+        o2 = other.summary[OVERALL].get(m, {}).get("crossing_order_accuracy")
+        if d["crossing_order_accuracy"] is None and o2 is None and m not in r1.index:
+            continue
+        lines.append(f"| {m} | {_fmt(d['crossing_order_accuracy'])} | {_fmt(o2)} | {_fmt(r1.get(m))} | {_fmt(r2.get(m))} |")
+    lines.append("")
+    lines.append("Baselines do not use routes (cv, arrival order): their columns agree. Gap acceptance is the same in "
+                 "both modes (it uses the labels, not the predictor's routes).")
+    return lines
+
+
+def _markdown(res, scenario_name: str, tracks: list[Path], models_dir: Path, known_routes: bool = False,
+              other=None) -> str:
     """report.md: RMSE at 1..10 s, crossing-order and gap-acceptance accuracy (overall and per
-    recording), the paper's figures beside ours."""
+    recording), the paper's figures beside ours; which route mode was used; with `other` (the
+    result of the other route mode) both side by side."""
     from coopcli.evaluation.prediction_eval import PAPER
 
     rm = res.rmse_at_seconds().pivot(index="horizon_s", columns="model", values="rmse_m")
@@ -227,6 +259,7 @@ def _markdown(res, scenario_name: str, tracks: list[Path], models_dir: Path) -> 
     pap = {t: (PAPER["inD"]["learned"][i], PAPER["inD"]["idm"][i]) for i, t in enumerate((2, 4, 6, 8, 10))}
     lines = [f"# Prediction evaluation: {scenario_name}", "",
              f"Tracks: {', '.join(str(t) for t in tracks)}; models: {models_dir}; {res.n_scenes} scenes.", "",
+             f"Routes: {ROUTE_MODES[known_routes]}.", "",
              "## Position RMSE [m]", "",
              "| horizon [s] | " + " | ".join(cols) + " | paper inD ours | paper inD IDM | paper openDD ours | paper openDD IDM |",
              "|---|" + "---|" * (len(cols) + 4)]
@@ -244,6 +277,8 @@ def _markdown(res, scenario_name: str, tracks: list[Path], models_dir: Path) -> 
                          f"{d['scenes']} | {d['order_scenes']} | {d['gap_samples']} |")
     lines += ["", f"Paper: crossing order correct in {PAPER['inD']['order_accuracy']:.1%} of inD and "
               f"{PAPER['openDD']['order_accuracy']:.1%} of openDD scenes (MLP_gap in both models).", ""]
+    if other is not None:
+        lines += _route_modes_md(res, other, known_routes)
     return "\n".join(lines)
 
 
@@ -255,6 +290,7 @@ def evaluate_prediction_cmd(
     tracks_opt: Annotated[Optional[list[Path]], typer.Option("--tracks", help="associated tracks table (Parquet, from `coop import-dataset`); repeatable")] = None,
     model: Annotated[Optional[Path], typer.Option("--models", "--model", help="folder with gap/ and acc/ model folders (default: shipped models/)")] = None,
     known_routes: Annotated[bool, typer.Option(help="give the predictor every vehicle's observed route")] = False,
+    both_routes: Annotated[bool, typer.Option(help="also evaluate in the other route mode: both side by side in report.md, its summary in summary_known_routes.json (or summary_assumed_routes.json)")] = False,
     horizon: Annotated[float, typer.Option(help="prediction horizon [s]")] = 10.0,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
     acc_models: Annotated[Optional[list[str]], typer.Option("--acc", help="NAME=DIR: compare this MLP_acc (with the MLP_gap of --models) instead of `learned`; repeatable (e.g. bc=..., ppo=..., ppo+gail=...); adds closed-loop measures (closed_loop.json)")] = None,
@@ -287,7 +323,19 @@ def evaluate_prediction_cmd(
         def on_scene(done: int, total: int) -> None:
             prog.update(task, completed=done, total=total)
 
-        res = evaluate_prediction(data, scenario, drivers, params, on_scene)
+        gap = None
+        if both_routes:  # extracted once for both modes (the gap samples do not depend on the routes mode)
+            from coopcli.labels.extract import extract_labels
+
+            gap = extract_labels(data, scenario).gap
+        res = evaluate_prediction(data, scenario, drivers, params, on_scene, gap_samples=gap)
+        other = None
+        if both_routes and res.n_scenes:
+            from dataclasses import replace
+
+            task2 = prog.add_task("evaluate, " + ("assumed" if known_routes else "known") + " routes", total=None, info="")
+            other = evaluate_prediction(data, scenario, drivers, replace(params, known_routes=not known_routes),
+                                        lambda d, n: prog.update(task2, completed=d, total=n), gap_samples=gap)
     if res.n_scenes == 0:
         raise CoopError("no scene to evaluate in the tracks")
     table = res.table
@@ -304,9 +352,13 @@ def evaluate_prediction_cmd(
            "horizon": horizon, "models": str(models_dir), "results": table.to_dict(orient="records"),
            "paper": PAPER}
     atomic_write_text(output / "table.json", json.dumps(doc, indent=2, default=float) + "\n")
-    atomic_write_text(output / "report.md", _markdown(res, scenario.name, tracks, models_dir))
+    atomic_write_text(output / "report.md", _markdown(res, scenario.name, tracks, models_dir, known_routes, other))
+    if other is not None:
+        name = "summary_assumed_routes.json" if known_routes else "summary_known_routes.json"
+        atomic_write_text(output / name, json.dumps(other.summary[OVERALL], indent=2) + "\n")
     plot_rmse_curves(res.curve, output / "rmse.png", f"{scenario.name}: {res.n_scenes} scenes")
     summ = res.summary[OVERALL]
+    typer.echo(f"routes: {ROUTE_MODES[known_routes].split(':')[0]}")
     for r in table.to_dict(orient="records"):
         o = summ.get(r["model"], {}).get("crossing_order_accuracy")
         typer.echo(f"{r['model']}: RMSE@2/4/6/8/10 s " + "/".join(f"{r[f'rmse_{t}s']:.1f}" for t in (2, 4, 6, 8, 10))
@@ -329,3 +381,7 @@ def evaluate_prediction_cmd(
     typer.echo(f"gap acceptance: MLP_gap {_fmt(g)}, majority class {_fmt(base.get('majority_class'))}, critical gap "
                f"{_fmt(base.get('critical_gap'))} ({summ.get('learned', {}).get('gap_samples', 0)} samples); "
                f"crossing order arrival-order baseline {_fmt(base.get('arrival_order'))}")
+    if other is not None:
+        osum = other.summary[OVERALL]
+        typer.echo(f"{ROUTE_MODES[not known_routes].split(':')[0].split(' (')[0]}: crossing order "
+                   + ", ".join(f"{m} {_fmt(osum[m]['crossing_order_accuracy'])}" for m in drivers if m in osum))

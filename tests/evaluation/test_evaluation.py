@@ -149,3 +149,24 @@ def test_entry_on_observed_matches_zone_entry_on_the_own_route_and_follows_share
     before = np.isfinite(line) & (line < div[sib, obs][:, None])
     assert np.allclose(e2[before & fin], e[before & fin])
     assert np.isinf(e2[(sib != obs)[:, None] & np.isfinite(line) & ~before]).all()
+
+
+def test_cli_both_route_modes_side_by_side(recording, tmp_path):
+    _, path = recording
+    if not (MODELS / "gap" / "model.json").exists():
+        pytest.skip("no shipped models")
+    common = ("--tracks", path, "--map", MAPS / "main-road.json", "--models", MODELS, "--horizon", "3")
+    r = _coop("evaluate-prediction", *common, "--both-routes", "-o", tmp_path / "both")
+    assert r.returncode == 0, r.stderr
+    assert "routes: assumed routes" in r.stdout and "known routes: crossing order" in r.stdout
+    k = _coop("evaluate-prediction", *common, "--known-routes", "-o", tmp_path / "known")
+    assert k.returncode == 0, k.stderr
+    side = json.loads((tmp_path / "both" / "summary_known_routes.json").read_text())
+    assert side == json.loads((tmp_path / "known" / "summary.json").read_text())
+    report = (tmp_path / "both" / "report.md").read_text()
+    assert "Routes: assumed routes" in report and "## Both route modes" in report
+    assert "Routes: known routes" in (tmp_path / "known" / "report.md").read_text()
+    row = next(ln for ln in report.splitlines() if ln.startswith("| learned |") and ln.count("|") == 6)
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    o = side["learned"]["crossing_order_accuracy"]
+    assert cells[2] == ("-" if o is None else f"{o:.3f}")
