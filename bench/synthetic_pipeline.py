@@ -1,7 +1,7 @@
 """The whole data pipeline on synthetic recordings of every shipped map (issue 5, done-when 2).
 
     .venv/bin/python bench/synthetic_pipeline.py [--maps main-road,narrowing] [--train 6] [--test 2]
-        [--recording-minutes 2] [--seed 1] [--epochs 60] [--jobs 1] [--work DIR] [--save-models DIR]
+        [--recording-minutes 2] [--seed 1] [--epochs 150] [--jobs 1] [--work DIR] [--save-models DIR]
 
 Per map: `write_synth_dataset` (train + test recordings; layout inD for main-road and
 right-before-left, INTERACTION for t-junction and narrowing, openDD for the roundabouts, so every
@@ -179,7 +179,7 @@ def main() -> int:
     ap.add_argument("--test", type=int, default=2, help="held-out recordings per map")
     ap.add_argument("--recording-minutes", type=float, default=2.0)
     ap.add_argument("--seed", type=int, default=1, help="seed of the synthetic recordings")
-    ap.add_argument("--epochs", type=int, default=60)
+    ap.add_argument("--epochs", type=int, default=150, help="training epochs of both models (the `coop train` default)")
     ap.add_argument("--train-seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=1, help="maps processed in parallel")
     ap.add_argument("--work", type=Path, default=None, help="keep the intermediate files here")

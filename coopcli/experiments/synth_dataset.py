@@ -14,9 +14,9 @@ weights. No rule below depends on the map: every map gets the same demand and th
   is reinserted at once on its own route, the priority stream is nearly periodic (one vehicle per
   slot every trip time, ~5 s apart on main-road) and the minor approach of main-road and the
   narrowing never found a gap in whole recordings: one-class gap labels, nothing to learn or
-  to evaluate. Varying the demand between recordings (~200-1600 veh/h) gives light and heavy
-  traffic, so the minor approaches both wait and go. 10 is the top of the range because it is
-  the paper's scene density; 3 still has a conflict in most recordings.
+  to evaluate. Varying the demand between recordings gives light and heavy traffic, so the
+  minor approaches both wait and go. 10 is the top of the range because it is the paper's scene
+  density; 3 is a light scene that still has traffic on a few approaches at once.
 * Stall checks, per try; a try that fails either is replaced by the next simulator seed (a new
   demand draw too), at most `MAX_TRIES` = 10 tries:
   - full stall: >= 95 % of the vehicle samples of the last 30 s below 0.3 m/s (the HDV model can
@@ -27,9 +27,13 @@ weights. No rule below depends on the map: every map gets the same demand and th
     vehicle, so a minor-road driver facing the periodic stream above, or one arm of a
     right-before-left junction that locks while another keeps moving, would stand until the
     recording ends. Such waits are artefacts of the model, not driving to learn from; 45 s is
-    well beyond the longest ordinary waits of the model in light traffic (a few gaps of 5 s).
+    above the longest stand of any 2-min recording on the roundabouts, where nothing locks
+    (3-40 s over 24 recordings, seed 1).
   When every try fails, the try with the shortest longest standing time is kept and synth.json
-  says so (`stall_free: false`).
+  says so (`stall_free: false`). The checks select: where high demand always stalls (main-road
+  and narrowing: of 3 seeds per demand, none stall-free with 6 or more vehicles) the kept
+  recordings are the lighter ones (synth.json lists each recording's demand, tries and longest
+  stand).
 * Recordings: `minutes` are split into recordings of `recording_minutes` = 2 min, each its own run
   (simulator seed `seed * 100000 + 100 * k + try`), so validation by recording works.
 * Sensor: linear interpolation to the layout's frame rate (inD 25 Hz, openDD 29.97 Hz, INTERACTION
