@@ -14,9 +14,10 @@ Per step (dt = 0.2 s, the rollout's step), for every vehicle:
 * reward (`RewardParams`, the paper's two terms plus one shaping term):
   `speed_weight * (1 - min(|v' - v_max| / v_max, 1))` (1 at the speed limit, 0 standing or at
   twice the limit); minus `collision_penalty` when the vehicle is at fault in a collision; minus
-  `violation_penalty` when it runs a halt line it was told to stop at (the previous step's
-  must_stop with d_stop, and it could have stopped there at b_max) -- the immediate cause of
-  most zone collisions, so the credit is not left to the long-delayed collision term.
+  `violation_penalty` when it runs a halt line it was told to stop at (must_stop with d_stop
+  at the previous step, in force without a break since a step at which it could still stop
+  there at b_max: a refusal that comes too late to stop is not punished) -- the immediate cause
+  of most zone collisions, so the credit is not left to the long-delayed collision term.
   At fault (the right-of-way rules of the rollout, `prediction.rollout`, which the closed-loop
   evaluation counts collisions by): its rectangle overlaps another vehicle's and it did not have
   right of way over that vehicle and was not hit from behind by it (so: running into a
@@ -168,12 +169,16 @@ class MultiAgentEnv:
         self.sims: list[_SceneSim] = []
         self._gap_in = model_inputs(gap, ALL_GAP_INPUTS)
         self._obs = np.zeros((self.n_agents, N_FEATURES), dtype=np.float32)
+        # halt_ok: must_stop has held without a break since an observation at which the vehicle
+        # could still stop at its halt line (v^2 / (2 b_max) <= d_stop)
+        self._halt_ok = np.zeros(self.n_agents, dtype=bool)
         self._stop_entry: list[np.ndarray] = []
 
     # -- public API ----------------------------------------------------------------------
     def reset(self) -> np.ndarray:
         """Draw every scene anew; obs (E*N, 9)."""
         self.sims = [self._new_sim(sc) for sc in self.scenes]
+        self._halt_ok[:] = False
         return self.observe()
 
     def observe(self) -> np.ndarray:
@@ -186,16 +191,18 @@ class MultiAgentEnv:
             self._vmax[e * self.n:(e + 1) * self.n] = vmax
             self._fault_zone[e * self.n:(e + 1) * self.n] = fz
         self._obs = out
+        must = out[:, 6] > 0.5
+        stoppable = out[:, 1].astype(float) ** 2 / (2.0 * self.cfg.b_max) <= out[:, 0]
+        self._halt_ok = must & (self._halt_ok | stoppable)
         return out
 
     def step(self, actions: np.ndarray) -> StepResult:
         """Apply accelerations (E*N,) [m/s^2] for one step dt."""
         a = np.clip(np.asarray(actions, dtype=float).reshape(self.n_agents), -self.cfg.b_max, self.cfg.a_max)
         n, dt, rp = self.n, self.cfg.dt, self.cfg.reward
-        # halt lines in force before the step: must_stop with d_stop, stoppable at b_max
+        # halt lines in force before the step (see _halt_ok)
         d_halt = self._obs[:, 0].astype(float)
-        v_before = np.concatenate([sim.v for sim in self.sims])
-        could_stop = (self._obs[:, 6] > 0.5) & (v_before ** 2 / (2.0 * self.cfg.b_max) <= d_halt)
+        could_stop = self._halt_ok.copy()
         travelled = np.empty(self.n_agents)
         v_after = np.empty(self.n_agents)
         vmax_after = np.empty(self.n_agents)
@@ -241,6 +248,7 @@ class MultiAgentEnv:
                     truncated[sl] = ~terminated[sl]
                 elif done[sl].any():
                     self._reinsert(self.sims[e], np.nonzero(done[sl])[0])
+            self._halt_ok[done] = False  # a new trip (reinserted or redrawn) starts without a halt line
             obs = self.observe()
         else:
             obs = obs_now

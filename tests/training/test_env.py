@@ -86,3 +86,63 @@ def test_closed_loop_measures_are_reproducible(scene):
     b = closed_loop_measures(_env(scene, n=4), pol, 20)
     assert a == b and a["vehicle_steps"] == 80
     assert 0.0 <= a["share_outside_speed_range"] <= 1.0
+
+
+def _place_cars(env, route, s, v):
+    sim = env.sims[0]
+    sim.length[:] = 4.5
+    sim.width[:] = 1.8
+    return _place(env, route, s, v)
+
+
+# t-junction (maps/t-junction.json): zone 5 lies on route 2 (stop 103.2 m, target 113.7 m) and
+# route 4 (stop 96.5 m, target 106.5 m); route 2 has right of way over route 4 there.
+
+def test_prioritized_vehicle_entering_an_occupied_zone_is_at_fault(scene):
+    idx = scene.idx
+    assert idx.prio[5, 2, 4] and not idx.prio[5, 4, 2]
+    env = _env(scene)
+    # vehicle 0 (route 4, yields) inside zone 5 and standing; vehicle 1 (route 2, right of way)
+    # 0.5 m before its stop line at 5 m/s: it enters the occupied zone in this step
+    _place_cars(env, [4, 2], [100.0, 103.2 - 2.25 - 0.5], [0.0, 5.0])
+    res = env.step(np.array([0.0, 0.0]))
+    assert res.at_fault.tolist() == [True, True]  # 0: in a zone with a prioritized vehicle; 1: entered it
+    assert res.terminated.all() and np.all(res.reward < -50)
+
+
+def test_yielding_vehicle_entering_behind_nobody_only_it_is_at_fault(scene):
+    env = _env(scene)
+    # vehicle 0 (route 2, right of way) inside zone 5; vehicle 1 (route 4) enters it now
+    _place_cars(env, [2, 4], [108.0, 96.5 - 2.25 - 0.5], [0.0, 5.0])
+    res = env.step(np.array([0.0, 0.0]))
+    assert res.at_fault.tolist() == [False, True]
+    assert res.terminated.tolist() == [False, True] and res.truncated.tolist() == [False, False]
+
+
+def test_running_a_halt_line_is_a_violation_braking_is_not(scene):
+    rp = RewardParams(collision_penalty=0.0, violation_penalty=7.0)
+    for brake in (False, True):
+        env = _env(scene, reward=rp)
+        # vehicle 0 (route 2, right of way) inside zone 5; vehicle 1 (route 4) 6 m before its stop line
+        obs = _place_cars(env, [2, 4], [108.0, 96.5 - 2.25 - 6.0], [0.0, 5.0])
+        assert obs[1, 6] == 1.0 and obs[1, 0] == pytest.approx(6.0, abs=0.3)  # told to halt there
+        viol = []
+        for _ in range(10):
+            res = env.step(np.array([0.0, -9.0 if brake else 3.0]))
+            viol.append(bool(res.violation[1]))
+            if res.terminated[1] or res.truncated[1]:
+                break
+        if brake:
+            assert not any(viol) and env.sims[0].v[1] == 0.0
+        else:
+            assert viol[-1] and sum(viol) == 1
+            assert res.reward[1] == pytest.approx(1.0 - abs(res.v[1] - res.v_max[1]) / res.v_max[1] - 7.0, abs=1e-4)
+
+
+def test_a_refusal_too_late_to_stop_is_no_violation(scene):
+    env = _env(scene)
+    # 0.5 m before the stop line at 10 m/s: cannot stop (needs 5.6 m at 9 m/s^2)
+    obs = _place_cars(env, [2, 4], [108.0, 96.5 - 2.25 - 0.5], [0.0, 10.0])
+    assert obs[1, 6] == 1.0
+    res = env.step(np.array([0.0, 0.0]))
+    assert not res.violation[1] and res.at_fault[1]

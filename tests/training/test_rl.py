@@ -94,3 +94,12 @@ def test_cli_train_ppo_then_gail_writes_the_model_format(tmp_path):
     assert r.exit_code == 0, r.output
     m = load_model(tmp_path / "gail")
     assert m.kind == "acc" and m.meta["method"] == "ppo+gail" and m.net.weights[0].shape == (9, 16)
+
+
+def test_training_writes_no_sb3_log_folder(tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3's default logger would write
+    mean, std = _norm()
+    rl.train(_env(n=2), mean, std, rl.PPOConfig(total_steps=64, n_steps=16, batch_size=32, n_epochs=1))
+    assert not list(tmp_path.glob("SB3-*"))
