@@ -133,18 +133,21 @@ def train_acc_cmd(
     gap_model: Annotated[Optional[Path], typer.Option("--gap", help="ppo/gail: MLP_gap folder for the gap decisions (default: shipped models/gap)")] = None,
     scenes_per_map: Annotated[int, typer.Option(min=1, help="ppo/gail: parallel scenes per map")] = 2,
     checkpoint_every: Annotated[int, typer.Option(min=0, help="ppo/gail: rollouts between checkpoints in OUTPUT/checkpoints (0: none)")] = 10,
+    collision_penalty: Annotated[float, typer.Option(min=0.0, help="ppo/gail: reward penalty of a collision at fault (docs/training.md)")] = 100.0,
+    violation_penalty: Annotated[float, typer.Option(min=0.0, help="ppo/gail: reward penalty of running a halt line the vehicle could stop at")] = 10.0,
 ) -> None:
     """Train MLP_acc (acceleration): behaviour cloning on the acceleration samples, or closed-loop
     PPO / GAIL in the multi-agent environment over the maps (docs/training.md)."""
     if method is not AccMethod.bc:
-        _train_rl(method, labels, output, force, init, steps, maps, gap_model, scenes_per_map, checkpoint_every, seed)
+        _train_rl(method, labels, output, force, init, steps, maps, gap_model, scenes_per_map, checkpoint_every, seed,
+                  collision_penalty, violation_penalty)
         return
     _train("acc", labels, output, force, epochs, seed)
 
 
 def _train_rl(method: AccMethod, labels: list[Path], output: Path, force: bool, init: Optional[Path], steps: int,
               maps: Optional[list[Path]], gap_model: Optional[Path], scenes_per_map: int, checkpoint_every: int,
-              seed: int) -> None:
+              seed: int, collision_penalty: float, violation_penalty: float) -> None:
     try:
         from coopcli.training import rl
     except ImportError as e:
@@ -165,17 +168,21 @@ def _train_rl(method: AccMethod, labels: list[Path], output: Path, force: bool, 
         if lm.kind != "acc":
             raise ModelFileError("--init must hold an MLP_acc", path=str(init))
         init_model = lm.model
+    from coopcli.training.env import EnvConfig, RewardParams
+
     cfg = rl.PPOConfig(total_steps=steps, seed=seed, checkpoint_every=checkpoint_every)
+    env_cfg = EnvConfig(reward=RewardParams(collision_penalty=collision_penalty, violation_penalty=violation_penalty))
     with _progress() as prog:
         task = prog.add_task(f"train MLP_acc ({method.value})", total=steps, info="")
 
         def on_rollout(done: int, total: int, info: dict) -> None:
             extra = f" D(exp) {info['d_expert']:.2f} D(pol) {info['d_policy']:.2f}" if "d_expert" in info else ""
             prog.update(task, completed=done, info=f"collisions/1k {info['collisions_per_1k_steps']:.2f} "
+                                                   f"violations/1k {info['violations_per_1k_steps']:.2f} "
                                                    f"speed {info['mean_speed_reward']:.3f}{extra}")
 
         meta = rl.run_training(labels, scen, gap.model, output, gail=method is AccMethod.gail, init=init_model,
-                               cfg=cfg, scenes_per_map=scenes_per_map, on_rollout=on_rollout)
+                               cfg=cfg, scenes_per_map=scenes_per_map, env_cfg=env_cfg, on_rollout=on_rollout)
     tr = meta.get("training", {})
     typer.echo(f"{output}: MLP_acc ({meta['method']}), {steps} agent steps on {len(scen)} maps; last rollout: "
                f"{tr.get('collisions_per_1k_steps', float('nan')):.2f} collisions at fault per 1000 steps, "
