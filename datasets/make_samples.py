@@ -1,6 +1,12 @@
 """Regenerate the shipped sample recordings (synthetic; no real recording may be redistributed).
 
-    .venv/bin/python datasets/make_samples.py [--seed 5]
+    .venv/bin/python datasets/make_samples.py [--seed 5] [--synth]
+
+`--synth` also rewrites the `synth-*` samples of `coop synth-dataset` (the simulator's HDV model;
+one 1-minute recording each, seed 2; openDD with 5 vehicles in the scene to keep the file ~1 MB).
+They are left out by default: they come from the compiled simulator, whose floating-point results
+may differ in the last bits between machines, while the samples below are byte-for-byte
+reproducible (tests/datasets/test_dataset_cli.py).
 
 Vehicles drive the routes of the shipped maps with an IDM speed profile (desired speed from the
 speed limit and a 2 m/s^2 lateral-acceleration curve limit, looked ahead 30 m), follow a leader on
@@ -198,10 +204,31 @@ def recording(m: ScenarioMap, rng: np.random.Generator, rec_id: str, *, rate: fl
     return df
 
 
+SYNTH_SAMPLES = (  # (folder, map, format, vehicles in the scene)
+    ("synth-ind-main-road", "main-road", "ind", (3, 10)),
+    ("synth-opendd-roundabout-4", "roundabout-4", "opendd", (5, 5)),
+    ("synth-interaction-t-junction", "t-junction", "interaction", (3, 10)),
+)
+SYNTH_SEED = 2
+
+
+def synth_samples(out: Path) -> None:
+    """The `coop synth-dataset` samples (as `coop synth-dataset --minutes 1 --recording-minutes 1 --seed 2`)."""
+    from coopcli.experiments.synth_dataset import SynthParams, write_synth_dataset
+
+    for folder, name, fmt, (lo, hi) in SYNTH_SAMPLES:
+        shutil.rmtree(out / folder, ignore_errors=True)
+        params = SynthParams(minutes=1.0, recording_minutes=1.0, min_vehicles=lo, max_vehicles=hi, seed=SYNTH_SEED)
+        for r in write_synth_dataset(load_scenario(MAPS / f"{name}.json"), fmt, out / folder, params):
+            print(f"{folder}: demand {r.demand}, {r.vehicles} vehicles, longest stand {r.longest_stand:.0f} s, "
+                  f"{'stall-free' if r.stall_free else 'NOT stall-free'} after {r.tries} tries")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--out", type=Path, default=HERE)
+    ap.add_argument("--synth", action="store_true", help="also rewrite the synth-* samples (coop synth-dataset)")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     out: Path = args.out
@@ -226,6 +253,8 @@ def main() -> None:
     m = load_scenario(MAPS / "t-junction.json")
     df = recording(m, rng, "T_JUNCTION/000", rate=10.0, duration=50.0, n_vehicles=16, first_ped=PEDESTRIAN_ID_BASE + 1)
     write_interaction(df, out / "interaction-t-junction" / "recorded_trackfiles" / "T_JUNCTION" / "vehicle_tracks_000.csv", decimals=3)
+    if args.synth:
+        synth_samples(out)
     for p in sorted(out.rglob("*")):
         if p.is_file() and p.suffix in (".csv", ".sqlite", ".png"):
             print(f"{p.relative_to(out)}: {p.stat().st_size / 1024:.0f} KiB")
