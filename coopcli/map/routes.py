@@ -23,6 +23,15 @@ UPSTREAM_LENGTH = 100.0  # [m] route start before the border: >= 80 m before any
 DOWNSTREAM_LENGTH = 40.0  # [m] route end after the border: reinsertion happens 20 m past the scene
 DEFAULT_SPEED_LIMIT = 50 / 3.6  # [m/s] urban limit where the map has no speed record
 MAX_PATH_LANES = 400  # a guard against pathological graphs
+# Paths nobody drives, dropped: a second lap (the path comes back onto its own earlier part, as
+# where a roundabout entry joins the ring just after the next exit has left it: openDD rdb1, rdb6,
+# rdb7) and a cusp (lanes drawn in opposite directions joined end to end: openDD rdb2). Such a route
+# meets other routes where the map has no conflict zone for it, so the simulation let cars collide.
+# (rdb2's cusps are tiny loops: 240-260 deg of heading within 5 m where a connector meets a 0.3 m road.)
+LAP_DISTANCE = 2.0  # [m] centreline points closer than this ...
+LAP_ARC = 30.0  # [m] ... and more than this apart along the route: a second lap
+CUSP_TURN = np.deg2rad(180.0)  # [rad] heading change within CUSP_ARC: a cusp (tight real turns stay < 150 deg)
+CUSP_ARC = 5.0  # [m]
 
 
 @dataclass(frozen=True)
@@ -161,14 +170,31 @@ def _gate_ids(gates: list[tuple[str, np.ndarray, float]], c: np.ndarray, prefix:
     return {lane: f"{prefix}{i + 1}" for i, lane in enumerate(order)}
 
 
+def drivable(xy: np.ndarray, s: np.ndarray) -> bool:
+    """False for a second lap or a cusp (see LAP_* and CUSP_*); xy (n, 2) [m], s (n,) [m]."""
+    h = np.unwrap(headings(xy))
+    k = np.searchsorted(s, s + CUSP_ARC).clip(max=len(s) - 1)
+    if np.any(np.abs(h[k] - h) > CUSP_TURN):
+        return False
+    step = max(int(round(1.0 / max(float(s[-1]) / max(len(s) - 1, 1), 1e-6))), 1)  # ~1 m samples suffice
+    p, q = xy[::step], s[::step]
+    for i in range(len(p)):  # one row at a time: long routes have thousands of samples
+        far = q - q[i] > LAP_ARC
+        if np.any(far) and np.min(np.sum((p[far] - p[i]) ** 2, axis=1)) < LAP_DISTANCE ** 2:
+            return False
+    return True
+
+
 def build_routes(net: RoadNetwork, scene: SceneChoice) -> RouteSet:
-    """Every route of the scene, extended up- and downstream, with its entry and exit gates."""
+    """Every drivable route of the scene, extended up- and downstream, with its entry and exit gates."""
     c, r = scene.center, scene.radius
     drafts = []
     for path in _paths(net, scene):
         up, down = _extend(net, path, scene)
         lane_ids = up + path + down
         arrays = _route_arrays([net.lanes[k] for k in lane_ids])
+        if not drivable(arrays["centerline"], arrays["s"]):
+            continue
         s_entry, s_exit = _crossings(arrays["centerline"], arrays["s"], c, r)
         drafts.append((path[0], path[-1], lane_ids, arrays, s_entry, s_exit))
     entry_gates, exit_gates = {}, {}

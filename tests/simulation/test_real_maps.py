@@ -1,0 +1,55 @@
+"""Safety on the shipped real maps (docs/simulation.md, "Safety on real maps")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coopcli.map.routes import drivable
+from coopcli.map.scenario_io import load_scenario
+from coopcli.simulation.config import SimConfig
+from coopcli.simulation.run import CollisionKind
+from coopcli.simulation.simulate import simulate_run
+from tests.conftest import REPO
+
+SHIPPED = sorted(REPO.glob("maps/*.json")) + sorted(REPO.glob("maps/real/*/*.json"))
+
+
+def _polyline(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    return xy, s
+
+
+def test_drivable_rejects_a_second_lap_and_a_cusp():
+    line = np.column_stack([np.arange(0, 100, 0.5), np.zeros(200)])
+    assert drivable(*_polyline(line))
+    # a tight right turn (radius 3 m) is still a route
+    a = np.linspace(np.pi / 2, 0, 20)
+    turn = np.vstack([line[:100] - [50, 0], np.column_stack([3 * np.cos(a), 3 * np.sin(a) - 3]),
+                      np.column_stack([np.full(60, 3.0), -3 - np.arange(1, 61) * 0.5])])
+    assert drivable(*_polyline(turn))
+    # 1.25 laps of a 13 m ring: the route passes its own entry again (openDD rdb1 E3-X1)
+    a = np.linspace(0, 2.5 * np.pi, 260)
+    lap = np.column_stack([13 * np.cos(a), 13 * np.sin(a)])
+    assert not drivable(*_polyline(lap))
+    # a full turn within 5 m of a straight road (openDD rdb2: tiny roads with offset lanes joined)
+    a = np.linspace(-np.pi / 2, 1.5 * np.pi, 12)[1:-1]
+    pigtail = np.vstack([line[:100], np.column_stack([49.5 + 0.8 * np.cos(a), 0.8 + 0.8 * np.sin(a)]), line[100:]])
+    assert not drivable(*_polyline(pigtail))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_shipped_maps_have_only_drivable_routes(path):
+    m = load_scenario(path)
+    bad = [r.id for r in m.routes if not drivable(r.centerline, r.s)]
+    assert not bad, f"{path.name}: {bad}"
+
+
+@pytest.mark.parametrize("planner", ["none", "nc"])
+def test_no_cav_cav_collision_on_former_lap_roundabouts(planner):
+    """rdb1 (none, seed 1) and rdb7 (nc, seed 1) had CAV-CAV collisions with their second-lap routes."""
+    for name in ("rdb1", "rdb7"):
+        m = load_scenario(REPO / "maps" / "real" / "opendd" / f"{name}.json")
+        run = simulate_run(m, planner, 1.0, seed=1, config=SimConfig(duration=30.0))
+        assert CollisionKind.CAV_CAV.value not in list(run.coll_kind), name
+        assert run.tmin_violations == 0
