@@ -44,25 +44,23 @@ def shield_speed(idx, route: np.ndarray, s: np.ndarray, v: np.ndarray, x: np.nda
     frame [m, rad] (SUMO's); length, width (N,) [m]; valid, cav (N,) bool; b_max, emergency [m/s^2]."""
     n = len(s)
     cap = np.full(n, np.inf)
-    for i in np.nonzero(cav & valid)[0]:
-        others = valid.copy()
-        others[i] = False
-        if not others.any():
-            continue
-        look = v[i] * v[i] / (2.0 * b_max) + MARGIN + LOOK_EXTRA
-        d = np.arange(SAMPLE_DS, look + SAMPLE_DS, SAMPLE_DS)  # (K,) [m] ahead of the centre
-        px, py, ph = idx.pose_xyh(np.full(len(d), route[i]), s[i] + d)
-        k = np.ones(len(d))
-        # hit[k, j]: the CAV at s + d[k] (padded) overlaps vehicle j where j stands now
-        hit = overlap(px, py, ph, k * (length[i] + 2 * PAD), k * (width[i] + 2 * PAD), x[others], y[others], h[others],
-                      length[others], width[others])
-        # a vehicle it already touches at its present pose is not "ahead" (a collision SUMO resolves)
-        now = overlap(x[i:i + 1], y[i:i + 1], h[i:i + 1], length[i:i + 1], width[i:i + 1], x[others],
-                      y[others], h[others], length[others], width[others])[0]
-        hit &= ~now[None, :]
-        rows = np.nonzero(hit.any(axis=1))[0]
-        if not len(rows):
-            continue
-        free = d[rows[0]] - SAMPLE_DS  # [m] the CAV's centre can advance this far
-        cap[i] = max(np.sqrt(2.0 * b_max * max(free - MARGIN, 0.0)), v[i] - emergency * dt, 0.0)
+    ego = np.nonzero(cav & valid)[0]
+    if not len(ego) or valid.sum() < 2:
+        return cap
+    look = v[ego] ** 2 / (2.0 * b_max) + MARGIN + LOOK_EXTRA  # (E,) [m]
+    d = np.arange(1, int(np.ceil(look.max() / SAMPLE_DS)) + 1) * SAMPLE_DS  # (K,) [m] ahead of the centre
+    px, py, ph = idx.pose_xyh(route[ego][:, None], s[ego][:, None] + d[None, :])  # (E, K)
+    e, k = px.shape
+    el, ew = np.repeat(length[ego] + 2 * PAD, k), np.repeat(width[ego] + 2 * PAD, k)
+    # hit[e, k, j]: CAV e at s + d[k] (padded) overlaps vehicle j where j stands now
+    hit = overlap(px.ravel(), py.ravel(), ph.ravel(), el, ew, x, y, h, length, width).reshape(e, k, n)
+    # now[e, j]: CAV e touches j at its present pose already (not "ahead": a collision SUMO resolves)
+    now = overlap(x[ego], y[ego], h[ego], length[ego], width[ego], x, y, h, length, width)
+    other = valid[None, :] & (np.arange(n)[None, :] != ego[:, None]) & ~now  # (E, N)
+    blocked = (hit & other[:, None, :]).any(axis=2) & (d[None, :] <= look[:, None])  # (E, K)
+    first = np.argmax(blocked, axis=1)
+    has = blocked.any(axis=1)
+    free = d[first] - SAMPLE_DS  # [m] the CAV's centre can advance this far
+    c = np.maximum(np.sqrt(2.0 * b_max * np.maximum(free - MARGIN, 0.0)), np.maximum(v[ego] - emergency * dt, 0.0))
+    cap[ego[has]] = c[has]
     return cap
