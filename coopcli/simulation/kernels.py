@@ -19,6 +19,10 @@ except ImportError:  # pragma: no cover - numba is a dependency; keep the simula
 
 BIG = 1e9  # [m] "no obstacle" in masked minima
 V_STAND = 0.1  # [m/s] a vehicle slower than this is standing (deadlock breaker)
+# A vehicle that braked hard for a zone can come to stand with its front a little past the stop
+# line; it has not entered the zone and must not start into it while another vehicle is in it
+# (before this, both of two vehicles just past their lines counted as inside and went: openDD rdb5).
+ENTRY_SLACK = 1.0  # [m] a standing front at most this far past a stop line is at the zone's entry
 
 
 def _earliest(d: float, v: float, a: float, v_cap: float) -> float:
@@ -130,6 +134,13 @@ def _decide(s, v, hl, length, pf, cav, vcap, p_reach, p_tc, p_tf, p_vfloor, a_re
                 if any_cav and t + _earliest(d_stop_i, v[i], a_max_cav, vcap[i]) < t_min[i, z]:
                     stop = True
                     dl_other = True
+            elif v[i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target[i, z]:
+                # standing at the entry: wait for a vehicle in the zone that moves or is further in
+                for j in range(n):
+                    if conflict[i, j, z] and not nc[i, j] and inside_j[j, z] and (
+                            v[j] >= V_STAND or d_stop_j[j, z] < d_stop_i):
+                        stop = True
+                        dl_other = True
             if stop:
                 d_hold = i_hold[i, z] - front[i]
                 d_line = d_hold if d_hold > 0 else d_stop_i
@@ -316,6 +327,11 @@ def decide_numpy(s, v, hl, length, pf, cav, vcap, p_reach, p_tc, p_tf, p_vfloor,
     standing = ((v < V_STAND) | yields_prev)[None, :, None]  # waiting: standing or yielding itself
     refuse = ask & ~pick & ~accept & ~(release[:, None, None] & standing)  # the pick ignores waiting ones
     stop_in = np.any(open_ & (inside_j[None] | pick), axis=1)  # (N, Z)
+    # standing at the entry (front at most ENTRY_SLACK past the stop line): wait for a vehicle in the
+    # zone that moves or is further in
+    edge = ~before_i & (v < V_STAND)[:, None] & (d_stop_i >= -ENTRY_SLACK) & (rear[:, None] <= i_target)
+    deeper = (v >= V_STAND)[None, :, None] | (d_stop_j[None] < d_stop_i[:, None, :])  # [i, j, z]
+    stop_in |= np.any(conf & edge[:, None, :] & inside_j[None] & deeper, axis=1)
     stop_stand = np.any(refuse & standing, axis=1)
     stop_move = np.any(refuse & ~standing, axis=1)
     stop_z = stop_in | stop_stand | stop_move

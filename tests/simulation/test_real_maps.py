@@ -8,7 +8,9 @@ import pytest
 from coopcli.map.routes import drivable
 from coopcli.map.scenario_io import load_scenario
 from coopcli.simulation.config import SimConfig
+from coopcli.simulation.hdv import HDVParams, draw_hdv
 from coopcli.simulation.run import CollisionKind
+from coopcli.simulation.scenario_sampling import SimScenario
 from coopcli.simulation.simulate import simulate_run
 from tests.conftest import REPO
 
@@ -53,3 +55,27 @@ def test_no_cav_cav_collision_on_former_lap_roundabouts(planner):
         run = simulate_run(m, planner, 1.0, seed=1, config=SimConfig(duration=30.0))
         assert CollisionKind.CAV_CAV.value not in list(run.coll_kind), name
         assert run.tmin_violations == 0
+
+
+@pytest.mark.parametrize("share", [1.0, 0.0])
+@pytest.mark.parametrize("reference", [False, True])
+def test_standing_just_past_the_stop_line_waits_for_the_vehicle_in_the_zone(share, reference):
+    """Two vehicles with their fronts 0.15 m past the stop lines of one crossing zone (one came to
+    stand there after hard braking, the other rolls in): the standing one has not entered the zone
+    and starts only after the other has left it (openDD rdb5, heur 100 %: both went and collided)."""
+    m = load_scenario(REPO / "maps" / "main-road.json")
+    zone = next(z for z in m.conflict_zones if z.id == "Z2")
+    low, high = zone.priority[0].low, zone.priority[0].high
+    ri = m.route_index()
+    a, b = zone.lines(low), zone.lines(high)
+    sc = SimScenario(seed=0, route=np.array([ri[low], ri[high]]), s=np.array([a.s_stop - 2.1, b.s_stop - 2.1]),
+                     v=np.array([0.0, 1.5]), length=np.full(2, 4.5), width=np.full(2, 1.8), cav_rank=np.arange(2),
+                     drivers=draw_hdv(HDVParams(), np.random.default_rng(0), 2))
+    run = simulate_run(m, "none", share, 0, SimConfig(duration=8.0, n_vehicles=2), sim_scenario=sc, reference=reference)
+    assert len(run.coll_t) == 0
+    z = [zz.id for zz in m.conflict_zones].index("Z2")
+    rows = [np.nonzero((run.pass_trip == k) & (run.pass_zone == z))[0][0] for k in (0, 1)]
+    # the standing one (trip 0) started at its entry; the rolling one (trip 1) left the zone first
+    assert run.v[1:, 0].max() > 1.0 and np.isfinite(run.pass_t_exit[rows[1]])
+    first_move = run.t[np.argmax(run.v[:, 0] > 0.1)]
+    assert first_move >= run.pass_t_exit[rows[1]] - 1e-9
