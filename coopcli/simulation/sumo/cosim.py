@@ -7,8 +7,12 @@ acceptance, NC lists, jerk limit) through libsumo: each step the CAV's commanded
 v + a dt is set with `setSpeed` under speed mode `CAV_SPEED_MODE` = 33: SUMO keeps the safe speed
 to the vehicle ahead (bit 0, so it stays collision-free behind HDVs) but disregards right of way
 at junctions (bit 3 off: approaching foes, bit 5 on: foes inside) and red lights (bit 4 off), so
-coop's constraints and gap acceptance decide where a CAV goes. A CAV commanded to stand for
-GRIDLOCK_WAIT is handed to SUMO's rules for GRIDLOCK_HAND (docs/sumo.md). The edge server
+coop's constraints and gap acceptance decide where a CAV goes. Two SUMO-specific guards: the
+shield (shield.py) caps every CAV's command so it can stop before any other vehicle's present
+footprint (SUMO HDVs stand where coop's HDV model never would, e.g. at SUMO's internal left-turn
+stop inside a coop zone), and coop's guess that an HDV yields is not used (SUMO decides that). A
+CAV commanded to stand for GRIDLOCK_WAIT is handed to SUMO's rules for GRIDLOCK_HAND, still
+under the shield's cap (docs/sumo.md). The edge server
 (planner) sees the scene as SUMO reports it: positions (projected onto the coop routes), speeds
 and accelerations. Traffic is the native scenario sampling (same seed -> same routes, spawns,
 drivers and CAV ranking), spawned and reinserted through `vehicle.add` at the mapped SUMO lane
