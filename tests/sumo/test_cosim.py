@@ -88,6 +88,10 @@ def test_sumo_run_is_a_simrun_and_metrics_are_the_native_code(scene):
     assert run.meta["sumo"]["max_route_dev_m"] < 1.5
     m = run_metrics(run, scene)
     assert m.trips_exited >= 0 and m.collisions_cav_cav == 0
+    from coopcli.simulation import simulate
+    from coopcli.simulation.sumo import cosim
+
+    assert cosim.record_collisions is simulate.record_collisions  # collisions: the native recorder
     row = execute_run(RunTask("x", RunKey(str(MAP), "fifo", 0.4, 1), {"duration": 12.0, "simulator": "sumo"}))
     assert row["status"] == "ok", row.get("error")
     assert row["meta"]["run"]["simulator"] == "sumo"

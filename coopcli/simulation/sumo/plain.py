@@ -17,6 +17,7 @@ have one direction, so such scenes are refused (`SumoMapError`).
 from __future__ import annotations
 
 import hashlib
+import shutil
 import subprocess
 import tempfile
 from pathlib import Path
@@ -203,21 +204,22 @@ def netconvert_plain(m: ScenarioMap, out_dir: Path | None = None, split: frozens
     net = out_dir / f"{m.name}-plain-{digest}.net.xml"
     if net.is_file():
         return net
-    stem = out_dir / f"{m.name}-plain-{digest}.tmp{id(m)}"
+    work = Path(tempfile.mkdtemp(dir=out_dir, prefix=f"{m.name}-plain-"))  # own files per process
     files = {}
     for ext, text in (("nod", nod), ("edg", edg), ("con", con)):
-        files[ext] = stem.with_suffix(f".{ext}.xml")
+        files[ext] = work / f"scene.{ext}.xml"
         files[ext].write_text(text)
-    tmp = stem.with_suffix(".net.xml")
+    tmp = work / "scene.net.xml"
     # --no-turnarounds: coop's routes never turn; the net keeps only the connections the routes use
     proc = subprocess.run([str(binary("netconvert")), "-n", str(files["nod"]), "-e", str(files["edg"]),
                            "-x", str(files["con"]), "-o", str(tmp), "--no-turnarounds", "true",
                            "--no-warnings", "true", "--junctions.join", "false", "--geometry.remove", "false",
                            "--offset.disable-normalization", "false"],
                           capture_output=True, text=True, env=_env())
-    for f in files.values():
-        f.unlink(missing_ok=True)
-    if proc.returncode != 0 or not tmp.is_file():
-        raise SumoMapError(f"netconvert failed on the plain net of '{m.name}': {proc.stderr.strip()[-500:]}")
-    tmp.replace(net)
+    try:
+        if proc.returncode != 0 or not tmp.is_file():
+            raise SumoMapError(f"netconvert failed on the plain net of '{m.name}': {proc.stderr.strip()[-500:]}")
+        tmp.replace(net)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
     return net
