@@ -180,16 +180,19 @@ def report_cmd(
 def _write_simulator_table(runs, output: Path, n_boot: int) -> None:
     """table-simulators.csv and a section of report.md: native and SUMO side by side."""
     from coopcli.fileio import atomic_write_text
-    from coopcli.report.tables import markdown_table, simulator_table
+    from coopcli.report.tables import markdown_table, simulator_safety_table, simulator_table
 
     side = simulator_table(runs, n_boot=n_boot)
+    safety = simulator_safety_table(runs)
+    atomic_write_text(output / "table-simulators-safety.csv", safety.to_csv(index=False))
     atomic_write_text(output / "table-simulators.csv", side.to_csv(index=False))
     md = output / "report.md"
     text = (md.read_text() if md.is_file() else "") + (
         "\n\n## Native vs SUMO simulator\n\nnone: absolute values; other planners: ratio to none on the same "
         "scenarios of the same simulator [95 % paired bootstrap CI]; 'agree': both CIs on the same side of 1 "
         "(or both containing 1). The tables above count a map's SUMO runs as the scenarios '<map>@sumo'.\n\n"
-        + markdown_table(side) + "\n")
+        + markdown_table(side) + "\n\nCollisions (sums) and critical PET (pooled over runs) per simulator:\n\n"
+        + markdown_table(safety) + "\n")
     atomic_write_text(md, text)
 
 

@@ -317,6 +317,21 @@ def simulator_of(runs: pd.DataFrame) -> pd.Series:
     return runs["meta"].map(one)
 
 
+def simulator_safety_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per simulator and CAV share: runs, collisions of each kind (sums) and the pooled critical-PET
+    share (critical / conflicting pairs over all runs)."""
+    df = ok_runs(runs).copy()
+    df["simulator"] = simulator_of(df)
+    rows = []
+    for (sim, share), g in df.groupby(["simulator", "cav_share"], sort=True):
+        conf = int(g["conflict_pairs"].sum())
+        rows.append({"simulator": sim, "cav_share": share, "runs": len(g),
+                     **{c: int(g[c].sum()) for c in ("collisions_cav_cav", "collisions_cav_hdv", "collisions_hdv_hdv")},
+                     "critical_pairs": int(g["critical_pairs"].sum()), "conflict_pairs": conf,
+                     "critical_pet_share": int(g["critical_pairs"].sum()) / conf if conf else np.nan})
+    return pd.DataFrame(rows)
+
+
 def simulator_table(runs: pd.DataFrame, *, n_boot: int = N_BOOT, seed: int = 0) -> pd.DataFrame:
     """Side by side per (cav_share, planner): each simulator's `comparison_table` cell of each metric
     (none: value, others: ratio to none with its CI, paired within the simulator), and for the
