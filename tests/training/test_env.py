@@ -146,3 +146,30 @@ def test_a_refusal_too_late_to_stop_is_no_violation(scene):
     assert obs[1, 6] == 1.0
     res = env.step(np.array([0.0, 0.0]))
     assert not res.violation[1] and res.at_fault[1]
+
+
+def _idm_on_features(obs):
+    """IDM (a 1.5, b 2 m/s^2, T 1.5 s, s0 2 m) from the 9 MLP_acc features: the leader, or a
+    standing obstacle at d_stop when must_stop."""
+    d_stop, v, vmax, d_lead, v_lead, must = obs[:, 0], obs[:, 1], obs[:, 2], obs[:, 4], obs[:, 5], obs[:, 6] > 0.5
+    halt = must & (d_stop < d_lead)
+    gap, v_front = np.where(halt, d_stop, d_lead), np.where(halt, 0.0, v_lead)
+    s_star = 2.0 + 1.5 * v + v * (v - v_front) / (2.0 * np.sqrt(1.5 * 2.0))
+    return 1.5 * (1.0 - (v / vmax) ** 4 - (s_star / np.maximum(gap, 0.1)) ** 2)
+
+
+@pytest.mark.parametrize("map_name", ["t-junction", "roundabout-4"])
+def test_an_idm_policy_on_the_features_drives_without_fault_or_violation(map_name):
+    # the rules are satisfiable from the observation alone: a careful policy is never at fault
+    sc = scenes_from_maps([load_scenario(MAPS / f"{map_name}.json")], 2)
+    env = MultiAgentEnv(sc, RuleGapAcceptance(), EnvConfig(), seed=1)
+    obs = env.reset()
+    faults = violations = moved = 0
+    for _ in range(150):
+        res = env.step(_idm_on_features(obs))
+        obs = res.obs
+        faults += int(res.at_fault.sum())
+        violations += int(res.violation.sum())
+        moved += int(res.truncated.sum())
+    assert faults == 0 and violations == 0
+    assert moved > 0  # vehicles do get through the scene
