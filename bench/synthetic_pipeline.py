@@ -196,6 +196,8 @@ def main() -> int:
         return 2
     from pinning import pin
 
+    from coopcli.errors import CoopError
+
     print(pin(",".join(str(c) for c in range(args.jobs))))
     t0 = time.perf_counter()
     tmp = None if args.work else tempfile.TemporaryDirectory(prefix="coop-synth-pipeline-")
@@ -249,6 +251,9 @@ def main() -> int:
         print(json.dumps(summary))
         ok = assoc_min >= MIN_ASSOCIATION and all(beats.values()) and summary["outputs_ok"]
         return 0 if ok else 1
+    except (CoopError, RuntimeError, ValueError) as e:  # a stage failed: one line, not a traceback
+        print(f"synthetic_pipeline: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
     finally:
         if tmp is not None:
             tmp.cleanup()
