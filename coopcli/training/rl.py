@@ -52,7 +52,7 @@ class PPOConfig:
     seed: int = 0
     checkpoint_every: int = 0  # rollouts between checkpoints (0: none)
     # GAIL
-    gail_weight: float = 1.0
+    gail_weight: float = 0.3  # GAIL reward -log(1 - D) is ~0.4 per step: at 1.0 it outweighed the speed term
     disc_epochs: int = 2
     disc_lr: float = 1e-3
     disc_batch: int = 512
