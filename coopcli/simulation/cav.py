@@ -12,6 +12,11 @@ constraints, conservative gap acceptance, acceleration and jerk limits.
   `critical_gap`, never enters an occupied zone, and follows its leader.
 * A constraint it cannot meet (it cannot stop before a t_min line with `b_reject`, or cannot reach
   a t_max line in time even at full acceleration) is rejected: the maneuver is aborted for all.
+* A maneuver that takes away a priority a CAV can no longer give up (it goes first in a zone it
+  cannot stop before at `b_reject` any more, and the new set drops or reverses that pair) is
+  rejected too; then the maneuver in force stays (its partner keeps its t_min) and the next cycle
+  plans anew. Without this a CAV told to go and then to yield braked at b_max and stood in the
+  entry of the zone its partner was driving through (inD heckstrasse, OPT at 100 %).
 """
 
 from __future__ import annotations
@@ -81,3 +86,18 @@ def jerk_limit(a_cmd: np.ndarray, a_prev: np.ndarray, p: CAVParams, dt: float) -
     """Acceleration within [-b_max, a_max] and within jerk_max * dt of the previous one."""
     da = p.jerk_max * dt
     return np.clip(np.clip(a_cmd, a_prev - da, a_prev + da), -p.b_max, p.a_max)
+
+
+def revokes_commitment(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.ndarray, i_stop: np.ndarray,
+                       i_target: np.ndarray, conflict: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """(N,) bool: CAV i held priority over j (old[i, j]) in a zone z where their routes conflict
+    (conflict[i, j, z], true routes) that neither has left, i cannot stop before its stop line there
+    at b_reject any more (or is past it), and the new set drops the pair (new[i, j] False).
+
+    front, rear, v (N,) [m, m, m/s]; i_stop, i_target (N, Z) [m] each vehicle's own lines."""
+    d = i_stop - front[:, None]  # (N, Z)
+    committed = (v[:, None] ** 2 / (2.0 * p.b_reject) > d) & (rear[:, None] <= i_target)
+    open_j = rear[:, None] <= i_target  # (N, Z): j has not left the zone
+    # lost[i, j, z]: i's priority over j in z is taken away while i is committed to z
+    lost = (old & ~new)[..., None] & conflict & committed[:, None, :] & open_j[None, :, :]
+    return lost.any(axis=(1, 2))

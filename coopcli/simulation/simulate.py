@@ -22,7 +22,7 @@ from coopcli.planning.planners import make_planner
 from coopcli.planning.problem import Constraints, Plan, PlanningProblem, default_prediction_driver
 from coopcli.prediction.scene_index import SceneIndex, build_scene_index
 from coopcli.prediction.state import SLOW_SPEED, SceneState
-from coopcli.simulation.cav import rejects
+from coopcli.simulation.cav import rejects, revokes_commitment
 from coopcli.simulation.config import SimConfig
 from coopcli.simulation.hdv import PerceptionNoise
 from coopcli.simulation.kernels import V_STAND, advance_numpy, collide, pose
@@ -214,9 +214,12 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
             bad = rejects(cp, t, front, rear, v, v_cap, c.vehicle[keep], c.s[keep], c.t_min[keep], c.t_max[keep], hl)
             ok_pair = same[:, None] & same[None, :]
             nc = plan.nc & ok_pair
-            if np.any(bad):
+            cz = mt.conflict[:, route][:, :, route].transpose(1, 2, 0) & valid[:, None, None] & valid[None, :, None]
+            if np.any(bad) or np.any(revokes_commitment(cp, front, rear, v, per.i_stop, per.i_target, cz,
+                                                        man.priority, plan.priority & ok_pair)):
+                # rejected: the maneuver in force stays (emptying it took priority away from CAVs
+                # that could no longer stop), the next cycle plans anew
                 n_aborts += 1
-                man = _Maneuver(t_min=empty_z.copy(), priority=nofalse.copy(), nc=nc)
                 previous = None
             else:
                 tm = empty_z.copy()

@@ -79,3 +79,37 @@ def test_standing_just_past_the_stop_line_waits_for_the_vehicle_in_the_zone(shar
     assert run.v[1:, 0].max() > 1.0 and np.isfinite(run.pass_t_exit[rows[1]])
     first_move = run.t[np.argmax(run.v[:, 0] > 0.1)]
     assert first_move >= run.pass_t_exit[rows[1]] - 1e-9
+
+
+def test_a_cav_does_not_give_up_a_priority_it_cannot_yield_any_more():
+    """<0, 1> in one zone: dropping the pair is refused while CAV 0 cannot stop before the zone at
+    b_reject (or is in it), accepted while it still can, and when CAV 1 has left the zone."""
+    from coopcli.simulation.cav import CAVParams, revokes_commitment
+
+    p = CAVParams()
+    i_stop, i_target = np.array([[50.0], [50.0]]), np.array([[60.0], [60.0]])
+    conflict = np.zeros((2, 2, 1), dtype=bool)
+    conflict[0, 1, 0] = conflict[1, 0, 0] = True
+    old = np.array([[False, True], [False, False]])
+    new = np.zeros((2, 2), dtype=bool)
+
+    def revoked(front0, v0, rear1=30.0):
+        front, v = np.array([front0, 30.0]), np.array([v0, 5.0])
+        return bool(revokes_commitment(p, front, front - 4.5 + np.array([0.0, rear1 - 25.5]), v, i_stop, i_target,
+                                       conflict, old, new)[0])
+
+    assert revoked(45.0, 8.3)  # 5 m before the line at 30 km/h: 8.6 m needed at 4 m/s^2
+    assert revoked(52.0, 3.0)  # in the zone
+    assert not revoked(30.0, 8.3)  # 20 m before: it can still yield
+    assert not revoked(45.0, 8.3, rear1=61.0)  # the partner has left the zone
+    assert not bool(revokes_commitment(p, np.array([45.0, 30.0]), np.array([40.5, 25.5]), np.array([8.3, 5.0]),
+                                       i_stop, i_target, conflict, old, old)[0])  # the pair stays
+
+
+def test_no_cav_cav_collision_when_opt_takes_back_a_priority():
+    """inD heckstrasse, OPT at 100 %, seed 1: at 38.6 s OPT dropped <2, 8> when CAV 2 was 6 m before
+    the merge at 8.3 m/s; it braked at b_max, stood 0.45 m in the zone's entry and CAV 8 hit it at 40.5 s."""
+    m = load_scenario(REPO / "maps" / "real" / "ind" / "heckstrasse.json")
+    run = simulate_run(m, "opt", 1.0, seed=1, config=SimConfig(duration=42.0))
+    assert CollisionKind.CAV_CAV.value not in list(run.coll_kind)
+    assert run.tmin_violations == 0 and run.n_aborts > 0
