@@ -121,13 +121,11 @@ class _Sumo:
         SUMO refuses a departure it finds unsafe (e.g. too fast before a junction it must yield at): each
         step it is still waiting, `retry_pending` asks again at half the speed (0 below 0.5 m/s)."""
         self.pending[vid] = (r, s_centre, v, hl, is_cav, speed_factor, tau)
-        from sumolib.geomhelper import distancePointToPolygon, polygonOffsetWithMinimumDistanceToPoint
-
         x, y, _ = self.idx.pose_xyh(np.array([r]), np.array([s_centre + hl]))
-        p = tuple(self.net.to_sumo(np.array([x[0], y[0]])))
-        lid = min(self.normal_lanes[r], key=lambda k: distancePointToPolygon(p, self.net.lanes[k][3].tolist(), perpendicular=False))
+        p = self.net.to_sumo(np.array([x[0], y[0]]))
+        lid = min(self.normal_lanes[r], key=lambda k: nearest_offset(p, self.net.lanes[k][3][:, :2])[0])
         edge, lane_index, lane_len, shape = self.net.lanes[lid]
-        pos = polygonOffsetWithMinimumDistanceToPoint(p, shape.tolist(), perpendicular=False)
+        pos = nearest_offset(p, shape[:, :2])[1]
         pos = float(np.clip(pos, 2 * hl + 0.1, lane_len - 0.1))
         edges = self.net.routes[r].edges
         k = edges.index(edge)
@@ -173,6 +171,17 @@ class _Sumo:
             out[3, i] = self.tc.vehicle.getSpeed(vid)
             out[4, i] = self.tc.vehicle.getAcceleration(vid)
         return present, *out
+
+
+def nearest_offset(p: np.ndarray, shape: np.ndarray) -> tuple[float, float]:
+    """(distance [m], offset along the polyline [m]) of the point of `shape` (K, 2) nearest to p (2,)."""
+    a, b = shape[:-1], shape[1:]
+    d = b - a
+    seg = np.hypot(d[:, 0], d[:, 1])
+    u = np.clip(((p - a) * d).sum(axis=1) / np.maximum(seg * seg, 1e-12), 0.0, 1.0)
+    dist = np.hypot(*(a + u[:, None] * d - p).T)
+    k = int(np.argmin(dist))
+    return float(dist[k]), float(np.sum(seg[:k]) + u[k] * seg[k])
 
 
 def project(idx, route: np.ndarray, xy: np.ndarray, s_prev: np.ndarray, ahead: np.ndarray) -> np.ndarray:

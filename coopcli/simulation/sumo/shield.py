@@ -48,15 +48,23 @@ def shield_speed(idx, route: np.ndarray, s: np.ndarray, v: np.ndarray, x: np.nda
     if not len(ego) or valid.sum() < 2:
         return cap
     look = v[ego] ** 2 / (2.0 * b_max) + MARGIN + LOOK_EXTRA  # (E,) [m]
+    # near[e, j]: j's centre within reach of CAV e's tested rectangles (bounding circles; saves the SAT)
+    reach = look[:, None] + 0.5 * (np.hypot(length, width)[ego, None] + np.hypot(length, width)[None, :]) + 2 * PAD
+    near = valid[None, :] & (np.arange(n)[None, :] != ego[:, None]) & (np.hypot(x[None, :] - x[ego, None],
+                                                                                y[None, :] - y[ego, None]) <= reach)
+    cols = np.nonzero(near.any(axis=0))[0]
+    if not len(cols):
+        return cap
     d = np.arange(1, int(np.ceil(look.max() / SAMPLE_DS)) + 1) * SAMPLE_DS  # (K,) [m] ahead of the centre
     px, py, ph = idx.pose_xyh(route[ego][:, None], s[ego][:, None] + d[None, :])  # (E, K)
     e, k = px.shape
     el, ew = np.repeat(length[ego] + 2 * PAD, k), np.repeat(width[ego] + 2 * PAD, k)
-    # hit[e, k, j]: CAV e at s + d[k] (padded) overlaps vehicle j where j stands now
-    hit = overlap(px.ravel(), py.ravel(), ph.ravel(), el, ew, x, y, h, length, width).reshape(e, k, n)
-    # now[e, j]: CAV e touches j at its present pose already (not "ahead": a collision SUMO resolves)
-    now = overlap(x[ego], y[ego], h[ego], length[ego], width[ego], x, y, h, length, width)
-    other = valid[None, :] & (np.arange(n)[None, :] != ego[:, None]) & ~now  # (E, N)
+    xc, yc, hc, lc, wc = x[cols], y[cols], h[cols], length[cols], width[cols]
+    # hit[e, k, c]: CAV e at s + d[k] (padded) overlaps vehicle cols[c] where it stands now
+    hit = overlap(px.ravel(), py.ravel(), ph.ravel(), el, ew, xc, yc, hc, lc, wc).reshape(e, k, len(cols))
+    # now[e, c]: CAV e touches it at its present pose already (not "ahead": a collision SUMO resolves)
+    now = overlap(x[ego], y[ego], h[ego], length[ego], width[ego], xc, yc, hc, lc, wc)
+    other = near[:, cols] & ~now  # (E, C)
     blocked = (hit & other[:, None, :]).any(axis=2) & (d[None, :] <= look[:, None])  # (E, K)
     first = np.argmax(blocked, axis=1)
     has = blocked.any(axis=1)
