@@ -57,3 +57,24 @@ def test_overlap_is_the_rectangle_test():
     assert overlap(*a, np.zeros(1), 1.7 * one, np.zeros(1), 4.5 * one, 1.8 * one)[0, 0]
     assert overlap(*a, 3.0 * one, np.zeros(1), np.pi / 2 * one, 4.5 * one, 1.8 * one)[0, 0]
     assert not overlap(*a, 3.5 * one, np.zeros(1), np.pi / 2 * one, 4.5 * one, 1.8 * one)[0, 0]
+
+
+def test_compiled_first_hit_is_the_rectangle_test():
+    """_first_blocked (numba) finds the first sample the broadcast `overlap` finds, on random scenes."""
+    from coopcli.simulation.sumo.shield import _first_blocked, overlap
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        e, k, c = 3, 12, 5
+        px, py = rng.uniform(-10, 10, (e, k)), rng.uniform(-10, 10, (e, k))
+        ph = rng.uniform(-np.pi, np.pi, (e, k))
+        el, ew = np.full(e, 5.5), np.full(e, 2.8)
+        xc, yc, hc = rng.uniform(-10, 10, c), rng.uniform(-10, 10, c), rng.uniform(-np.pi, np.pi, c)
+        lc, wc = np.full(c, 4.5), np.full(c, 1.8)
+        other = rng.random((e, c)) < 0.7
+        n_look = rng.integers(0, k + 1, e)
+        hit = overlap(px.ravel(), py.ravel(), ph.ravel(), np.repeat(el, k), np.repeat(ew, k), xc, yc, hc, lc,
+                      wc).reshape(e, k, c) & other[:, None, :] & (np.arange(k)[None, :, None] < n_look[:, None, None])
+        want = np.where(hit.any(axis=(1, 2)), np.argmax(hit.any(axis=2), axis=1), -1)
+        got = _first_blocked(px, py, ph, el, ew, xc, yc, hc, lc, wc, other, n_look)
+        assert np.array_equal(got, want)

@@ -35,6 +35,42 @@ def overlap(ax, ay, ah, al, aw, bx, by, bh, bl, bw) -> np.ndarray:
     return hit
 
 
+def _first_blocked(px, py, ph, el, ew, xc, yc, hc, lc, wc, other, n_look):
+    """first[e]: index of the first sample k < n_look[e] where CAV e's rectangle (px, py, ph (E, K),
+    el, ew (E,)) overlaps a vehicle c with other[e, c] (xc ... wc (C,)); -1 when none does."""
+    e_n, k_n = px.shape
+    first = np.full(e_n, -1, dtype=np.int64)
+    for e in range(e_n):
+        for k in range(min(k_n, n_look[e])):
+            ca, sa = np.cos(ph[e, k]), np.sin(ph[e, k])
+            for c in range(xc.shape[0]):
+                if not other[e, c]:
+                    continue
+                cb, sb = np.cos(hc[c]), np.sin(hc[c])
+                dx, dy = xc[c] - px[e, k], yc[c] - py[e, k]
+                hit = True
+                for ux, uy in ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb)):
+                    ra = 0.5 * el[e] * abs(ca * ux + sa * uy) + 0.5 * ew[e] * abs(-sa * ux + ca * uy)
+                    rb = 0.5 * lc[c] * abs(cb * ux + sb * uy) + 0.5 * wc[c] * abs(-sb * ux + cb * uy)
+                    if abs(dx * ux + dy * uy) > ra + rb:
+                        hit = False
+                        break
+                if hit:
+                    first[e] = k
+                    break
+            if first[e] >= 0:
+                break
+    return first
+
+
+try:  # numba is a dependency (coopcli.simulation.kernels); the loop above is the fallback
+    from numba import njit
+
+    _first_blocked = njit(cache=True)(_first_blocked)
+except ImportError:  # pragma: no cover
+    pass
+
+
 def shield_speed(idx, route: np.ndarray, s: np.ndarray, v: np.ndarray, x: np.ndarray, y: np.ndarray,
                  h: np.ndarray, length: np.ndarray, width: np.ndarray, valid: np.ndarray, cav: np.ndarray,
                  b_max: float, emergency: float, dt: float) -> np.ndarray:
@@ -57,18 +93,15 @@ def shield_speed(idx, route: np.ndarray, s: np.ndarray, v: np.ndarray, x: np.nda
         return cap
     d = np.arange(1, int(np.ceil(look.max() / SAMPLE_DS)) + 1) * SAMPLE_DS  # (K,) [m] ahead of the centre
     px, py, ph = idx.pose_xyh(route[ego][:, None], s[ego][:, None] + d[None, :])  # (E, K)
-    e, k = px.shape
-    el, ew = np.repeat(length[ego] + 2 * PAD, k), np.repeat(width[ego] + 2 * PAD, k)
     xc, yc, hc, lc, wc = x[cols], y[cols], h[cols], length[cols], width[cols]
-    # hit[e, k, c]: CAV e at s + d[k] (padded) overlaps vehicle cols[c] where it stands now
-    hit = overlap(px.ravel(), py.ravel(), ph.ravel(), el, ew, xc, yc, hc, lc, wc).reshape(e, k, len(cols))
     # now[e, c]: CAV e touches it at its present pose already (not "ahead": a collision SUMO resolves)
     now = overlap(x[ego], y[ego], h[ego], length[ego], width[ego], xc, yc, hc, lc, wc)
     other = near[:, cols] & ~now  # (E, C)
-    blocked = (hit & other[:, None, :]).any(axis=2) & (d[None, :] <= look[:, None])  # (E, K)
-    first = np.argmax(blocked, axis=1)
-    has = blocked.any(axis=1)
-    free = d[first] - SAMPLE_DS  # [m] the CAV's centre can advance this far
+    # first[e]: the first sample where CAV e at s + d[k] (padded) overlaps a vehicle where it stands now
+    n_look = np.searchsorted(d, look, side="right").astype(np.int64)
+    first = _first_blocked(px, py, ph, length[ego] + 2 * PAD, width[ego] + 2 * PAD, xc, yc, hc, lc, wc, other, n_look)
+    has = first >= 0
+    free = d[np.maximum(first, 0)] - SAMPLE_DS  # [m] the CAV's centre can advance this far
     c = np.maximum(np.sqrt(2.0 * b_max * np.maximum(free - MARGIN, 0.0)), np.maximum(v[ego] - emergency * dt, 0.0))
     cap[ego[has]] = c[has]
     return cap
