@@ -51,3 +51,19 @@ def test_a_rear_end_made_by_the_rollout_is_not_at_start(idx):
     assert not collision_at_start(idx, st, pr).any()
     st, pr = _roll(idx, [0, 0], [60.0, 35.0], [0.0, 12.0], IDM())  # IDM brakes in time
     assert not pr.overlap[0].any()
+
+
+def test_closed_loop_eval_tells_a_careful_driver_from_a_reckless_one():
+    from coopcli.evaluation.closed_loop import closed_loop_eval
+    from coopcli.evaluation.synthetic import synthetic_tracks
+    from tests.prediction.scenes import shipped
+
+    m = shipped("main-road")
+    tracks = synthetic_tracks(m, 1, duration=25.0, flow=0.12, seed=7)
+    gap = RuleGapAcceptance()
+    res = closed_loop_eval(tracks, m, {"idm": Driver(IDM(), gap), "reckless": Driver(_NoBrakes(), gap)}, horizon=10.0)
+    idm, reck = res["idm"], res["reckless"]
+    assert idm["scenes"] == reck["scenes"] > 10
+    assert reck["collision_rate"] > idm["collision_rate"]
+    assert reck["collision_rate"] <= reck["zone_collision_rate"] + reck["overlap_collision_rate"]
+    assert 0.0 <= idm["scenes_with_collision_at_t0"] <= 1.0 and idm["horizon_s"] == 10.0
