@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coopcli.geometry.rectangles import pair_overlap
-from coopcli.models.protocol import ALL_ACC_INPUTS, ALL_GAP_INPUTS, GapModel, model_inputs
+from coopcli.models.protocol import ACC_FEATURE_NAMES, ALL_ACC_INPUTS, ALL_GAP_INPUTS, GapModel, model_inputs
 from coopcli.prediction.features import (
     acc_features,
     conflict_view,
@@ -61,6 +61,7 @@ from coopcli.prediction.state import make_state
 from coopcli.simulation.scenario_sampling import reinsert_position, sample_scenario
 
 N_FEATURES = 9
+I_D_STOP, I_V, I_MUST_STOP = (ACC_FEATURE_NAMES.index(k) for k in ("d_stop", "v", "must_stop"))
 
 
 @dataclass(frozen=True)
@@ -191,8 +192,8 @@ class MultiAgentEnv:
             self._vmax[e * self.n:(e + 1) * self.n] = vmax
             self._fault_zone[e * self.n:(e + 1) * self.n] = fz
         self._obs = out
-        must = out[:, 6] > 0.5
-        stoppable = out[:, 1].astype(float) ** 2 / (2.0 * self.cfg.b_max) <= out[:, 0]
+        must = out[:, I_MUST_STOP] > 0.5
+        stoppable = out[:, I_V].astype(float) ** 2 / (2.0 * self.cfg.b_max) <= out[:, I_D_STOP]
         self._halt_ok = must & (self._halt_ok | stoppable)
         return out
 
@@ -201,7 +202,7 @@ class MultiAgentEnv:
         a = np.clip(np.asarray(actions, dtype=float).reshape(self.n_agents), -self.cfg.b_max, self.cfg.a_max)
         n, dt, rp = self.n, self.cfg.dt, self.cfg.reward
         # halt lines in force before the step (see _halt_ok)
-        d_halt = self._obs[:, 0].astype(float)
+        d_halt = self._obs[:, I_D_STOP].astype(float)
         could_stop = self._halt_ok.copy()
         travelled = np.empty(self.n_agents)
         v_after = np.empty(self.n_agents)
