@@ -154,6 +154,18 @@ def check_sim_config(options: dict) -> None:
         raise SweepError(f"bad simulation settings: {e}") from None
 
 
+def check_sumo_maps(maps) -> None:
+    """Every map has a SUMO net that passes the route-mapping check, or the sweep fails up front."""
+    from coopcli.map.scenario_io import load_scenario
+    from coopcli.simulation.sumo.network import SumoMapError, scene_net
+
+    for path in maps:
+        try:
+            scene_net(load_scenario(Path(path)), Path(path))
+        except SumoMapError as e:
+            raise SweepError(f"--simulator sumo cannot run {path}: {e}") from None
+
+
 SIMULATORS = ("native", "sumo")
 PREDICTION_MODELS = "prediction_models"  # sim option: {"path", "sha256"} of a gap/ + acc/ folder
 
@@ -359,6 +371,8 @@ def run_sweep(
         raise SweepError("--jobs must be a positive number or -1 (all cores)")
     if run_fn is None:
         check_sim_config({**spec.sim_options(), **(exec_options or {})})
+        if spec.sim_options().get("simulator") == "sumo":
+            check_sumo_maps(spec.maps)
     t0 = time.perf_counter()
     runs = expand(spec)
     with ResultsStore(store_path) as store:

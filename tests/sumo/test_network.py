@@ -87,3 +87,17 @@ def test_net_offset_is_applied():
         assert np.linalg.norm(net.offset) > 1.0  # this net is shifted
         assert np.allclose(net.to_map(net.to_sumo(m.routes[0].centerline[:3])), m.routes[0].centerline[:3])
         assert net.routes[0].max_dev < 0.5  # the shifted route lies on its SUMO lanes
+
+
+def test_sweep_on_a_refused_map_stops_up_front_with_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "runs.sqlite"
+    res = subprocess.run([sys.executable, "-m", "coopcli.cli.main", "simulate", "--simulator", "sumo", "--map",
+                          str(ROOT / "maps/narrowing.json"), "--planners", "none", "--cav-shares", "0", "--seeds", "0",
+                          "--jobs", "1", "-o", str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode != 0
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "driven in both directions" in lines[0], res.stderr
+    assert not out.exists()  # nothing ran
