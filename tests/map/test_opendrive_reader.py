@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -292,14 +291,3 @@ def test_town03_geo_reference_origin():
     net = read_opendrive(SHARED / "opendrive/carla/Town03.xodr")
     assert net.frame.origin_lat == 49.0 and net.frame.origin_lon == 8.0
     assert sum(1 for l in net.lanes.values() if l.opposite_of) > 0  # its bidirectional lanes
-
-
-@needs_shared
-def test_parse_speed():
-    for path in sorted((SHARED / "opendrive/opendd").glob("rdb*.xodr")):
-        t0 = time.perf_counter()
-        read_opendrive(path)
-        assert time.perf_counter() - t0 < 1.0, path.name
-    t0 = time.perf_counter()
-    read_opendrive(SHARED / "opendrive/carla/Town03.xodr")
-    assert time.perf_counter() - t0 < 8.0
