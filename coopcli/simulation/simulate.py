@@ -48,6 +48,46 @@ class _Maneuver:
 
 
 
+def receive_plan(cp, mt, per, man: _Maneuver, plan: Plan, trips_then: np.ndarray, t: float, trip: np.ndarray,
+                 valid: np.ndarray, cav: np.ndarray, route: np.ndarray, s: np.ndarray, v: np.ndarray,
+                 hl: np.ndarray) -> _Maneuver | None:
+    """The maneuver the CAVs act on after receiving `plan` at t [s] (computed for the trips
+    `trips_then`), or None if a CAV rejects it: a constraint it cannot meet (cav.rejects) or a
+    priority taken away that it can no longer give up (cav.revokes_commitment). On None the
+    maneuver in force stays (emptying it took priority away from CAVs that could no longer stop)
+    and the caller counts an abort. s, v, hl (N,) [m, m/s, m]; shared by the native and SUMO loops."""
+    same = (trips_then == trip) & valid & cav
+    c = plan.constraints
+    keep = same[c.vehicle] & same[c.partner]
+    front, rear = s + hl, s - hl
+    bad = rejects(cp, t, front, rear, v, mt.v_cap[route], c.vehicle[keep], c.s[keep], c.t_min[keep], c.t_max[keep], hl)
+    ok_pair = same[:, None] & same[None, :]
+    # cz[i, j, z]: the true routes of i and j conflict in zone z (both in the scene)
+    cz = mt.conflict[:, route][:, :, route].transpose(1, 2, 0) & valid[:, None, None] & valid[None, :, None]
+    if np.any(bad) or np.any(revokes_commitment(cp, front, rear, v, per.i_stop, per.i_target, cz,
+                                                man.priority, plan.priority & ok_pair)):
+        return None
+    tm = np.full(man.t_min.shape, -np.inf)
+    fin = keep & np.isfinite(c.t_min)
+    np.maximum.at(tm, (c.vehicle[fin], c.zone[fin]), c.t_min[fin])
+    return _Maneuver(t_min=tm, priority=plan.priority & ok_pair, nc=plan.nc & ok_pair)
+
+
+def leave_at(sx: np.ndarray, route_len: np.ndarray, exit_margin: float) -> np.ndarray:
+    """(N,) [m] centre arc length past which a vehicle's trip is over: exit_margin past its exit
+    border sx, or 0.5 m before its route's end. A route may end at its exit border (real maps drawn
+    up to the scene edge): then the vehicle leaves once past the border, never before it (the trip
+    would not count as completed)."""
+    return np.maximum(np.minimum(sx + exit_margin, route_len - 0.5), sx)
+
+
+def entered_at_insertion(t: float, s: float, s_entry: float) -> bool:
+    """A vehicle (re)inserted at t [s] > 0 at centre s [m] at or past its route's entry border s_entry
+    (a real map drawn only up to the junction: the route starts inside the scene) has entered the
+    scene at its insertion."""
+    return t > 0 and s >= s_entry
+
+
 _INDEX: dict[int, tuple[ScenarioMap, SceneIndex]] = {}
 
 
@@ -141,7 +181,7 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
         trip[k] = len(trips["slot"])
         # a reinserted vehicle on a route that starts inside the scene (a real map drawn only up to
         # the junction) is in the scene from its insertion on: that is its entry
-        entered = t > 0 and bool(s[k] >= s_entry[route[k]])
+        entered = entered_at_insertion(t, float(s[k]), float(s_entry[route[k]]))
         for key, val in (("slot", k), ("route", int(route[k])), ("cav", bool(cav[k])), ("t_start", t),
                          ("t_end", np.nan), ("entered", entered)):
             trips[key].append(val)
@@ -206,26 +246,12 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
         # --- CAVs receive plans
         while pending and pending[0][0] <= t + 1e-9:
             _, plan, trips_then = pending.pop(0)
-            same = (trips_then == trip) & valid & cav
-            c = plan.constraints
-            keep = same[c.vehicle] & same[c.partner]
-            front, rear = s + hl, s - hl
-            v_cap = mt.v_cap[route]
-            bad = rejects(cp, t, front, rear, v, v_cap, c.vehicle[keep], c.s[keep], c.t_min[keep], c.t_max[keep], hl)
-            ok_pair = same[:, None] & same[None, :]
-            nc = plan.nc & ok_pair
-            cz = mt.conflict[:, route][:, :, route].transpose(1, 2, 0) & valid[:, None, None] & valid[None, :, None]
-            if np.any(bad) or np.any(revokes_commitment(cp, front, rear, v, per.i_stop, per.i_target, cz,
-                                                        man.priority, plan.priority & ok_pair)):
-                # rejected: the maneuver in force stays (emptying it took priority away from CAVs
-                # that could no longer stop), the next cycle plans anew
+            received = receive_plan(cp, mt, per, man, plan, trips_then, t, trip, valid, cav, route, s, v, hl)
+            if received is None:
                 n_aborts += 1
                 previous = None
             else:
-                tm = empty_z.copy()
-                fin = keep & np.isfinite(c.t_min)
-                np.maximum.at(tm, (c.vehicle[fin], c.zone[fin]), c.t_min[fin])
-                man = _Maneuver(t_min=tm, priority=plan.priority & ok_pair, nc=nc)
+                man = received
 
         # --- perception and decisions (compiled loops over the (N, N, Z) pair tables, kernels.py)
         front = s + hl
@@ -276,9 +302,7 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
         s, v = np.where(valid, s_new, s), np.where(valid, v_new, 0.0)
         # trip ends and reinsertion
         t1 = (step + 1) * dt
-        # a route may end at its exit border (real maps drawn up to the scene edge): then the vehicle
-        # leaves once past the border, never before it (the trip would not count as completed)
-        gone = valid & (s > np.maximum(np.minimum(sx + cfg.exit_margin, route_len[route] - 0.5), sx))
+        gone = valid & (s > leave_at(sx, route_len[route], cfg.exit_margin))
         changed = False
         if gone.any():
             valid &= ~gone

@@ -33,20 +33,22 @@ from coopcli.map.scenario import ScenarioMap
 from coopcli.planning.planners import make_planner
 from coopcli.planning.problem import Plan, PlanningProblem, default_prediction_driver
 from coopcli.prediction.state import SLOW_SPEED
-from coopcli.simulation.cav import rejects
 from coopcli.simulation.config import SimConfig
 from coopcli.simulation.kernels import V_STAND
 from coopcli.simulation.kernels import advance as advance_kernel
 from coopcli.simulation.kernels import decide as decide_kernel
 from coopcli.simulation.perception import map_tables, perceive
 from coopcli.simulation.run import SimRun
-from coopcli.simulation.scenario_sampling import SimScenario, reinsert_position, sample_scenario
+from coopcli.simulation.scenario_sampling import SimScenario, reinsert_position, reinsert_speed, sample_scenario
 from coopcli.simulation.simulate import (
     _driver_parts,
     _Maneuver,
+    entered_at_insertion,
+    leave_at,
     model_digest,
     observed_state,
     plan_cycle,
+    receive_plan,
     record_collisions,
     slot_params,
     route_exits,
@@ -266,10 +268,12 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     pending: list[tuple[float, Plan, np.ndarray]] = []
     previous: Plan | None = None
 
-    def start_trip(k: int, t: float) -> None:
+    def start_trip(k: int, t: float, s_k: float) -> None:
+        """A new trip of slot k at t [s], inserted at centre s_k [m] (SUMO reports its s after the step)."""
         trip[k] = len(trips["slot"])
+        entered = entered_at_insertion(t, s_k, float(s_entry[route[k]]))
         for key, val in (("slot", k), ("route", int(route[k])), ("cav", bool(cav[k])), ("t_start", t),
-                         ("t_end", np.nan), ("entered", False)):
+                         ("t_end", np.nan), ("entered", entered)):
             trips[key].append(val)
         pass_of[k] = -1
         for z in np.nonzero(mt.on_zone[route[k]])[0]:
@@ -282,7 +286,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     sim = _Sumo(net, idx, dt, seed, cfg, sc, cav)
     try:
         for k in range(n):
-            start_trip(k, 0.0)
+            start_trip(k, 0.0, float(s[k]))
             vids[k] = f"v{k}.{trip[k]}"
             sim.add(vids[k], int(route[k]), float(s[k]), float(v[k]), float(hl[k]), bool(cav[k]),
                     float(dr.speed_factor[k]), float(dr.T[k]))
@@ -320,22 +324,13 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
                                       cfg, trip, cav & valid, cycles, pending, on_cycle)
             while pending and pending[0][0] <= t + 1e-9:
                 _, plan, trips_then = pending.pop(0)
-                same = (trips_then == trip) & valid & cav
-                c = plan.constraints
-                keep = same[c.vehicle] & same[c.partner]
-                bad = rejects(cp, t, s + hl, s - hl, v, mt.v_cap[route], c.vehicle[keep], c.s[keep], c.t_min[keep],
-                              c.t_max[keep], hl)
-                ok_pair = same[:, None] & same[None, :]
-                nc = plan.nc & ok_pair
-                if np.any(bad):
+                # the native rule (simulate.receive_plan): a rejected plan keeps the maneuver in force
+                received = receive_plan(cp, mt, per, man, plan, trips_then, t, trip, valid, cav, route, s, v, hl)
+                if received is None:
                     n_aborts += 1
-                    man = _Maneuver(t_min=empty_z.copy(), priority=nofalse.copy(), nc=nc)
                     previous = None
                 else:
-                    tm = empty_z.copy()
-                    fin = keep & np.isfinite(c.t_min)
-                    np.maximum.at(tm, (c.vehicle[fin], c.zone[fin]), c.t_min[fin])
-                    man = _Maneuver(t_min=tm, priority=plan.priority & ok_pair, nc=nc)
+                    man = received
 
             # coop's CAV motion planner on SUMO's state (HDV outputs are not used: SUMO drives them)
             d_halt, d_lead, jl, stuck, yields = decide_kernel(
@@ -413,7 +408,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
                 past_all = np.all((front[:, None] >= per.i_stop) | ~mt.on_zone[route], axis=1)
                 release &= ~past_all & (t < release_until) & valid
             # trip ends (past the exit margin, or arrived at the end of the SUMO route) and reinsertion
-            gone = valid & (s > np.minimum(sx + cfg.exit_margin, route_len[route] - 0.5))
+            gone = valid & (s > leave_at(sx, route_len[route], cfg.exit_margin))
             arrived = valid_old & ~valid & np.array([x is not None for x in vids])
             changed = False
             for i in np.nonzero(gone | arrived)[0]:
@@ -429,7 +424,9 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
                                           route[others], s[others], v[others], hl[others])
                 if pos_i is None:
                     continue
-                start_trip(int(i), t1)
+                # capped so that it can stop before its first zone (binds where the route starts close to it)
+                v[i] = reinsert_speed(idx, int(route[i]), pos_i, float(hl[i]), float(v[i]))
+                start_trip(int(i), t1, pos_i)
                 vids[i] = f"v{i}.{trip[i]}"
                 pending_s[i] = pos_i
                 sim.add(vids[i], int(route[i]), pos_i, float(v[i]), float(hl[i]), bool(cav[i]),
