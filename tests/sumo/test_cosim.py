@@ -107,3 +107,82 @@ def test_simulator_enters_the_run_id_only_for_sumo():
     sumo = SweepSpec(maps=(str(MAP),), planners=("none",), cav_shares=(0.0,), seeds=(0,), sim={"simulator": "sumo"})
     assert "simulator" not in native.sim_options()
     assert expand(native)[0][0] != expand(sumo)[0][0]
+
+
+class _HoldThenUnreachable(_HoldOne):
+    """_HoldOne, but while the hold is in force (from T_BAD on) every plan also asks the held CAV to
+    clear a line 50 m past its stop line right now: a constraint it cannot meet, so it rejects the plan."""
+
+    T_BAD = 2.0  # [s]
+
+    def plan(self, problem):
+        from coopcli.planning.problem import Constraints, Plan
+
+        p = super().plan(problem)
+        if self.k is None or not (self.T_BAD <= problem.t <= self.T_MIN):
+            return p
+        i = np.array([self.k, self.k])
+        c = Constraints(vehicle=i, zone=np.array([self.zone] * 2), partner=i.copy(),
+                        s=np.array([self.line, self.line + 50.0]), t_min=np.array([self.T_MIN, -np.inf]),
+                        t_max=np.array([np.inf, problem.t]))
+        return Plan(priority=p.priority, constraints=c, nc=p.nc, order=p.order, t=problem.t)
+
+
+def test_a_rejected_plan_keeps_the_maneuver_in_force(scene, monkeypatch):
+    """As natively (simulate.receive_plan): a CAV rejecting a plan leaves the t_min in force; emptying
+    the maneuver (the co-simulation's old rule) released the held CAV before T_MIN."""
+    from coopcli.simulation import simulate
+    from coopcli.simulation.config import SimConfig
+    from coopcli.simulation.sumo import cosim
+
+    assert cosim.receive_plan is simulate.receive_plan and cosim.leave_at is simulate.leave_at
+    stub = _HoldThenUnreachable()
+    monkeypatch.setattr(cosim, "make_planner", lambda name, cfg: stub)
+    seen = []  # (t [s], t_min (N, Z) [s]) the CAV motion planner acted on at each step
+    decide = cosim.decide_kernel
+
+    def spy(*args):
+        seen.append((args[13], args[-3].copy()))
+        return decide(*args)
+
+    monkeypatch.setattr(cosim, "decide_kernel", spy)
+    run = cosim.simulate_run_sumo(scene, "stub", 1.0, 3, SimConfig(duration=14.0), map_path=MAP)
+    assert stub.k is not None and run.n_aborts > 0
+    held = [tm[stub.k, stub.zone] for t, tm in seen if 1.0 <= t <= stub.T_MIN]
+    assert held and np.all(np.asarray(held) == stub.T_MIN)  # in force from the first plan to T_MIN
+    first = np.nonzero(run.trip_slot == stub.k)[0][0]
+    rows = np.nonzero((run.pass_trip == first) & (run.pass_zone == stub.zone))[0]
+    t_enter = run.pass_t_enter[rows[0]]
+    assert np.isnan(t_enter) or t_enter >= stub.T_MIN - 1e-6
+    assert run.v[int(7.0 / 0.1), stub.k] < 3.0
+
+
+def test_short_approaches_reinsert_and_complete_trips_in_sumo():
+    """inD bendplatz (routes start ~30 m before their zones and end at the exit border), as the native
+    test: reinserted vehicles depart slow enough to stop before the zone, inserted inside the scene
+    they have entered it, and every trip of a slot but its last has ended past the exit border."""
+    from coopcli.map.scenario_io import load_scenario
+    from coopcli.simulation.scenario_sampling import first_stop
+    from coopcli.simulation.config import SimConfig
+    from coopcli.simulation.simulate import scene_index
+    from coopcli.simulation.sumo import simulate_run_sumo
+
+    path = ROOT / "maps/real/ind/bendplatz.json"
+    m = load_scenario(path)
+    stop0 = first_stop(scene_index(m))
+    run = simulate_run_sumo(m, "none", 0.0, 0, SimConfig(duration=30.0), map_path=path)
+    later = np.nonzero(run.trip_t_start > 0)[0]
+    assert len(later) >= 10
+    for k in later:
+        steps = np.nonzero(run.trip[:, run.trip_slot[k]] == k)[0]
+        if not len(steps):
+            continue  # SUMO had not inserted it by the end of the run
+        step, slot = int(steps[0]), run.trip_slot[k]
+        room = stop0[run.trip_route[k]] - (run.s[step, slot] + 0.5 * run.length[slot]) - 5.0
+        # SUMO places the vehicle within a step's travel of where coop asked
+        assert run.v[step, slot] <= np.sqrt(2 * 2.0 * max(room, 0.0)) + 0.5
+        if run.s[step, slot] >= m.routes[run.trip_route[k]].s_entry:
+            assert run.trip_entered_scene[k]
+    for slot in range(run.trip.shape[1]):
+        ks = np.nonzero(run.trip_slot == slot)[0]
+        assert np.all(np.isfinite(run.trip_t_end[ks[:-1]]))

@@ -66,6 +66,7 @@ HDV_MODEL_NAME = "SUMO Krauss + SUMO junction model (coopcli.simulation.sumo)"
 PROJECT_BACK = 3.0  # [m] a vehicle's new arc length is searched in [s_prev - this, s_prev + v dt + PROJECT_AHEAD]
 PROJECT_AHEAD = 6.0  # [m]
 EMERGENCY_EXTRA = 2.0  # [m/s^2] a CAV's emergency deceleration in SUMO: b_max + this
+ARRIVE_SLACK = 2.0  # [m] SUMO's route end may lie this much before coop's (route mapping deviation <= 1.5 m)
 
 _NETS: dict[tuple[int, str], tuple[ScenarioMap, SumoNet]] = {}
 
@@ -410,6 +411,14 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
             # trip ends (past the exit margin, or arrived at the end of the SUMO route) and reinsertion
             gone = valid & (s > leave_at(sx, route_len[route], cfg.exit_margin))
             arrived = valid_old & ~valid & np.array([x is not None for x in vids])
+            # SUMO ends a route when the front reaches its end: on a route ending at its exit border the
+            # centre never got past the border (leave_at), yet the vehicle left the scene there. Its trip
+            # ends when the centre would have crossed the border at its last speed, at the latest at t1.
+            v_last = rec["v"][step]
+            for i in np.nonzero(arrived & (s_old + hl + v_last * dt >= sx - ARRIVE_SLACK))[0]:
+                if np.isnan(trips["t_end"][trip[i]]):
+                    t_cross = t + max(sx[i] - s_old[i], 0.0) / max(v_last[i], 1e-6)
+                    trips["t_end"][trip[i]] = min(t_cross, t1)
             changed = False
             for i in np.nonzero(gone | arrived)[0]:
                 if gone[i]:
