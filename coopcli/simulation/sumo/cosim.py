@@ -17,7 +17,11 @@ under the shield's cap (docs/sumo.md). The edge server
 and accelerations. Traffic is the native scenario sampling (same seed -> same routes, spawns,
 drivers and CAV ranking), spawned and reinserted through `vehicle.add` at the mapped SUMO lane
 positions. Zone passages, trips, collisions (2D rectangles of the SUMO poses) and t_min
-violations are recorded as in the native simulator, so `coopcli.metrics` is unchanged.
+violations are recorded as in the native simulator, so `coopcli.metrics` is unchanged. The rules
+both loops share are the native functions, not copies: receiving a plan (`receive_plan`: rejection,
+a rejected plan keeps the maneuver in force), the trip end (`leave_at`), reinsertion
+(`reinsert_position`, `reinsert_speed`) and entry at insertion (`entered_at_insertion`). SUMO's
+own addition: a vehicle SUMO ends at its route's end has left the scene (its trip ends).
 """
 
 from __future__ import annotations
