@@ -159,16 +159,9 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
 
     # records
     T1 = n_steps + 1
-    rec = {k: np.zeros((T1, n)) for k in ("s", "v", "a", "x", "y", "heading")}
-    rec_route = np.zeros((T1, n), dtype=np.intp)
-    rec_trip = np.full((T1, n), -1, dtype=np.intp)
-    trips: dict[str, list] = {k: [] for k in ("slot", "route", "cav", "t_start", "t_end", "entered")}
-    passes: dict[str, list] = {k: [] for k in ("trip", "zone", "t_enter", "t_exit")}
-    pass_of = np.full((n, n_z), -1, dtype=np.intp)  # (slot, zone) -> passage row of the current trip
-    colls: dict[str, list] = {k: [] for k in ("t", "a", "b", "kind")}
-    seen_pairs: set[tuple[int, int]] = set()
-    trip = np.full(n, -1, dtype=np.intp)
-    cycles: dict[str, list] = {k: [] for k in ("t", "ms", "overrun", "fallback")}
+    log = RunLog.empty(T1, n, n_z)
+    rec, rec_route, rec_trip, trip, pass_of = log.rec, log.rec_route, log.rec_trip, log.trip, log.pass_of
+    trips, passes, colls, cycles, seen_pairs = log.trips, log.passes, log.colls, log.cycles, log.seen_pairs
     n_aborts = 0
     n_violations = 0
     n_deadlocks = 0
@@ -178,20 +171,8 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
     yields = np.zeros(n, dtype=bool)  # halting for a vehicle it yields to (last step)
 
     def start_trip(k: int, t: float) -> None:
-        trip[k] = len(trips["slot"])
-        # a reinserted vehicle on a route that starts inside the scene (a real map drawn only up to
-        # the junction) is in the scene from its insertion on: that is its entry
-        entered = entered_at_insertion(t, float(s[k]), float(s_entry[route[k]]))
-        for key, val in (("slot", k), ("route", int(route[k])), ("cav", bool(cav[k])), ("t_start", t),
-                         ("t_end", np.nan), ("entered", entered)):
-            trips[key].append(val)
-        pass_of[k] = -1
-        for z in np.nonzero(mt.on_zone[route[k]])[0]:
-            pass_of[k, z] = len(passes["trip"])
-            passes["trip"].append(int(trip[k]))
-            passes["zone"].append(int(z))
-            passes["t_enter"].append(np.nan)
-            passes["t_exit"].append(np.nan)
+        log.start_trip(k, t, int(route[k]), bool(cav[k]), entered_at_insertion(t, float(s[k]), float(s_entry[route[k]])),
+                       mt.on_zone[route[k]])
 
     for k in range(n):
         start_trip(k, 0.0)
@@ -326,32 +307,88 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
             per, per_key = perceive(idx, mt, route, s, valid), perception_key()
         record(step + 1, t1)
 
-    def arr(x, dtype=float):
-        return np.asarray(x, dtype=dtype)
+    meta = run_meta(scenario, planner, cav_share, seed, cfg, driver, n, "native", HDV_MODEL_NAME,
+                    "constraint-honouring IDM (coopcli.simulation.cav)")
+    return log.to_run(dt, cav, length, width, meta, n_aborts, n_violations, n_deadlocks)
 
-    meta = {
+
+@dataclass
+class RunLog:
+    """What a run records, kept alike by the native and the SUMO loop: per step (T1, N) the state
+    of every slot and its trip id (-1: no trip), and rows of trips, zone passages, collisions and
+    planner cycles (column lists, turned into `SimRun` arrays at the end)."""
+
+    rec: dict[str, np.ndarray]  # s, v, a, x, y, heading: (T1, N) [m, m/s, m/s^2, m, m, rad]
+    rec_route: np.ndarray  # (T1, N)
+    rec_trip: np.ndarray  # (T1, N)
+    trip: np.ndarray  # (N,) current trip of each slot
+    pass_of: np.ndarray  # (N, Z) passage row of the slot's current trip at each zone, -1: not on its route
+    trips: dict[str, list]
+    passes: dict[str, list]
+    colls: dict[str, list]
+    cycles: dict[str, list]
+    seen_pairs: set[tuple[int, int]]
+
+    @classmethod
+    def empty(cls, n_samples: int, n: int, n_zones: int) -> RunLog:
+        return cls(
+            rec={k: np.zeros((n_samples, n)) for k in ("s", "v", "a", "x", "y", "heading")},
+            rec_route=np.zeros((n_samples, n), dtype=np.intp), rec_trip=np.full((n_samples, n), -1, dtype=np.intp),
+            trip=np.full(n, -1, dtype=np.intp), pass_of=np.full((n, n_zones), -1, dtype=np.intp),
+            trips={k: [] for k in ("slot", "route", "cav", "t_start", "t_end", "entered")},
+            passes={k: [] for k in ("trip", "zone", "t_enter", "t_exit")},
+            colls={k: [] for k in ("t", "a", "b", "kind")},
+            cycles={k: [] for k in ("t", "ms", "overrun", "fallback")}, seen_pairs=set())
+
+    def start_trip(self, k: int, t: float, route: int, is_cav: bool, entered: bool, on_zone: np.ndarray) -> None:
+        """Slot k starts a new trip at t [s] on `route`; on_zone (Z,) bool: the route's zones (one passage row each)."""
+        self.trip[k] = len(self.trips["slot"])
+        for key, val in (("slot", k), ("route", route), ("cav", is_cav), ("t_start", t), ("t_end", np.nan),
+                         ("entered", entered)):
+            self.trips[key].append(val)
+        self.pass_of[k] = -1
+        for z in np.nonzero(on_zone)[0]:
+            self.pass_of[k, z] = len(self.passes["trip"])
+            self.passes["trip"].append(int(self.trip[k]))
+            self.passes["zone"].append(int(z))
+            self.passes["t_enter"].append(np.nan)
+            self.passes["t_exit"].append(np.nan)
+
+    def to_run(self, dt: float, cav: np.ndarray, length: np.ndarray, width: np.ndarray, meta: dict,
+               n_aborts: int, n_violations: int, n_deadlocks: int) -> SimRun:
+        def arr(x, dtype=float):
+            return np.asarray(x, dtype=dtype)
+
+        trips, passes, colls, cycles = self.trips, self.passes, self.colls, self.cycles
+        return SimRun(
+            t=np.arange(len(self.rec_route)) * dt, route=self.rec_route, trip=self.rec_trip, s=self.rec["s"],
+            v=self.rec["v"], a=self.rec["a"], x=self.rec["x"], y=self.rec["y"], heading=self.rec["heading"],
+            slot_is_cav=cav.copy(), length=length, width=width,
+            trip_slot=arr(trips["slot"], np.intp), trip_route=arr(trips["route"], np.intp),
+            trip_is_cav=arr(trips["cav"], bool), trip_t_start=arr(trips["t_start"]), trip_t_end=arr(trips["t_end"]),
+            trip_entered_scene=arr(trips["entered"], bool),
+            pass_trip=arr(passes["trip"], np.intp), pass_zone=arr(passes["zone"], np.intp),
+            pass_t_enter=arr(passes["t_enter"]), pass_t_exit=arr(passes["t_exit"]),
+            coll_t=arr(colls["t"]), coll_trip_a=arr(colls["a"], np.intp), coll_trip_b=arr(colls["b"], np.intp),
+            coll_kind=np.asarray(colls["kind"], dtype=object),
+            cycle_ms=arr(cycles["ms"]), cycle_overrun=arr(cycles["overrun"], bool), meta=meta,
+            cycle_t=arr(cycles["t"]), cycle_fallback=arr(cycles["fallback"], bool), n_aborts=n_aborts,
+            tmin_violations=n_violations, n_deadlocks=n_deadlocks,
+        )
+
+
+def run_meta(scenario: ScenarioMap, planner: str, cav_share: float, seed: int, cfg: SimConfig, driver, n: int,
+             simulator: str, hdv_model: str, cav_model: str) -> dict:
+    """The run's `meta` common to both simulators (models by name and digest)."""
+    return {
         "map": scenario.name, "scene_kind": scenario.kind.value, "planner": planner, "cav_share": float(cav_share),
-        "seed": int(seed), "dt": dt, "duration": float(cfg.duration), "n_vehicles": n,
-        "latency": cfg.latency, "realtime": cfg.realtime, "simulator": "native",
-        "hdv_model": {"name": HDV_MODEL_NAME, "hash": cfg.hdv.digest()},
-        "cav_model": {"name": "constraint-honouring IDM (coopcli.simulation.cav)", "hash": model_digest(cfg.cav)},
+        "seed": int(seed), "dt": cfg.dt, "duration": float(cfg.duration), "n_vehicles": n,
+        "latency": cfg.latency, "realtime": cfg.realtime, "simulator": simulator,
+        "hdv_model": {"name": hdv_model, "hash": cfg.hdv.digest()},
+        "cav_model": {"name": cav_model, "hash": model_digest(cfg.cav)},
         "prediction_model": {"name": type(driver).__name__ + _driver_parts(driver), "hash": model_digest(driver)},
         "planner_config": model_digest(cfg.planner),
     }
-    return SimRun(
-        t=np.arange(T1) * dt, route=rec_route, trip=rec_trip, s=rec["s"], v=rec["v"], a=rec["a"],
-        x=rec["x"], y=rec["y"], heading=rec["heading"], slot_is_cav=cav.copy(), length=length, width=width,
-        trip_slot=arr(trips["slot"], np.intp), trip_route=arr(trips["route"], np.intp),
-        trip_is_cav=arr(trips["cav"], bool), trip_t_start=arr(trips["t_start"]), trip_t_end=arr(trips["t_end"]),
-        trip_entered_scene=arr(trips["entered"], bool),
-        pass_trip=arr(passes["trip"], np.intp), pass_zone=arr(passes["zone"], np.intp),
-        pass_t_enter=arr(passes["t_enter"]), pass_t_exit=arr(passes["t_exit"]),
-        coll_t=arr(colls["t"]), coll_trip_a=arr(colls["a"], np.intp), coll_trip_b=arr(colls["b"], np.intp),
-        coll_kind=np.asarray(colls["kind"], dtype=object),
-        cycle_ms=arr(cycles["ms"]), cycle_overrun=arr(cycles["overrun"], bool), meta=meta,
-        cycle_t=arr(cycles["t"]), cycle_fallback=arr(cycles["fallback"], bool), n_aborts=n_aborts,
-        tmin_violations=n_violations, n_deadlocks=n_deadlocks,
-    )
 
 
 def record_collisions(x: np.ndarray, y: np.ndarray, h: np.ndarray, length: np.ndarray, width: np.ndarray,

@@ -45,15 +45,15 @@ from coopcli.simulation.perception import map_tables, perceive
 from coopcli.simulation.run import SimRun
 from coopcli.simulation.scenario_sampling import SimScenario, reinsert_position, reinsert_speed, sample_scenario
 from coopcli.simulation.simulate import (
-    _driver_parts,
     _Maneuver,
     entered_at_insertion,
     leave_at,
-    model_digest,
     observed_state,
     plan_cycle,
     receive_plan,
     record_collisions,
+    run_meta,
+    RunLog,
     slot_params,
     route_exits,
     scene_index,
@@ -249,16 +249,9 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     pending_s = s.copy()  # arc length where a not-yet-inserted vehicle was placed
 
     T1 = n_steps + 1
-    rec = {k: np.zeros((T1, n)) for k in ("s", "v", "a", "x", "y", "heading")}
-    rec_route = np.zeros((T1, n), dtype=np.intp)
-    rec_trip = np.full((T1, n), -1, dtype=np.intp)
-    trips: dict[str, list] = {k: [] for k in ("slot", "route", "cav", "t_start", "t_end", "entered")}
-    passes: dict[str, list] = {k: [] for k in ("trip", "zone", "t_enter", "t_exit")}
-    pass_of = np.full((n, n_z), -1, dtype=np.intp)
-    colls: dict[str, list] = {k: [] for k in ("t", "a", "b", "kind")}
-    seen_pairs: set[tuple[int, int]] = set()
-    trip = np.full(n, -1, dtype=np.intp)
-    cycles: dict[str, list] = {k: [] for k in ("t", "ms", "overrun", "fallback")}
+    log = RunLog.empty(T1, n, n_z)
+    rec, rec_route, rec_trip, trip, pass_of = log.rec, log.rec_route, log.rec_trip, log.trip, log.pass_of
+    trips, passes, colls, cycles, seen_pairs = log.trips, log.passes, log.colls, log.cycles, log.seen_pairs
     n_aborts = n_violations = n_deadlocks = n_insert_wait = n_handed = n_shield = 0
     pose = {"x": np.zeros(n), "y": np.zeros(n), "h": np.zeros(n)}  # centre poses SUMO reported last
     t_cav_stand = np.zeros(n)  # [s] how long each CAV has been commanded to stand
@@ -275,18 +268,8 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
 
     def start_trip(k: int, t: float, s_k: float) -> None:
         """A new trip of slot k at t [s], inserted at centre s_k [m] (SUMO reports its s after the step)."""
-        trip[k] = len(trips["slot"])
-        entered = entered_at_insertion(t, s_k, float(s_entry[route[k]]))
-        for key, val in (("slot", k), ("route", int(route[k])), ("cav", bool(cav[k])), ("t_start", t),
-                         ("t_end", np.nan), ("entered", entered)):
-            trips[key].append(val)
-        pass_of[k] = -1
-        for z in np.nonzero(mt.on_zone[route[k]])[0]:
-            pass_of[k, z] = len(passes["trip"])
-            passes["trip"].append(int(trip[k]))
-            passes["zone"].append(int(z))
-            passes["t_enter"].append(np.nan)
-            passes["t_exit"].append(np.nan)
+        log.start_trip(k, t, int(route[k]), bool(cav[k]), entered_at_insertion(t, s_k, float(s_entry[route[k]])),
+                       mt.on_zone[route[k]])
 
     sim = _Sumo(net, idx, dt, seed, cfg, sc, cav)
     try:
@@ -456,36 +439,12 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     finally:
         sim.close()
 
-    def arr(x, dtype=float):
-        return np.asarray(x, dtype=dtype)
-
-    meta = {
-        "map": scenario.name, "scene_kind": scenario.kind.value, "planner": planner, "cav_share": float(cav_share),
-        "seed": int(seed), "dt": dt, "duration": float(cfg.duration), "n_vehicles": n,
-        "latency": cfg.latency, "realtime": cfg.realtime, "simulator": "sumo",
-        "sumo": {"version": _version(), "api": traci_module().__name__, "cav_speed_mode": CAV_SPEED_MODE,
-                 "max_route_dev_m": max(r.max_dev for r in net.routes), "insert_wait_steps": n_insert_wait,
-                 "gridlock_handovers": n_handed, "departures_slowed": sim.n_slowed, "shield_steps": n_shield},
-        "hdv_model": {"name": HDV_MODEL_NAME, "hash": cfg.hdv.digest()},
-        "cav_model": {"name": "constraint-honouring IDM (coopcli.simulation.cav) via libsumo setSpeed",
-                      "hash": model_digest(cfg.cav)},
-        "prediction_model": {"name": type(driver).__name__ + _driver_parts(driver), "hash": model_digest(driver)},
-        "planner_config": model_digest(cfg.planner),
-    }
-    return SimRun(
-        t=np.arange(T1) * dt, route=rec_route, trip=rec_trip, s=rec["s"], v=rec["v"], a=rec["a"],
-        x=rec["x"], y=rec["y"], heading=rec["heading"], slot_is_cav=cav.copy(), length=length, width=width,
-        trip_slot=arr(trips["slot"], np.intp), trip_route=arr(trips["route"], np.intp),
-        trip_is_cav=arr(trips["cav"], bool), trip_t_start=arr(trips["t_start"]), trip_t_end=arr(trips["t_end"]),
-        trip_entered_scene=arr(trips["entered"], bool),
-        pass_trip=arr(passes["trip"], np.intp), pass_zone=arr(passes["zone"], np.intp),
-        pass_t_enter=arr(passes["t_enter"]), pass_t_exit=arr(passes["t_exit"]),
-        coll_t=arr(colls["t"]), coll_trip_a=arr(colls["a"], np.intp), coll_trip_b=arr(colls["b"], np.intp),
-        coll_kind=np.asarray(colls["kind"], dtype=object),
-        cycle_ms=arr(cycles["ms"]), cycle_overrun=arr(cycles["overrun"], bool), meta=meta,
-        cycle_t=arr(cycles["t"]), cycle_fallback=arr(cycles["fallback"], bool), n_aborts=n_aborts,
-        tmin_violations=n_violations, n_deadlocks=n_deadlocks,
-    )
+    meta = run_meta(scenario, planner, cav_share, seed, cfg, driver, n, "sumo", HDV_MODEL_NAME,
+                    "constraint-honouring IDM (coopcli.simulation.cav) via libsumo setSpeed")
+    meta["sumo"] = {"version": _version(), "api": traci_module().__name__, "cav_speed_mode": CAV_SPEED_MODE,
+                    "max_route_dev_m": max(r.max_dev for r in net.routes), "insert_wait_steps": n_insert_wait,
+                    "gridlock_handovers": n_handed, "departures_slowed": sim.n_slowed, "shield_steps": n_shield}
+    return log.to_run(dt, cav, length, width, meta, n_aborts, n_violations, n_deadlocks)
 
 
 _VERSION: list[str] = []
