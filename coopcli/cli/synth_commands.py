@@ -32,6 +32,8 @@ def synth_dataset_cmd(
     border_margin: Annotated[float, typer.Option(help="field of view = scene radius + this [m]")] = 10.0,
     pedestrians: Annotated[int, typer.Option(min=0, help="pedestrians per recording")] = 2,
     seed: Annotated[int, typer.Option(help="seed of the traffic and the noise")] = 0,
+    gap_distance_weight: Annotated[float, typer.Option(help="drivers judge an approaching vehicle this much by distance, the rest by time (0-1; docs/datasets.md)")] = 0.5,
+    impatience: Annotated[float, typer.Option(help="critical gap lost per second standing at the line [s/s] (0: none)")] = 0.05,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
     """Simulated human-driven traffic (NOT real data) written as inD, openDD or INTERACTION recordings."""
@@ -47,7 +49,8 @@ def synth_dataset_cmd(
     try:
         params = SynthParams(minutes=minutes, recording_minutes=recording_minutes, min_vehicles=n_min, max_vehicles=n_max,
                              pos_noise=pos_noise, heading_noise_deg=heading_noise, border_margin=border_margin,
-                             pedestrians=pedestrians, seed=seed)
+                             pedestrians=pedestrians, seed=seed, gap_distance_weight=gap_distance_weight,
+                             impatience=impatience)
     except ValueError as e:
         raise UsageError(str(e)) from None
     scenario = load_scenario(map_file)

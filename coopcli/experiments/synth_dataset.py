@@ -6,7 +6,15 @@ train -> evaluate) can run and be checked without a download, and to train the s
 weights. No rule below depends on the map: every map gets the same demand and the same checks.
 
 * Traffic: `simulate_run(scenario, "none", cav_share=0.0, sim_seed, SimConfig(duration=recording_s,
-  n_vehicles=n))` (every vehicle an HDV of `coopcli.simulation.hdv`). The simulator keeps `n`
+  n_vehicles=n, hdv=...))` (every vehicle an HDV of `coopcli.simulation.hdv`).
+* Drivers: the simulator's HDV model with its two documented departures from the critical-gap rule
+  turned on: `gap_distance_weight` = 0.5 (the approaching vehicle judged half by time, half by
+  distance; Davis & Swenson 2004 found distance the most reliable predictor, time and speed weaker)
+  and `impatience` = 0.05 s/s (the critical gap shrinks by 1 s per 20 s standing at the line, to the
+  follow-up time). Without them the recordings' drivers ARE the critical-gap rule with noise, the
+  very baseline MLP_gap is compared with, so that comparison could not show anything (measured:
+  the rule then wins or ties on main-road and t-junction, docs/evaluation.md). Both are options
+  (`--gap-distance-weight`, `--impatience`; 0 and 0 give the simulation experiments' drivers). The simulator keeps `n`
   vehicles in the scene and reinserts a vehicle that left at once on the same route, so the demand
   is set by `n` and the scene's capacity.
 * Demand, drawn per recording: `n` uniform in [`min_vehicles`, `max_vehicles`] = [3, 10]. A fixed
@@ -67,6 +75,7 @@ from coopcli.datasets.writers import write_ind, write_interaction, write_opendd
 from coopcli.fileio import atomic_write_text
 from coopcli.map.scenario import ScenarioMap
 from coopcli.simulation.config import SimConfig
+from coopcli.simulation.hdv import HDVParams
 from coopcli.simulation.io import tracks_table
 from coopcli.simulation.simulate import simulate_run
 
@@ -92,6 +101,8 @@ class SynthParams:
     border_margin: float = 10.0  # [m] field of view = scene radius + this
     pedestrians: int = 2  # per recording
     seed: int = 0
+    gap_distance_weight: float = 0.5  # [-] HDVParams.gap_distance_weight of the recorded drivers
+    impatience: float = 0.05  # [s/s] HDVParams.impatience of the recorded drivers
 
     def __post_init__(self) -> None:
         if not (self.minutes > 0 and self.recording_minutes > 0):
@@ -102,6 +113,11 @@ class SynthParams:
             raise ValueError("max_stand must be > 0")
         if min(self.pos_noise, self.heading_noise_deg, self.speed_noise, self.border_margin) < 0 or self.pedestrians < 0:
             raise ValueError("noise, border_margin and pedestrians must be >= 0")
+        self.hdv()  # checks gap_distance_weight and impatience
+
+    def hdv(self) -> HDVParams:
+        """The recorded drivers: the simulator's HDV model with this gap judgement and impatience."""
+        return HDVParams(gap_distance_weight=self.gap_distance_weight, impatience=self.impatience)
 
     @property
     def n_recordings(self) -> int:
@@ -197,7 +213,7 @@ def _traffic(scenario: ScenarioMap, index: int, params: SynthParams):
         rng = np.random.default_rng([params.seed, index, k, 11])
         n = int(rng.integers(params.min_vehicles, params.max_vehicles + 1))
         sim_seed = params.seed * 100_000 + 100 * index + k
-        run = simulate_run(scenario, "none", 0.0, sim_seed, SimConfig(duration=duration, n_vehicles=n))
+        run = simulate_run(scenario, "none", 0.0, sim_seed, SimConfig(duration=duration, n_vehicles=n, hdv=params.hdv()))
         stand = longest_stand(run)
         ok = stand <= params.max_stand and not _stalled(run)
         if ok:

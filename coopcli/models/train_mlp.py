@@ -10,8 +10,11 @@ torch is imported only inside the training functions: no other command pays for 
   row split would leak): `val_fraction` = 20 % of the recordings (at least one), chosen with the seed.
 * MLP_gap: intersection and roundabout samples of the training split are resampled to equal
   counts (the smaller group drawn with replacement), as in DESIGN.md; validation is not resampled.
-* Adam (lr 3e-3), mini-batches of 256, `epochs` = 150; torch and numpy seeded; one thread so
-  that a run is reproducible.
+* Adam (lr 3e-3), mini-batches of 256, at most `epochs` = 150; early stopping on the validation
+  split: the weights of the epoch with the lowest validation loss are kept, and training stops
+  `patience` = 30 epochs after it (`epoch_kept` in the metrics). Without it MLP_gap learned the
+  training recordings' trajectories (near 100 % on them) and lost to the critical-gap rule on
+  held-out ones. torch and numpy seeded; one thread so that a run is reproducible.
 * Metrics on the validation split, next to a constant baseline: for MLP_gap BCE and accuracy vs
   the training base rate; for MLP_acc MSE and RMSE vs the training mean acceleration.
 """
@@ -45,8 +48,11 @@ class TrainConfig:
     batch_size: int = 256
     val_fraction: float = 0.2
     seed: int = 0
+    patience: int = 30  # [epochs] early stopping: stop this long after the best validation loss
 
     def __post_init__(self) -> None:
+        if self.patience < 1:
+            raise ValueError("patience must be >= 1 epoch")
         if self.epochs < 1 or self.batch_size < 1 or not (0 < self.val_fraction < 1) or not self.lr > 0:
             raise ValueError("epochs, batch_size >= 1, 0 < val_fraction < 1, lr > 0")
 
@@ -128,7 +134,12 @@ def _norm(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _fit(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
-         on_epoch: Callable[[int, int, float], None] | None):
+         on_epoch: Callable[[int, int, float], None] | None,
+         x_val: np.ndarray | None = None, y_val: np.ndarray | None = None):
+    """The trained torch module, torch's version and the epoch kept. With a validation split
+    (x_val, y_val), the weights of the epoch with the lowest validation loss are kept (early
+    stopping; training stops `cfg.patience` epochs after the best): samples of one recording are
+    strongly correlated, so the network otherwise learns the training recordings' trajectories."""
     import torch  # noqa: PLC0415 (training only)
 
     torch.manual_seed(cfg.seed)
@@ -144,6 +155,11 @@ def _fit(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     xt = torch.tensor(x, dtype=torch.float32)
     yt = torch.tensor(y, dtype=torch.float32)[:, None]
+    watch = x_val is not None and y_val is not None and len(x_val) > 0
+    if watch:
+        xv = torch.tensor(x_val, dtype=torch.float32)
+        yv = torch.tensor(y_val, dtype=torch.float32)[:, None]
+    best, best_ep, best_state = np.inf, cfg.epochs, None
     gen = torch.Generator().manual_seed(cfg.seed)
     n = len(xt)
     for ep in range(cfg.epochs):
@@ -158,7 +174,17 @@ def _fit(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
             total += float(loss.detach()) * len(b)
         if on_epoch:
             on_epoch(ep + 1, cfg.epochs, total / n)
-    return net, torch.__version__
+        if watch:
+            with torch.no_grad():
+                vl = float(loss_fn(net(xv), yv))
+            if vl < best:
+                best, best_ep = vl, ep + 1
+                best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+            elif ep + 1 - best_ep >= cfg.patience:
+                break
+    if best_state is not None:
+        net.load_state_dict(best_state)
+    return net, torch.__version__, best_ep
 
 
 def _to_numpy(module, mean: np.ndarray, std: np.ndarray) -> MLP:
@@ -192,7 +218,7 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     rows, bal = _balance(df["scene_kind"].to_numpy()[~val], rng)
     xtr, ytr = x[~val][rows], y[~val][rows]
     mean, std = _norm(xtr)
-    module, tv = _fit((xtr - mean) / std, ytr, "bce", cfg, on_epoch)
+    module, tv, best_ep = _fit((xtr - mean) / std, ytr, "bce", cfg, on_epoch, (x[val] - mean) / std, y[val])
     net = _to_numpy(module, mean, std)
     p = 1.0 / (1.0 + np.exp(-reference_forward(net, x[val])[:, 0]))
     base = float(ytr.mean())
@@ -203,7 +229,7 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
         "val_bce": _bce(p, yv), "val_accuracy": float(np.mean((p > 0.5) == (yv > 0.5))),
         "baseline_bce": _bce(np.full(len(yv), base), yv),
         "baseline_accuracy": float(np.mean(yv == float(base > 0.5))),
-        "train_base_rate": base,
+        "train_base_rate": base, "epoch_kept": best_ep,
     }
     meta = _meta(cfg, fp, metrics, tv, {"balance": bal})
     return Trained("gap", net, 1.0, meta, module)
@@ -224,7 +250,8 @@ def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     y = df["a"].to_numpy(float)
     mean, std = _norm(x[~val])
     scale = float(max(y[~val].std(), 1e-3))
-    module, tv = _fit((x[~val] - mean) / std, y[~val] / scale, "mse", cfg, on_epoch)
+    module, tv, best_ep = _fit((x[~val] - mean) / std, y[~val] / scale, "mse", cfg, on_epoch, (x[val] - mean) / std,
+                               y[val] / scale)
     net = _to_numpy(module, mean, std)
     pred = reference_forward(net, x[val])[:, 0] * scale
     yv = y[val]
@@ -235,7 +262,7 @@ def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
         "n_train": int((~val).sum()), "n_val": int(val.sum()),
         "recordings_val": sorted(set(df["rec_key"][val])),
         "val_mse": mse, "val_rmse": float(np.sqrt(mse)), "baseline_mse": bmse, "baseline_rmse": float(np.sqrt(bmse)),
-        "train_mean_a": base,
+        "train_mean_a": base, "epoch_kept": best_ep,
     }
     meta = _meta(cfg, fp, metrics, tv, {"method": "bc"})
     return Trained("acc", net, scale, meta, module)
@@ -248,7 +275,7 @@ def _meta(cfg: TrainConfig, fp: dict, metrics: dict, torch_version: str, extra: 
         "validation": metrics,
         "seed": cfg.seed,
         "torch_version": torch_version,
-        "config": {"epochs": cfg.epochs, "lr": cfg.lr, "batch_size": cfg.batch_size, "val_fraction": cfg.val_fraction},
+        "config": {"epochs": cfg.epochs, "patience": cfg.patience, "lr": cfg.lr, "batch_size": cfg.batch_size, "val_fraction": cfg.val_fraction},
         **extra,
     }
 

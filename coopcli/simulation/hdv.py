@@ -25,6 +25,25 @@ Every per-driver parameter is drawn once per scenario seed from a clipped normal
 
 IDM a = 1.0 m/s^2, b = 1.5 m/s^2, s0 = 2 m, delta = 4 are the Treiber & Kesting 2013 city values,
 b_max = 9 m/s^2 the physical braking limit (as in `coopcli.models.idm`).
+
+Two departures of real drivers from the time-based critical-gap rule, both off (0) by default so
+the simulation experiments keep the model above; `coop synth-dataset` turns both on
+(`coopcli.experiments.synth_dataset.DATASET_HDV`), because recordings made by the rule itself
+cannot show whether a learned gap model does better than that rule:
+
+* distance weight w (`gap_distance_weight`): drivers judge an approaching vehicle partly by its
+  distance, not only by its time to arrival. Davis & Swenson 2004, "Field study of gap acceptance
+  by left-turning drivers", TRR 1899: distance to the oncoming vehicle was the most reliable
+  predictor of the choice, and the probability of accepting a gap of given duration grows with the
+  oncoming speed. Here the driver's judged speed of j is the weighted geometric mean of j's true
+  speed and j's speed limit, v_judged = v_j^(1 - w) * v_limit^w: a vehicle slower than the limit
+  is judged to arrive sooner than it does, a faster one later.
+* impatience (`impatience` [s/s]): while a driver stands at its halt line yielding, its critical
+  gap shrinks by this much per second waited, down to its follow-up time t_f. Field studies find
+  that accepted gaps shorten with waiting time and with the number of gaps rejected (e.g. Zhou,
+  Ivan, Garder & Ravishanker 2017, "Gap acceptance for left turns from the major road at
+  unsignalized intersections", Transport 32; Mahmassani & Sheffi 1981, "Using gap sequences to
+  estimate gap acceptance functions", Transp. Res. B 15).
 """
 
 from __future__ import annotations
@@ -71,12 +90,16 @@ class HDVParams:
     stop_margin: float = 1.0  # [m] halt this far before a line
     a_reach: float = 1.5  # [m/s^2] acceleration assumed for the own time to reach the stop line
     v_floor_major: float = 0.1  # [m/s] speed floor of the prioritized vehicle in its arrival time
+    gap_distance_weight: float = 0.0  # [-] w in v_judged = v^(1-w) v_limit^w (0: time-based rule)
+    impatience: float = 0.0  # [s/s] critical gap lost per second standing at the line (0: none)
 
     def __post_init__(self) -> None:
         if not (0 < self.follow_up_ratio <= 1 and self.noise_correlation > 0):
             raise ValueError("follow_up_ratio must be in (0, 1], noise_correlation > 0")
         if not (self.a > 0 and self.b > 0 and self.b_max >= self.b and self.s0 >= 0 and self.delta > 0):
             raise ValueError("HDVParams needs a, b, delta > 0, s0 >= 0, b_max >= b")
+        if not (0.0 <= self.gap_distance_weight <= 1.0 and self.impatience >= 0.0):
+            raise ValueError("gap_distance_weight must be in [0, 1] and impatience >= 0")
 
     def digest(self) -> str:
         """Short hash of the parameters (recorded in SimRun.meta)."""
@@ -103,6 +126,24 @@ def draw_hdv(p: HDVParams, rng: np.random.Generator, n: int) -> HDVDraw:
     rt = p.reaction_time.draw(rng, n)
     vs = p.perception_noise.draw(rng, n)
     return HDVDraw(speed_factor=f, T=t, t_c=tc, t_f=p.follow_up_ratio * tc, reaction=rt, noise=vs)
+
+
+def judged_speed(v: np.ndarray, v_limit: np.ndarray, p: HDVParams) -> np.ndarray:
+    """[m/s] (N,) the speed at which a human driver judges each vehicle to approach its zone:
+    max(v, v_floor_major)^(1 - w) * v_limit^w (module docstring); exactly the floored v for w = 0."""
+    vf = np.maximum(v, p.v_floor_major)
+    w = p.gap_distance_weight
+    if w == 0.0:
+        return vf
+    return vf ** (1.0 - w) * np.maximum(v_limit, p.v_floor_major) ** w
+
+
+def critical_gap_now(t_c: np.ndarray, t_f: np.ndarray, t_wait: np.ndarray, p: HDVParams) -> np.ndarray:
+    """[s] (N,) the critical gap after standing `t_wait` [s] at the halt line: t_c - impatience *
+    t_wait, not below t_f (module docstring); t_c itself without impatience."""
+    if p.impatience == 0.0:
+        return t_c
+    return np.maximum(t_c - p.impatience * t_wait, np.minimum(t_f, t_c))
 
 
 def idm(v: np.ndarray, v0: np.ndarray, gap: np.ndarray, v_lead: np.ndarray, a: np.ndarray, b: np.ndarray,

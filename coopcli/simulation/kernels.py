@@ -35,7 +35,7 @@ def _earliest(d: float, v: float, a: float, v_cap: float) -> float:
     return (v_cap - v) / a + (d - d_acc) / max(v_cap, 1e-6)
 
 
-def _decide(s, v, hl, length, pf, cav, vcap, p_reach, p_tc, p_tf, p_vfloor, a_reach_cav, a_max_cav, t,
+def _decide(s, v, hl, length, pf, cav, vcap, p_reach, p_tc, p_tf, v_judge, a_reach_cav, a_max_cav, t,
             conflict, j_prio, j_stop, j_target, i_stop, i_target, i_hold, l_valid, l_lo, l_hi, l_off,
             nc, priority, t_min, release, yields_prev):
     """d_halt (N,) [m] distance of the front to the nearest line it must halt at (BIG: none),
@@ -45,7 +45,9 @@ def _decide(s, v, hl, length, pf, cav, vcap, p_reach, p_tc, p_tf, p_vfloor, a_re
     right of way (no occupied zone, no t_min, no moving vehicle): i is part of a possible
     deadlock. release (N,): the deadlock breaker picked i: it yields to no waiting vehicle, and
     every other vehicle in conflict with it yields to it.
-    yields (N,): i halts for a vehicle it yields to by right of way (not released)."""
+    yields (N,): i halts for a vehicle it yields to by right of way (not released).
+    v_judge (N,) [m/s]: the speed at which human drivers judge j to approach (`hdv.judged_speed`);
+    p_tc (N,) [s]: each driver's critical gap now (`hdv.critical_gap_now`)."""
     n = s.shape[0]
     n_z = i_stop.shape[1]
     front = s + hl
@@ -121,7 +123,7 @@ def _decide(s, v, hl, length, pf, cav, vcap, p_reach, p_tc, p_tf, p_vfloor, a_re
                     if cav[i]:
                         acc = t_arr_j[j, z] >= tt
                     else:
-                        acc = (max(d_stop_j[j, z], 0.0) * pf[i]) >= tt * max(v[j], p_vfloor)
+                        acc = (max(d_stop_j[j, z], 0.0) * pf[i]) >= tt * v_judge[j]
                     if not acc:
                         if v[j] < V_STAND or yields_prev[j]:
                             if release[i]:
@@ -283,7 +285,7 @@ else:  # pragma: no cover
     pose = _pose
 
 
-def decide_numpy(s, v, hl, length, pf, cav, vcap, p_reach, p_tc, p_tf, p_vfloor, a_reach_cav, a_max_cav, t,
+def decide_numpy(s, v, hl, length, pf, cav, vcap, p_reach, p_tc, p_tf, v_judge, a_reach_cav, a_max_cav, t,
                  conflict, j_prio, j_stop, j_target, i_stop, i_target, i_hold, l_valid, l_lo, l_hi, l_off,
                  nc, priority, t_min, release, yields_prev):
     """The reference of `decide` as dense (N, N, Z) numpy tables (the simulator's former step)."""
@@ -316,7 +318,7 @@ def decide_numpy(s, v, hl, length, pf, cav, vcap, p_reach, p_tc, p_tf, p_vfloor,
     fu = has_lead[:, None] & (rear_lead[:, None] <= i_target) & (rear_lead[:, None] >= i_stop - length[:, None])
     t_need = np.where(fu, p_tf[:, None], p_tc[:, None])
     t_reach = (np.sqrt(v[:, None] ** 2 + 2 * p_reach[:, None] * np.maximum(d_stop_i, 0.0)) - v[:, None]) / p_reach[:, None]
-    rhs = (t_reach + t_need)[:, None, :] * np.maximum(v, p_vfloor)[None, :, None]
+    rhs = (t_reach + t_need)[:, None, :] * v_judge[None, :, None]
     accept = (np.maximum(d_stop_j, 0.0)[None] * pf[:, None, None]) >= rhs
     if cav.any():
         # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)

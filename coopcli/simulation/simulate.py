@@ -24,7 +24,7 @@ from coopcli.prediction.scene_index import SceneIndex, build_scene_index
 from coopcli.prediction.state import SLOW_SPEED, SceneState
 from coopcli.simulation.cav import rejects, revokes_commitment
 from coopcli.simulation.config import SimConfig
-from coopcli.simulation.hdv import PerceptionNoise
+from coopcli.simulation.hdv import PerceptionNoise, critical_gap_now, judged_speed
 from coopcli.simulation.kernels import V_STAND, advance_numpy, collide, pose
 from coopcli.simulation.kernels import advance as advance_kernel
 from coopcli.simulation.kernels import decide as decide_kernel
@@ -139,7 +139,6 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
     hl = 0.5 * length
     dr = sc.drivers
     p_a, p_b, p_T, p_s0, p_bmax, p_margin, p_factor, p_tc, p_tf, p_reach = slot_params(cav, cp, hp, dr)
-    p_vfloor = hp.v_floor_major
     lag = np.where(cav, 0, np.rint(dr.reaction / dt)).astype(np.intp)
     n_buf = int(lag.max()) + 1
     a_buf = np.zeros((n_buf, n))
@@ -239,8 +238,11 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
         rear = s - hl
         w = noise.step()
         pf = np.exp(v_noise * w)  # perceived / true distance
+        v_limit = idx.at(idx.grid_vmax, route, s)
+        tc_now = np.where(cav, p_tc, critical_gap_now(p_tc, p_tf, t_wait, hp))  # impatience (HDVs only)
         d_halt, d_lead, jl, stuck, yields = decide(
-            s, v, hl, length, pf, cav, mt.v_cap[route], p_reach, p_tc, p_tf, p_vfloor, cp.a_reach, cp.a_max, t,
+            s, v, hl, length, pf, cav, mt.v_cap[route], p_reach, tc_now, p_tf, judged_speed(v, v_limit, hp),
+            cp.a_reach, cp.a_max, t,
             per.conflict, per.j_prio, per.j_stop, per.j_target, per.i_stop, per.i_target, per.i_hold,
             per.l_valid, per.l_lo, per.l_hi, per.l_off, man.nc, man.priority, man.t_min, release, yields)
         v_lead = v[jl]
@@ -256,7 +258,7 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
             n_deadlocks += 1
         # accelerations and ballistic integration (kernels.advance; HDVs apply the command of
         # `lag` steps ago, CAVs are jerk limited), and the events of the step
-        v0 = p_factor * idx.at(idx.grid_vmax, route, s)
+        v0 = p_factor * v_limit
         se, sx = s_entry[route], s_exit[route]
         a, s_new, v_new, t_slow, ent, ext, entered, ended = advance(
             step, s, v, a, t_slow, valid, hl, cav, v0, d_halt, d_lead, has_lead, v_lead, pf, p_s0, p_margin,

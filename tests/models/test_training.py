@@ -94,3 +94,30 @@ def test_torch_is_not_imported_by_the_cli():
             "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_early_stopping_keeps_the_epoch_with_the_lowest_validation_loss():
+    """On labels that are pure noise every epoch after the first few only memorizes the training
+    rows: the kept network is an early one, and its validation loss is below the last epoch's."""
+    from coopcli.models.train_mlp import _fit
+
+    rng = np.random.default_rng(0)
+    x, xv = rng.normal(size=(600, 4)), rng.normal(size=(600, 4))
+    y, yv = (rng.random(600) < 0.5).astype(float), (rng.random(600) < 0.5).astype(float)
+    cfg = TrainConfig(epochs=200, patience=20, lr=1e-2, batch_size=64, seed=0)
+    kept, _, best_ep = _fit(x, y, "bce", cfg, None, xv, yv)
+    full, _, last = _fit(x, y, "bce", TrainConfig(epochs=200, lr=1e-2, batch_size=64, seed=0), None)
+    assert last == 200 and best_ep < 100
+
+    def val_loss(net):
+        with torch.no_grad():
+            return float(torch.nn.BCEWithLogitsLoss()(net(torch.tensor(xv, dtype=torch.float32)),
+                                                       torch.tensor(yv, dtype=torch.float32)[:, None]))
+
+    assert val_loss(kept) < val_loss(full)
+
+
+def test_training_records_the_kept_epoch(label_dirs):
+    tr = train_gap(label_dirs, TrainConfig(epochs=25, seed=1, patience=5))
+    assert 1 <= tr.meta["validation"]["epoch_kept"] <= 25
+    assert tr.meta["config"]["patience"] == 5

@@ -322,7 +322,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
 
             # coop's CAV motion planner on SUMO's state (HDV outputs are not used: SUMO drives them)
             d_halt, d_lead, jl, stuck, yields = decide_kernel(
-                s, v, hl, length, pf, cav & valid, mt.v_cap[route], p_reach, p_tc, p_tf, hp.v_floor_major, cp.a_reach,
+                s, v, hl, length, pf, cav & valid, mt.v_cap[route], p_reach, p_tc, p_tf, np.maximum(v, hp.v_floor_major), cp.a_reach,
                 cp.a_max, t, per.conflict, per.j_prio, per.j_stop, per.j_target, per.i_stop, per.i_target, per.i_hold,
                 per.l_valid, per.l_lo, per.l_hi, per.l_off, man.nc, man.priority, man.t_min, release, yields)
             # SUMO drives the HDVs: coop's guess that an HDV yields is no evidence that it will (a deadlock
