@@ -29,7 +29,8 @@ def synth_dataset_cmd(
     vehicles: Annotated[str, typer.Option(help="vehicles in the scene at once, MIN-MAX (drawn per recording) or N (sets the demand)")] = "3-10",
     pos_noise: Annotated[float, typer.Option(help="position noise std per axis [m]")] = 0.2,
     heading_noise: Annotated[float, typer.Option(help="heading noise std [deg]")] = 2.0,
-    border_margin: Annotated[float, typer.Option(help="field of view = scene radius + this [m]")] = 10.0,
+    border_margin: Annotated[float, typer.Option(help="field of view >= scene radius + this [m]")] = 10.0,
+    approach_view: Annotated[float, typer.Option(help="field of view >= farthest first stop line + this [m]")] = 60.0,
     pedestrians: Annotated[int, typer.Option(min=0, help="pedestrians per recording")] = 2,
     seed: Annotated[int, typer.Option(help="seed of the traffic and the noise")] = 0,
     gap_distance_weight: Annotated[float, typer.Option(help="drivers judge an approaching vehicle this much by distance, the rest by time (0-1; docs/datasets.md)")] = 0.5,
@@ -48,7 +49,7 @@ def synth_dataset_cmd(
         raise UsageError(f"--vehicles takes N or MIN-MAX (integers), got {vehicles!r}") from None
     try:
         params = SynthParams(minutes=minutes, recording_minutes=recording_minutes, min_vehicles=n_min, max_vehicles=n_max,
-                             pos_noise=pos_noise, heading_noise_deg=heading_noise, border_margin=border_margin,
+                             pos_noise=pos_noise, heading_noise_deg=heading_noise, border_margin=border_margin, approach_view=approach_view,
                              pedestrians=pedestrians, seed=seed, gap_distance_weight=gap_distance_weight,
                              impatience=impatience)
     except ValueError as e:

@@ -47,9 +47,17 @@ weights. No rule below depends on the map: every map gets the same demand and th
 * Sensor: linear interpolation to the layout's frame rate (inD 25 Hz, openDD 29.97 Hz, INTERACTION
   10 Hz), then Gaussian noise, independent per sample, seeded: position 0.2 m per axis, heading
   2 deg, speed 0.1 m/s (drone detections are accurate to ~0.1-0.3 m).
-* Field of view: samples outside a circle of scene radius + `border_margin` = 10 m around the scene
-  centre are dropped (tracks begin and end at the recording border, and at the recording's start
-  and end, as in the real recordings).
+* Field of view: samples outside a circle around the scene centre are dropped (tracks begin and end
+  at the recording border, and at the recording's start and end, as in the real recordings). Its
+  radius is scene radius + `border_margin` = 10 m, but at least the distance of the farthest first
+  stop line from the centre + `approach_view` = 60 m: a drone is framed so that every approach is
+  seen for some seconds before its conflict zone (60 m: 4.3 s at 50 km/h, above the drivers' mean
+  critical gap of 5 s only with some waiting; inD and rounD views span ~80-150 m). The shipped
+  maps get 67-81 m. The simulator then reinserts vehicles `approach_view` + 20 m before their
+  first zone (default 45 m), so that they appear at the border, not inside the view. (Before,
+  the view was scene radius + 10 m: on the narrowing, whose one-lane zone is 44 m long, an
+  oncoming vehicle was seen at most ~2 s before its line, so the waiting side never went while one
+  was in view and its gap labels were one-class.)
 * Two pedestrians per recording walk straight across the scene at 1.2-1.5 m/s (kept aside by the
   association; ids above `PEDESTRIAN_ID_BASE` as INTERACTION requires).
 * Layout quirks come from the project's writers: inD heading in degrees, openDD UTM coordinates
@@ -86,6 +94,19 @@ STALL_SPEED = 0.3  # [m/s]
 STALL_SHARE = 0.95
 STALL_WINDOW = 30.0  # [s]
 MAX_TRIES = 10
+REINSERT_OUTSIDE = 20.0  # [m] reinsertion this far behind the approach view
+
+
+def view_radius(scenario: ScenarioMap, params: SynthParams) -> float:
+    """[m] radius of the recording's field of view around the scene centre (module docstring)."""
+    c = np.asarray(scenario.center, dtype=float)
+    far = 0.0
+    for r in scenario.routes:
+        stops = [ln.s_stop for z in scenario.conflict_zones if (ln := z.lines(r.id))]
+        if stops:
+            k = min(int(np.searchsorted(r.s, min(stops))), len(r.s) - 1)
+            far = max(far, float(np.hypot(*(np.asarray(r.centerline[k], dtype=float) - c))))
+    return max(scenario.radius + params.border_margin, far + params.approach_view)
 
 
 @dataclass(frozen=True)
@@ -98,7 +119,8 @@ class SynthParams:
     pos_noise: float = 0.2  # [m] std per axis
     heading_noise_deg: float = 2.0  # [deg] std
     speed_noise: float = 0.1  # [m/s] std
-    border_margin: float = 10.0  # [m] field of view = scene radius + this
+    border_margin: float = 10.0  # [m] field of view >= scene radius + this
+    approach_view: float = 60.0  # [m] field of view >= farthest first stop line + this
     pedestrians: int = 2  # per recording
     seed: int = 0
     gap_distance_weight: float = 0.5  # [-] HDVParams.gap_distance_weight of the recorded drivers
@@ -111,7 +133,8 @@ class SynthParams:
             raise ValueError(f"vehicles: need 1 <= min <= max, got {self.min_vehicles}-{self.max_vehicles}")
         if not self.max_stand > 0:
             raise ValueError("max_stand must be > 0")
-        if min(self.pos_noise, self.heading_noise_deg, self.speed_noise, self.border_margin) < 0 or self.pedestrians < 0:
+        if min(self.pos_noise, self.heading_noise_deg, self.speed_noise, self.border_margin, self.approach_view) < 0 \
+                or self.pedestrians < 0:
             raise ValueError("noise, border_margin and pedestrians must be >= 0")
         self.hdv()  # checks gap_distance_weight and impatience
 
@@ -213,7 +236,9 @@ def _traffic(scenario: ScenarioMap, index: int, params: SynthParams):
         rng = np.random.default_rng([params.seed, index, k, 11])
         n = int(rng.integers(params.min_vehicles, params.max_vehicles + 1))
         sim_seed = params.seed * 100_000 + 100 * index + k
-        run = simulate_run(scenario, "none", 0.0, sim_seed, SimConfig(duration=duration, n_vehicles=n, hdv=params.hdv()))
+        cfg = SimConfig(duration=duration, n_vehicles=n, hdv=params.hdv(),
+                        reinsert_before=max(SimConfig.reinsert_before, params.approach_view + REINSERT_OUTSIDE))
+        run = simulate_run(scenario, "none", 0.0, sim_seed, cfg)
         stand = longest_stand(run)
         ok = stand <= params.max_stand and not _stalled(run)
         if ok:
@@ -240,7 +265,7 @@ def synth_recording(scenario: ScenarioMap, index: int, fmt: str, params: SynthPa
         ped["heading"] = wrap(ped["heading"].to_numpy())
         tr = pd.concat([tr, ped], ignore_index=True)
     cx, cy = scenario.center
-    inside = np.hypot(tr["x"] - cx, tr["y"] - cy) <= scenario.radius + params.border_margin
+    inside = np.hypot(tr["x"] - cx, tr["y"] - cy) <= view_radius(scenario, params)
     tr = tr[inside].reset_index(drop=True)
     tr["t"] = np.rint(tr["t"].to_numpy() * rate) / rate
     tr["recording_id"] = f"{index:02d}"

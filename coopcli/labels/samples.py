@@ -22,6 +22,14 @@ conflicting vehicle j that has it (the zone's priority pair), when
   distance the networks see at most; a nearer limit would leave almost only "i yields" samples
   at main roads, where side-road drivers go when j is still far) and its rear has not passed
   the target line;
+* i faces the gap itself (`first_in_line`): it has no leader, or its leader's front has reached the
+  stop line (the leader enters the zone: i may follow it into the same gap, `follow_up`). A vehicle
+  queued behind one that has not reached the line does not choose a gap, its leader does, and its
+  order follows its leader's; field studies of gap acceptance likewise observe the first vehicle of
+  the queue and the follow-ups (Brilon, Koenig & Troutbeck 1999). Measured on synthetic recordings:
+  without this rule, queued vehicles (standing ~7 m before the line) were a large share of the
+  samples, and MLP_gap, which sees d_targ_i but not d_stop_i, could not tell them from a vehicle
+  standing at the line of a longer zone;
 * the order of their entries is observed (so the label is known): both entries, or one vehicle
   had not entered when last seen while the other had entered before (`events.observed_first`;
   e.g. i waits at the stop line until the recording ends while j passes: i let j go first).
@@ -64,6 +72,7 @@ class SampleParams:
     window: float = 10.0  # [s] frames processed as one batch
     approach_distance: float = 50.0  # [m] d_stop_i limit of gap samples
     approach_distance_j: float = 100.0  # [m] d_stop_j limit of gap samples (D_CAP)
+    first_in_line: bool = True  # gap samples only of a vehicle that faces the gap itself (module docstring)
 
     def __post_init__(self) -> None:
         if not (self.sample_dt > 0 and self.window > 0 and self.approach_distance > 0 and self.approach_distance_j > 0):
@@ -178,6 +187,9 @@ def _window(idx: SceneIndex, p: SampleParams, rec: str, tracks: np.ndarray, meta
     known = (cv & known_o)[..., None]
     ask = (inter.c_j_prio & known & present[None] & pj & (view.d_stop_i > 0) & (view.d_stop_i <= d)
            & (view.d_stop_j <= p.approach_distance_j) & view.not_passed_j)
+    if p.first_in_line:
+        # no leader whose front is still before i's stop line (the follow_up test's rear bound)
+        ask &= ~lead.has_lead[None] | (lead.gap[None] >= view.d_stop_i - length[None, :, None])
     gf = gap_features(inter, view, v, front, fu, ask, ALL_GAP_INPUTS)
     c_k, i_k, b_k = np.nonzero(ask)
     gx = gf.matrix(ask)

@@ -35,9 +35,12 @@ cannot show whether a learned gap model does better than that rule:
   distance, not only by its time to arrival. Davis & Swenson 2004, "Field study of gap acceptance
   by left-turning drivers", TRR 1899: distance to the oncoming vehicle was the most reliable
   predictor of the choice, and the probability of accepting a gap of given duration grows with the
-  oncoming speed. Here the driver's judged speed of j is the weighted geometric mean of j's true
-  speed and j's speed limit, v_judged = v_j^(1 - w) * v_limit^w: a vehicle slower than the limit
-  is judged to arrive sooner than it does, a faster one later.
+  oncoming speed. Here the driver judges j's speed as the weighted geometric mean of j's true
+  speed and a reference speed, v_judged = v_j^(1 - w) * v_ref^w, v_ref = `gap_reference_speed` =
+  50 km/h (the urban limit, where time and distance judgement agree): the gap is accepted when
+  d_j >= (t_reach + t_c) * v_j^(1 - w) * v_ref^w, a blend of a time and a distance criterion. A
+  vehicle slower than v_ref is judged to arrive sooner than it does, a faster one later. A constant
+  v_ref, not j's own speed limit: the driver judges what it sees (distance and motion).
 * impatience (`impatience` [s/s]): while a driver stands at its halt line yielding, its critical
   gap shrinks by this much per second waited, down to its follow-up time t_f. Field studies find
   that accepted gaps shorten with waiting time and with the number of gaps rejected (e.g. Zhou,
@@ -90,7 +93,8 @@ class HDVParams:
     stop_margin: float = 1.0  # [m] halt this far before a line
     a_reach: float = 1.5  # [m/s^2] acceleration assumed for the own time to reach the stop line
     v_floor_major: float = 0.1  # [m/s] speed floor of the prioritized vehicle in its arrival time
-    gap_distance_weight: float = 0.0  # [-] w in v_judged = v^(1-w) v_limit^w (0: time-based rule)
+    gap_distance_weight: float = 0.0  # [-] w in v_judged = v^(1-w) v_ref^w (0: time-based rule)
+    gap_reference_speed: float = 50.0 / 3.6  # [m/s] v_ref: time and distance judgement agree here
     impatience: float = 0.0  # [s/s] critical gap lost per second standing at the line (0: none)
 
     def __post_init__(self) -> None:
@@ -98,8 +102,8 @@ class HDVParams:
             raise ValueError("follow_up_ratio must be in (0, 1], noise_correlation > 0")
         if not (self.a > 0 and self.b > 0 and self.b_max >= self.b and self.s0 >= 0 and self.delta > 0):
             raise ValueError("HDVParams needs a, b, delta > 0, s0 >= 0, b_max >= b")
-        if not (0.0 <= self.gap_distance_weight <= 1.0 and self.impatience >= 0.0):
-            raise ValueError("gap_distance_weight must be in [0, 1] and impatience >= 0")
+        if not (0.0 <= self.gap_distance_weight <= 1.0 and self.impatience >= 0.0 and self.gap_reference_speed > 0):
+            raise ValueError("gap_distance_weight must be in [0, 1], impatience >= 0, gap_reference_speed > 0")
 
     def digest(self) -> str:
         """Short hash of the parameters (recorded in SimRun.meta)."""
@@ -128,14 +132,14 @@ def draw_hdv(p: HDVParams, rng: np.random.Generator, n: int) -> HDVDraw:
     return HDVDraw(speed_factor=f, T=t, t_c=tc, t_f=p.follow_up_ratio * tc, reaction=rt, noise=vs)
 
 
-def judged_speed(v: np.ndarray, v_limit: np.ndarray, p: HDVParams) -> np.ndarray:
+def judged_speed(v: np.ndarray, p: HDVParams) -> np.ndarray:
     """[m/s] (N,) the speed at which a human driver judges each vehicle to approach its zone:
-    max(v, v_floor_major)^(1 - w) * v_limit^w (module docstring); exactly the floored v for w = 0."""
+    max(v, v_floor_major)^(1 - w) * v_ref^w (module docstring); exactly the floored v for w = 0."""
     vf = np.maximum(v, p.v_floor_major)
     w = p.gap_distance_weight
     if w == 0.0:
         return vf
-    return vf ** (1.0 - w) * np.maximum(v_limit, p.v_floor_major) ** w
+    return vf ** (1.0 - w) * p.gap_reference_speed ** w
 
 
 def critical_gap_now(t_c: np.ndarray, t_f: np.ndarray, t_wait: np.ndarray, p: HDVParams) -> np.ndarray:

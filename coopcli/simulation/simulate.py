@@ -238,10 +238,9 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
         rear = s - hl
         w = noise.step()
         pf = np.exp(v_noise * w)  # perceived / true distance
-        v_limit = idx.at(idx.grid_vmax, route, s)
         tc_now = np.where(cav, p_tc, critical_gap_now(p_tc, p_tf, t_wait, hp))  # impatience (HDVs only)
         d_halt, d_lead, jl, stuck, yields = decide(
-            s, v, hl, length, pf, cav, mt.v_cap[route], p_reach, tc_now, p_tf, judged_speed(v, v_limit, hp),
+            s, v, hl, length, pf, cav, mt.v_cap[route], p_reach, tc_now, p_tf, judged_speed(v, hp),
             cp.a_reach, cp.a_max, t,
             per.conflict, per.j_prio, per.j_stop, per.j_target, per.i_stop, per.i_target, per.i_hold,
             per.l_valid, per.l_lo, per.l_hi, per.l_off, man.nc, man.priority, man.t_min, release, yields)
@@ -258,7 +257,7 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
             n_deadlocks += 1
         # accelerations and ballistic integration (kernels.advance; HDVs apply the command of
         # `lag` steps ago, CAVs are jerk limited), and the events of the step
-        v0 = p_factor * v_limit
+        v0 = p_factor * idx.at(idx.grid_vmax, route, s)
         se, sx = s_entry[route], s_exit[route]
         a, s_new, v_new, t_slow, ent, ext, entered, ended = advance(
             step, s, v, a, t_slow, valid, hl, cav, v0, d_halt, d_lead, has_lead, v_lead, pf, p_s0, p_margin,

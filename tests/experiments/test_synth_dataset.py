@@ -44,11 +44,21 @@ def test_noise_border_and_frame_grid():
     t = r.tracks
     assert np.allclose(t["t"] * 25.0, np.round(t["t"] * 25.0))
     d = np.hypot(t["x"] - m.center[0], t["y"] - m.center[1])
-    assert d.max() <= m.radius + TINY.border_margin + 1e-9
+    view = synth_dataset.view_radius(m, TINY)
+    assert d.max() <= view + 1e-9
+    # the view shows every approach approach_view (60 m) before its first stop line (main-road: 7 m from the centre)
+    assert view == pytest.approx(7.2 + TINY.approach_view, abs=0.2) and view > m.radius + TINY.border_margin
+    # reinserted vehicles appear at the border, not inside the view: every car track that starts
+    # after the recording's first second starts near the border
+    car = t[t["agent_class"] == "car"].sort_values("t")
+    first = car.groupby("track_id").first()
+    later = first[first["t"] > 1.0]
+    assert len(later) >= 1
+    d0 = np.hypot(later["x"] - m.center[0], later["y"] - m.center[1])
+    assert (d0 > view - 3.0).all()
     # the same seed gives the same recording; noise is present (positions off the lane centre)
     r2 = synth_recording(m, 0, "ind", TINY)
     assert t.equals(r2.tracks)
-    car = t[t["agent_class"] == "car"]
     jitter = np.diff(car.groupby("track_id")["x"].diff().dropna().to_numpy())
     assert 0.1 < np.std(jitter) < 1.0  # ~0.2 m white noise -> second differences ~0.5 m
 

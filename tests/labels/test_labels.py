@@ -121,3 +121,19 @@ def test_synthetic_roundabout_labels_have_both_outcomes():
     assert lab.counts["roundabout"]["gap"] > 0
     assert 0 < lab.gap["i_first"].mean() < 1
     assert (lab.gap["scene_kind"] == "roundabout").all()
+
+
+def test_a_queued_vehicle_behind_one_before_the_line_gives_no_gap_samples():
+    """c follows b on the side road 10 m behind. While main approaches, b has not reached its stop
+    line: b faces the gap, c only follows b, so only b gives gap samples (first_in_line)."""
+    from coopcli.labels.extract import LabelParams
+    from coopcli.labels.samples import SampleParams
+
+    m, tracks = two_vehicle_crossing()
+    b = tracks[tracks["track_id"] == "b"]
+    tracks = pd.concat([tracks, b.assign(track_id="c", s=b["s"] - 10.0)], ignore_index=True)
+    g = extract_labels(tracks, m).gap
+    assert set(g["track_i"]) == {"b"} and len(g) > 10
+    every = extract_labels(tracks, m, LabelParams(samples=SampleParams(first_in_line=False))).gap
+    assert set(every["track_i"]) == {"b", "c"}  # without the rule the queued vehicle's frames were samples too
+    assert len(every[every["track_i"] == "c"]) == len(g)

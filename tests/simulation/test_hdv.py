@@ -13,7 +13,7 @@ LIMIT = 50 / 3.6  # [m/s]
 def test_time_based_rule_by_default():
     v = np.array([0.0, 0.05, 3.0, 13.9, 20.0])
     p = HDVParams()
-    assert np.array_equal(judged_speed(v, np.full(5, LIMIT), p), np.maximum(v, p.v_floor_major))
+    assert np.array_equal(judged_speed(v, p), np.maximum(v, p.v_floor_major))
     t_c, t_f = np.array([5.0, 6.0]), np.array([3.0, 3.6])
     assert np.array_equal(critical_gap_now(t_c, t_f, np.array([0.0, 100.0]), p), t_c)
 
@@ -21,13 +21,13 @@ def test_time_based_rule_by_default():
 def test_slow_vehicles_judged_to_arrive_sooner_fast_ones_later():
     p = HDVParams(gap_distance_weight=0.5)
     v = np.array([4.0, LIMIT, 20.0])
-    judged = judged_speed(v, np.full(3, LIMIT), p)
-    assert judged[0] > v[0]  # 4 m/s at 50 km/h: judged faster, the driver is more careful
-    assert judged[1] == pytest.approx(LIMIT)  # at the limit time and distance agree
+    judged = judged_speed(v, p)
+    assert judged[0] > v[0]  # 4 m/s judged faster, the driver is more careful
+    assert judged[1] == pytest.approx(LIMIT)  # at v_ref = 50 km/h time and distance agree
     assert judged[2] < v[2]  # a speeder is judged slower: a shorter time gap is accepted
     assert judged[0] == pytest.approx(np.sqrt(4.0 * LIMIT))
-    # w = 1: pure distance (every vehicle judged at its speed limit)
-    assert np.allclose(judged_speed(v, np.full(3, LIMIT), HDVParams(gap_distance_weight=1.0)), LIMIT)
+    # w = 1: pure distance (every vehicle judged at the reference speed)
+    assert np.allclose(judged_speed(v, HDVParams(gap_distance_weight=1.0)), LIMIT)
 
 
 def test_impatience_shrinks_the_critical_gap_down_to_the_follow_up_time():
