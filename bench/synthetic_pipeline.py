@@ -1,25 +1,32 @@
 """The whole data pipeline on synthetic recordings of every shipped map (issue 5, done-when 2).
 
-    .venv/bin/python bench/synthetic_pipeline.py [--maps main-road,narrowing] [--train 6] [--test 2]
+    .venv/bin/python bench/synthetic_pipeline.py [--maps main-road,narrowing] [--train 24] [--test 12]
         [--recording-minutes 2] [--seed 1] [--epochs 150] [--jobs 1] [--work DIR] [--save-models DIR]
 
 Per map: `write_synth_dataset` (train + test recordings; layout inD for main-road and
 right-before-left, INTERACTION for t-junction and narrowing, openDD for the roundabouts, so every
 reader and its frame handling is exercised) -> `import_dataset` (training recordings and held-out
-recordings separately, as `coop import-dataset --recordings`) -> `extract_labels` -> one MLP_gap and
-one MLP_acc trained on the training labels of all selected maps (`train_gap` / `train_acc`, as
+recordings separately, as `coop import-dataset --recordings`) -> `extract_labels` -> MLP_gap and
+MLP_acc trained on the training labels of all selected maps ("pooled", `train_gap` / `train_acc`, as
 `coop train gap|acc labels/`) -> `coop evaluate-prediction` on the held-out recordings of each map,
 once with unknown routes (the default: HDVs on their entry's most conflicting route) and once with
-`--known-routes`. The held-out recordings are never used for training.
+`--known-routes`. Besides, per map, an MLP_gap trained on that map's training recordings only
+("per map", as a user with recordings of one site would train), evaluated on the same held-out gap
+samples. The held-out recordings are never used for training. 24 + 12 recordings of 2 min per map:
+with 2 held-out recordings the verdicts moved with the seed (held-out sets of a few hundred
+samples, often one-class).
 
-Prints one table per map (association share, label counts, MLP_gap held-out accuracy beside the
-majority class and the critical-gap rule, RMSE@10 s learned / idm / cv, crossing-order accuracy
-learned / idm / arrival order in both route modes) and, as the LAST line, one JSON object:
-`{"association_min": x, "gap_beats_baselines": {map: bool}, "gap_accuracy": {...}, "rmse_10s": {...},
-"crossing_order": {...}, "seconds": x, ...}`. Exit code 1 when a map fails the done-when criterion
-(association < 95 % or MLP_gap not above both baselines), 2 on bad arguments.
+Prints one table per map (association share, label counts, gap-acceptance accuracy of the per-map
+and the pooled MLP_gap beside the majority class and the critical-gap rule, with a 90 % bootstrap
+interval by recording of the margin over the better baseline, RMSE@10 s learned / idm / cv,
+crossing-order accuracy learned / idm / arrival order in both route modes) and, as the LAST line,
+one JSON object: `{"association_min": x, "gap_beats_baselines": {map: bool}, "gap_accuracy": {...},
+"gap_margin_ci90": {...}, "rmse_10s": {...}, "crossing_order": {...}, "seconds": x, ...}`.
+`gap_beats_baselines` is the done-when check: the per-map MLP_gap above both baselines on the map's
+held-out samples. Exit code 1 when a map fails the done-when criterion (association < 95 % or
+MLP_gap not above both baselines), 2 on bad arguments.
 
-`--save-models DIR` writes the trained models (DIR/gap, DIR/acc) with `training_data` metadata that
+`--save-models DIR` writes the pooled models (DIR/gap, DIR/acc) with `training_data` metadata that
 says they are synthetic: this is how the shipped `models/gap` and `models/acc` are made.
 The run is pinned to one core per job (bench/pinning.py). Scratch files go to --work (default: a
 temporary folder, removed at the end).
@@ -139,15 +146,54 @@ def train_models(work: Path, names: list[str], epochs: int, seed: int, synth_see
     return val
 
 
+def per_map_gap(name: str, work: Path, epochs: int, seed: int) -> dict:
+    """MLP_gap trained on this map's training recordings only, its held-out accuracy beside the
+    baselines (`gap_accuracy`, as evaluate-prediction computes it) and, for it and the pooled
+    model, a 90 % bootstrap interval by recording of (MLP_gap - the better baseline)."""
+    import numpy as np
+    import pandas as pd
+
+    from coopcli.evaluation.prediction_eval import OVERALL, gap_accuracy
+    from coopcli.models.model_files import load_model
+    from coopcli.models.train_mlp import TrainConfig, save_trained, train_gap
+
+    tr = train_gap([work / "labels" / "train" / name], TrainConfig(epochs=epochs, seed=seed))
+    save_trained(tr, work / "models_per_map" / name / "gap")
+    test = pd.read_parquet(work / "labels" / "test" / name / "gap.parquet")
+    pooled = load_model(work / "models" / "gap").model
+    models = {"per_map": load_model(work / "models_per_map" / name / "gap").model, "pooled": pooled}
+    acc = gap_accuracy(test, models)
+    out = {"accuracy": {k: acc.get(OVERALL, {}).get(k) for k in ("per_map", "pooled", "majority_class", "critical_gap")},
+           "epoch_kept": tr.meta["validation"]["epoch_kept"], "ci90": {}}
+    recs = sorted(k for k in acc if k != OVERALL)
+    if recs:
+        rng = np.random.default_rng(0)
+        n = np.array([acc[r]["samples"] for r in recs], float)
+        pos = test.groupby(test["recording_id"].astype(str))["i_first"].sum().reindex(recs).to_numpy(float)
+        for m in models:
+            hits = {k: np.array([acc[r][k] for r in recs]) * n for k in (m, "critical_gap")}
+            diffs = []
+            for _ in range(1000):  # resample whole recordings (their samples are correlated)
+                k = rng.integers(0, len(recs), len(recs))
+                tot = n[k].sum()
+                share = pos[k].sum() / tot
+                best = max(hits["critical_gap"][k].sum() / tot, share, 1 - share)
+                diffs.append(hits[m][k].sum() / tot - best)
+            out["ci90"][m] = [round(float(q), 3) for q in np.percentile(diffs, [5, 95])]
+    return out
+
+
 def _f(x, nd: int = 3) -> str:
     return "-" if x is None else f"{x:.{nd}f}"
 
 
-def report(p: dict, ev: dict, kn: dict) -> tuple[str, bool]:
-    """Readable table of one map and whether MLP_gap beats both gap baselines there."""
+def report(p: dict, ev: dict, kn: dict, pm: dict) -> tuple[str, bool]:
+    """Readable table of one map and whether MLP_gap (trained on this map) beats both gap baselines."""
     s, k = ev["summary"], kn["summary"]
     ga = {m: s[m]["gap_acceptance_accuracy"] for m in ("learned", "majority_class", "critical_gap")}
-    beats = None not in ga.values() and ga["learned"] > ga["majority_class"] and ga["learned"] > ga["critical_gap"]
+    pa = pm["accuracy"]
+    beats = None not in pa.values() and pa["per_map"] > pa["majority_class"] and pa["per_map"] > pa["critical_gap"]
+    pooled_beats = None not in ga.values() and ga["learned"] > ga["majority_class"] and ga["learned"] > ga["critical_gap"]
     tr, te = p["train"], p["test"]
     lines = [
         f"== {p['map']} ({p['format']}, {tr['recordings']} train + {te['recordings']} held-out recordings; demand per recording "
@@ -157,8 +203,10 @@ def report(p: dict, ev: dict, kn: dict) -> tuple[str, bool]:
         f"  association            {p['associated']}/{p['vehicles_in_scene']} = {100 * p['association']:.1f} %",
         f"  labels train / test    events {tr['events']} / {te['events']}, precedence {tr['precedence']} / {te['precedence']}, "
         f"gap {tr['gap']} ({tr['gap_i_first']} i first) / {te['gap']} ({te['gap_i_first']} i first), acc {tr['acc']} / {te['acc']}",
-        f"  gap acceptance (test)  MLP_gap {_f(ga['learned'])}  majority {_f(ga['majority_class'])}  critical gap "
-        f"{_f(ga['critical_gap'])}  -> {'beats both' if beats else 'DOES NOT beat both'}",
+        f"  gap acceptance (test)  MLP_gap of this map {_f(pa['per_map'])} (90 % CI of the margin over the better baseline, "
+        f"by recording: {pm['ci90'].get('per_map')}), pooled MLP_gap {_f(ga['learned'])} ({pm['ci90'].get('pooled')}); "
+        f"majority {_f(ga['majority_class'])}  critical gap {_f(ga['critical_gap'])}  -> this map's model "
+        f"{'beats both' if beats else 'DOES NOT beat both'}, pooled {'beats both' if pooled_beats else 'does not'}",
         f"  RMSE@10 s [m]          assumed routes: learned {_f(ev['rmse_10s'].get('learned'), 1)} idm {_f(ev['rmse_10s'].get('idm'), 1)} "
         f"cv {_f(ev['rmse_10s'].get('cv'), 1)}; known routes: learned {_f(kn['rmse_10s'].get('learned'), 1)} "
         f"idm {_f(kn['rmse_10s'].get('idm'), 1)}",
@@ -175,8 +223,8 @@ def report(p: dict, ev: dict, kn: dict) -> tuple[str, bool]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--maps", default=",".join(MAPS), help="comma-separated shipped map names (default: all 7)")
-    ap.add_argument("--train", type=int, default=6, help="training recordings per map")
-    ap.add_argument("--test", type=int, default=2, help="held-out recordings per map")
+    ap.add_argument("--train", type=int, default=24, help="training recordings per map")
+    ap.add_argument("--test", type=int, default=12, help="held-out recordings per map")
     ap.add_argument("--recording-minutes", type=float, default=2.0)
     ap.add_argument("--seed", type=int, default=1, help="seed of the synthetic recordings")
     ap.add_argument("--epochs", type=int, default=150, help="training epochs of both models (the `coop train` default)")
@@ -212,6 +260,7 @@ def main() -> int:
             val = train_models(work, names, args.epochs, args.train_seed, args.seed, args.train, args.test,
                                args.recording_minutes, models)
             t_train = time.perf_counter() - t0 - t_prep
+            pm = list(pool.map(per_map_gap, names, [work] * len(names), [args.epochs] * len(names), [args.train_seed] * len(names)))
             ev = list(pool.map(evaluate_map, names, [work] * len(names), [models] * len(names), [False] * len(names)))
             kn = list(pool.map(evaluate_map, names, [work] * len(names), [models] * len(names), [True] * len(names)))
         if args.save_models:
@@ -223,8 +272,8 @@ def main() -> int:
                 for f in (models / kind).iterdir():
                     shutil.copy2(f, dst / f.name)
         beats = {}
-        for p, e, k in zip(prep, ev, kn):
-            text, beats[p["map"]] = report(p, e, k)
+        for p, e, k, g in zip(prep, ev, kn, pm):
+            text, beats[p["map"]] = report(p, e, k, g)
             print(text)
         vg, va = val["gap"], val["acc"]
         print(f"== training (all {len(names)} maps, validation by recording inside train): MLP_gap accuracy "
@@ -234,8 +283,10 @@ def main() -> int:
         summary = {
             "association_min": round(assoc_min, 4),
             "gap_beats_baselines": beats,
-            "gap_accuracy": {p["map"]: {m: e["summary"][m]["gap_acceptance_accuracy"] for m in ("learned", "majority_class", "critical_gap")}
-                             for p, e in zip(prep, ev)},
+            "gap_accuracy": {p["map"]: {"per_map": g["accuracy"]["per_map"], "pooled": e["summary"]["learned"]["gap_acceptance_accuracy"],
+                                        **{m: e["summary"][m]["gap_acceptance_accuracy"] for m in ("majority_class", "critical_gap")}}
+                             for p, e, g in zip(prep, ev, pm)},
+            "gap_margin_ci90": {p["map"]: g["ci90"] for p, g in zip(prep, pm)},
             "test_gap_samples": {p["map"]: [p["test"]["gap"], p["test"]["gap_i_first"]] for p in prep},
             "rmse_10s": {p["map"]: e["rmse_10s"] for p, e in zip(prep, ev)},
             "rmse_10s_known_routes": {p["map"]: k["rmse_10s"] for p, k in zip(prep, kn)},

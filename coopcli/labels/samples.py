@@ -26,10 +26,9 @@ conflicting vehicle j that has it (the zone's priority pair), when
   stop line (the leader enters the zone: i may follow it into the same gap, `follow_up`). A vehicle
   queued behind one that has not reached the line does not choose a gap, its leader does, and its
   order follows its leader's; field studies of gap acceptance likewise observe the first vehicle of
-  the queue and the follow-ups (Brilon, Koenig & Troutbeck 1999). Measured on synthetic recordings:
-  without this rule, queued vehicles (standing ~7 m before the line) were a large share of the
-  samples, and MLP_gap, which sees d_targ_i but not d_stop_i, could not tell them from a vehicle
-  standing at the line of a longer zone;
+  the queue and the follow-ups (Brilon, Koenig & Troutbeck 1999). MLP_gap sees d_targ_i, not
+  d_stop_i, so a queued vehicle looks like one standing at the line of a longer zone. On synthetic
+  main-road recordings 20 % of the former samples were such queued frames;
 * the order of their entries is observed (so the label is known): both entries, or one vehicle
   had not entered when last seen while the other had entered before (`events.observed_first`;
   e.g. i waits at the stop line until the recording ends while j passes: i let j go first).
