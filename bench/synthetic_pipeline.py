@@ -125,9 +125,10 @@ def train_models(work: Path, names: list[str], epochs: int, seed: int, synth_see
     cfg = TrainConfig(epochs=epochs, seed=seed)
     note = {
         "synthetic": True,
-        "note": "NOT real driving data: trained on `coop synth-dataset` recordings (simulator HDV model, demand 3-10 "
-                "vehicles drawn per recording, 0.2 m position / 2 deg heading / 0.1 m/s speed noise, tracks clipped at "
-                "scene radius + 10 m)",
+        "note": "NOT real driving data: trained on `coop synth-dataset` recordings (simulator HDV model with gap "
+                "distance weight 0.5 and impatience 0.05 s/s, demand 3-10 vehicles drawn per recording, 0.2 m position / "
+                "2 deg heading / 0.1 m/s speed noise, field of view max(scene radius + 10 m, farthest first stop line + "
+                "60 m))",
         "made_by": f"bench/synthetic_pipeline.py --seed {synth_seed} --train {n_train} --test {n_test} "
                    f"--recording-minutes {rec_min:g} --epochs {epochs}",
         "maps": names, "recordings_per_map": n_train, "recording_minutes": rec_min, "synth_seed": synth_seed,

@@ -30,13 +30,13 @@ weights. No rule below depends on the map: every map gets the same demand and th
   - full stall: >= 95 % of the vehicle samples of the last 30 s below 0.3 m/s (the HDV model can
     deadlock);
   - partial stall: some vehicle stands (below 0.3 m/s, within one trip) for more than
-    `max_stand` = 45 s. The HDV model has no impatience (its critical gap does not shrink while it
-    waits) and the simulator's deadlock breaker only fires when every waiter yields to a standing
-    vehicle, so a minor-road driver facing the periodic stream above, or one arm of a
-    right-before-left junction that locks while another keeps moving, would stand until the
-    recording ends. Such waits are artefacts of the model, not driving to learn from; 45 s is
-    above the longest stand of any 2-min recording on the roundabouts, where nothing locks
-    (3-40 s over 24 recordings, seed 1).
+    `max_stand` = 45 s. Without impatience (`impatience` = 0, the simulation experiments' drivers)
+    the critical gap does not shrink while a driver waits, and the simulator's deadlock breaker
+    only fires when every waiter yields to a standing vehicle, so a minor-road driver facing the
+    periodic stream above, or one arm of a right-before-left junction that locks while another
+    keeps moving, would stand until the recording ends. Such waits are artefacts of the model, not
+    driving to learn from; 45 s is above the longest stand of any 2-min recording on the
+    roundabouts, where nothing locks (3-40 s over 24 recordings, seed 1, without impatience).
   When every try fails, the try with the shortest longest standing time is kept and synth.json
   says so (`stall_free: false`). The checks select: where high demand always stalls (main-road
   and narrowing: of 3 seeds per demand, none stall-free with 6 or more vehicles) the kept
