@@ -10,11 +10,12 @@ torch is imported only inside the training functions: no other command pays for 
   row split would leak): `val_fraction` = 20 % of the recordings (at least one), chosen with the seed.
 * MLP_gap: intersection and roundabout samples of the training split are resampled to equal
   counts (the smaller group drawn with replacement), as in DESIGN.md; validation is not resampled.
-* Adam (lr 3e-3), mini-batches of 256, at most `epochs` = 150; early stopping on the validation
-  split: the weights of the epoch with the lowest validation loss are kept, and training stops
-  `patience` = 30 epochs after it (`epoch_kept` in the metrics). Without it MLP_gap learned the
-  training recordings' trajectories (near 100 % on them) and lost to the critical-gap rule on
-  held-out ones. torch and numpy seeded; one thread so that a run is reproducible.
+* Adam (lr 3e-3), mini-batches of 256, `epochs` = 150; torch and numpy seeded; one thread so that
+  a run is reproducible. Optional early stopping (`patience`, off by default): keep the weights of
+  the epoch with the lowest validation loss and stop `patience` epochs after it (`epoch_kept` in the
+  metrics). Measured on synthetic recordings (docs/evaluation.md) it did not help on average, and
+  with a validation split of a few recordings it can keep an untrained network (epoch 1 on
+  main-road, seed 3: held-out gap accuracy 0.70 instead of 0.81 after 150 epochs).
 * Metrics on the validation split, next to a constant baseline: for MLP_gap BCE and accuracy vs
   the training base rate; for MLP_acc MSE and RMSE vs the training mean acceleration.
 """
@@ -48,11 +49,11 @@ class TrainConfig:
     batch_size: int = 256
     val_fraction: float = 0.2
     seed: int = 0
-    patience: int = 30  # [epochs] early stopping: stop this long after the best validation loss
+    patience: int | None = None  # [epochs] early stopping: stop this long after the best validation loss (None: off)
 
     def __post_init__(self) -> None:
-        if self.patience < 1:
-            raise ValueError("patience must be >= 1 epoch")
+        if self.patience is not None and self.patience < 1:
+            raise ValueError("patience must be >= 1 epoch (or None: no early stopping)")
         if self.epochs < 1 or self.batch_size < 1 or not (0 < self.val_fraction < 1) or not self.lr > 0:
             raise ValueError("epochs, batch_size >= 1, 0 < val_fraction < 1, lr > 0")
 
@@ -136,10 +137,9 @@ def _norm(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _fit(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
          on_epoch: Callable[[int, int, float], None] | None,
          x_val: np.ndarray | None = None, y_val: np.ndarray | None = None):
-    """The trained torch module, torch's version and the epoch kept. With a validation split
-    (x_val, y_val), the weights of the epoch with the lowest validation loss are kept (early
-    stopping; training stops `cfg.patience` epochs after the best): samples of one recording are
-    strongly correlated, so the network otherwise learns the training recordings' trajectories."""
+    """The trained torch module, torch's version and the epoch kept. With `cfg.patience` and a
+    validation split (x_val, y_val), the weights of the epoch with the lowest validation loss are
+    kept and training stops `cfg.patience` epochs after it (early stopping); otherwise all epochs."""
     import torch  # noqa: PLC0415 (training only)
 
     torch.manual_seed(cfg.seed)
@@ -155,7 +155,7 @@ def _fit(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     xt = torch.tensor(x, dtype=torch.float32)
     yt = torch.tensor(y, dtype=torch.float32)[:, None]
-    watch = x_val is not None and y_val is not None and len(x_val) > 0
+    watch = cfg.patience is not None and x_val is not None and y_val is not None and len(x_val) > 0
     if watch:
         xv = torch.tensor(x_val, dtype=torch.float32)
         yv = torch.tensor(y_val, dtype=torch.float32)[:, None]

@@ -121,3 +121,5 @@ def test_training_records_the_kept_epoch(label_dirs):
     tr = train_gap(label_dirs, TrainConfig(epochs=25, seed=1, patience=5))
     assert 1 <= tr.meta["validation"]["epoch_kept"] <= 25
     assert tr.meta["config"]["patience"] == 5
+    # early stopping is off by default: every epoch is trained and the last one kept
+    assert train_gap(label_dirs, CFG).meta["validation"]["epoch_kept"] == CFG.epochs
