@@ -28,8 +28,8 @@ b_max = 9 m/s^2 the physical braking limit (as in `coopcli.models.idm`).
 
 Two departures of real drivers from the time-based critical-gap rule, both off (0) by default so
 the simulation experiments keep the model above; `coop synth-dataset` turns both on
-(`coopcli.experiments.synth_dataset.DATASET_HDV`), because recordings made by the rule itself
-cannot show whether a learned gap model does better than that rule:
+(`SynthParams.hdv()` in `coopcli.experiments.synth_dataset`), because recordings made by the rule
+itself cannot show whether a learned gap model does better than that rule:
 
 * distance weight w (`gap_distance_weight`): drivers judge an approaching vehicle partly by its
   distance, not only by its time to arrival. Davis & Swenson 2004, "Field study of gap acceptance

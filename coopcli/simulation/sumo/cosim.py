@@ -38,6 +38,7 @@ from coopcli.planning.planners import make_planner
 from coopcli.planning.problem import Plan, PlanningProblem, default_prediction_driver
 from coopcli.prediction.state import SLOW_SPEED
 from coopcli.simulation.config import SimConfig
+from coopcli.simulation.hdv import judged_speed
 from coopcli.simulation.kernels import V_STAND
 from coopcli.simulation.kernels import advance as advance_kernel
 from coopcli.simulation.kernels import decide as decide_kernel
@@ -322,9 +323,9 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
 
             # coop's CAV motion planner on SUMO's state (HDV outputs are not used: SUMO drives them)
             d_halt, d_lead, jl, stuck, yields = decide_kernel(
-                s, v, hl, length, pf, cav & valid, mt.v_cap[route], p_reach, p_tc, p_tf, np.maximum(v, hp.v_floor_major), cp.a_reach,
-                cp.a_max, t, per.conflict, per.j_prio, per.j_stop, per.j_target, per.i_stop, per.i_target, per.i_hold,
-                per.l_valid, per.l_lo, per.l_hi, per.l_off, man.nc, man.priority, man.t_min, release, yields)
+                s, v, hl, length, pf, cav & valid, mt.v_cap[route], p_reach, p_tc, p_tf, judged_speed(v, hp),
+                cp.a_reach, cp.a_max, t, per.conflict, per.j_prio, per.j_stop, per.j_target, per.i_stop, per.i_target,
+                per.i_hold, per.l_valid, per.l_lo, per.l_hi, per.l_off, man.nc, man.priority, man.t_min, release, yields)
             # SUMO drives the HDVs: coop's guess that an HDV yields is no evidence that it will (a deadlock
             # pick ignoring "yielding" HDVs drove in front of a priority HDV that did not yield)
             yields = yields & cav
