@@ -85,12 +85,13 @@ def label_folders(paths: list[Path]) -> list[Path]:
     return out
 
 
-def _train(kind: str, labels: list[Path], output: Path, force: bool, epochs: int, seed: int) -> None:
+def _train(kind: str, labels: list[Path], output: Path, force: bool, epochs: int, seed: int,
+           weight_decay: Optional[float] = None, per_decision: bool = False) -> None:
     from coopcli.models.train_mlp import TrainConfig, save_trained, train_acc, train_gap
 
     check_output(output, force)
     labels = label_folders(labels)
-    cfg = TrainConfig(epochs=epochs, seed=seed)
+    cfg = TrainConfig(epochs=epochs, seed=seed, weight_decay=weight_decay, per_decision=per_decision)
     with _progress() as prog:
         task = prog.add_task(f"train MLP_{kind}", total=epochs, info="")
 
@@ -113,10 +114,12 @@ def train_gap_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="model folder to write")],
     epochs: Annotated[int, typer.Option(min=1, help="training epochs")] = 150,
     seed: Annotated[int, typer.Option(help="seed of the split, resampling and initialization")] = 0,
+    weight_decay: Annotated[Optional[float], typer.Option(min=0.0, help="AdamW weight decay (default 0.1; 0: plain Adam)")] = None,
+    per_decision: Annotated[bool, typer.Option("--per-decision", help="every decision (recording, i, j, zone) weighs 1 in the loss, shared by its frames (default: every frame weighs 1)")] = False,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
     """Train MLP_gap (gap acceptance) on precedence-labelled gap samples."""
-    _train("gap", labels, output, force, epochs, seed)
+    _train("gap", labels, output, force, epochs, seed, weight_decay, per_decision)
 
 
 @train_app.command("acc")
@@ -125,6 +128,7 @@ def train_acc_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="model folder to write")],
     method: Annotated[AccMethod, typer.Option(help="bc (behaviour cloning), ppo (closed-loop RL pre-training), gail (PPO + GAIL fine-tuning on the labels); ppo/gail need the [rl] extra")] = AccMethod.bc,
     epochs: Annotated[int, typer.Option(min=1, help="training epochs (bc)")] = 150,
+    weight_decay: Annotated[Optional[float], typer.Option(min=0.0, help="bc: AdamW weight decay (default 0: plain Adam)")] = None,
     seed: Annotated[int, typer.Option(help="seed of the split and initialization (ppo/gail: also of the environment)")] = 0,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
     init: Annotated[Optional[Path], typer.Option(help="ppo/gail: start from this MLP_acc model folder (gail: usually the ppo output)")] = None,
@@ -142,7 +146,7 @@ def train_acc_cmd(
         _train_rl(method, labels, output, force, init, steps, maps, gap_model, scenes_per_map, checkpoint_every, seed,
                   collision_penalty, violation_penalty)
         return
-    _train("acc", labels, output, force, epochs, seed)
+    _train("acc", labels, output, force, epochs, seed, weight_decay)
 
 
 def _train_rl(method: AccMethod, labels: list[Path], output: Path, force: bool, init: Optional[Path], steps: int,

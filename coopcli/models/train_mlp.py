@@ -10,7 +10,18 @@ torch is imported only inside the training functions: no other command pays for 
   row split would leak): `val_fraction` = 20 % of the recordings (at least one), chosen with the seed.
 * MLP_gap: intersection and roundabout samples of the training split are resampled to equal
   counts (the smaller group drawn with replacement), as in DESIGN.md; validation is not resampled.
-* Adam (lr 3e-3), mini-batches of 256, `epochs` = 150; torch and numpy seeded; one thread so that
+* MLP_gap is regularized for the few independent decisions a recording holds (a gap sample is a
+  frame every 0.2 s, so one vehicle waiting 30 s at a line gives 150 nearly equal samples): weight
+  decay 0.1 (AdamW, `DEFAULT_WEIGHT_DECAY`); MLP_acc keeps 0 (plain Adam). Measured with 3-fold
+  cross-validation by recording on 36 synthetic recordings of 2 min each (docs/evaluation.md),
+  held-out accuracy, training seeds 1 and 2: main-road 0.695 / 0.707 -> 0.737 / 0.731, t-junction
+  0.882 / 0.878 -> 0.885 / 0.883 (critical-gap rule 0.688 and 0.870). On MLP_acc it raised the
+  validation RMSE (0.555 -> 0.565 m/s^2). Optional `per_decision` (off): each decision (recording,
+  i, j, zone) weighs 1 in the loss, shared by its frames; with weight decay it added little
+  (main-road 0.745 / 0.737, t-junction 0.884 / 0.883), and alone on a small set of decisions it
+  lost to per-frame weights (validation accuracy 0.875 vs 0.978), because the accuracy is counted
+  per frame.
+* Adam / AdamW (lr 3e-3), mini-batches of 256, `epochs` = 150; torch and numpy seeded; one thread so that
   a run is reproducible. Optional early stopping (`patience`, off by default): keep the weights of
   the epoch with the lowest validation loss and stop `patience` epochs after it (`epoch_kept` in the
   metrics). Measured on synthetic recordings (docs/evaluation.md) it did not help on average, and
@@ -35,6 +46,7 @@ from coopcli.models.mlp import MLP
 from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES
 
 HIDDEN = (16, 16)
+DEFAULT_WEIGHT_DECAY = {"gap": 0.1, "acc": 0.0}  # module docstring: measured on synthetic recordings
 ROUNDABOUT = "roundabout"
 
 
@@ -50,10 +62,18 @@ class TrainConfig:
     val_fraction: float = 0.2
     seed: int = 0
     patience: int | None = None  # [epochs] early stopping: stop this long after the best validation loss (None: off)
+    weight_decay: float | None = None  # [-] decoupled L2 (AdamW; 0: plain Adam); None: DEFAULT_WEIGHT_DECAY of the model
+    per_decision: bool = False  # MLP_gap: each (recording, i, j, zone) decision weighs 1 in total, not 1 per frame
+
+    def decay(self, kind: str) -> float:
+        """The weight decay used for model `kind` ("gap" | "acc")."""
+        return DEFAULT_WEIGHT_DECAY[kind] if self.weight_decay is None else self.weight_decay
 
     def __post_init__(self) -> None:
         if self.patience is not None and self.patience < 1:
             raise ValueError("patience must be >= 1 epoch (or None: no early stopping)")
+        if self.weight_decay is not None and self.weight_decay < 0:
+            raise ValueError("weight_decay must be >= 0")
         if self.epochs < 1 or self.batch_size < 1 or not (0 < self.val_fraction < 1) or not self.lr > 0:
             raise ValueError("epochs, batch_size >= 1, 0 < val_fraction < 1, lr > 0")
 
@@ -128,6 +148,24 @@ def _balance(kind: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, di
     return np.concatenate(parts), info
 
 
+DECISION_KEY = ("rec_key", "track_i", "track_j", "zone_id")
+
+
+def decision_weights(df: pd.DataFrame, kind: np.ndarray) -> np.ndarray:
+    """(n,) row weights of the (balanced) training rows: 1 / (rows of the row's decision (recording,
+    i, j, zone)), so that a vehicle waiting long at a line does not outweigh many short decisions;
+    then scaled so that the intersection and the roundabout rows weigh the same in total (as
+    `_balance` makes their counts)."""
+    missing = [c for c in DECISION_KEY if c not in df.columns]
+    if missing:
+        raise TrainingError(f"per-decision weights need the column(s) {', '.join(missing)} of `coop extract-labels`")
+    w = 1.0 / df.groupby(list(DECISION_KEY), sort=False)["i_first"].transform("size").to_numpy(float)
+    rb = kind == ROUNDABOUT
+    if rb.any() and (~rb).any():
+        w[rb] *= w[~rb].sum() / w[rb].sum()
+    return w
+
+
 def _norm(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean = x.mean(axis=0)
     std = x.std(axis=0)
@@ -136,7 +174,8 @@ def _norm(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _fit(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
          on_epoch: Callable[[int, int, float], None] | None,
-         x_val: np.ndarray | None = None, y_val: np.ndarray | None = None):
+         x_val: np.ndarray | None = None, y_val: np.ndarray | None = None, w: np.ndarray | None = None,
+         weight_decay: float = 0.0):
     """The trained torch module, torch's version and the epoch kept. With `cfg.patience` and a
     validation split (x_val, y_val), the weights of the epoch with the lowest validation loss are
     kept and training stops `cfg.patience` epochs after it (early stopping); otherwise all epochs."""
@@ -152,7 +191,11 @@ def _fit(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
             layers.append(torch.nn.Tanh())
     net = torch.nn.Sequential(*layers)
     loss_fn = torch.nn.BCEWithLogitsLoss() if loss_name == "bce" else torch.nn.MSELoss()
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    row_loss = torch.nn.BCEWithLogitsLoss(reduction="none") if loss_name == "bce" else torch.nn.MSELoss(reduction="none")
+    opt = (torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=weight_decay) if weight_decay > 0
+           else torch.optim.Adam(net.parameters(), lr=cfg.lr))
+    # row weights of mean 1 (None: plain mean loss)
+    wt = None if w is None else torch.tensor(w / w.mean(), dtype=torch.float32)[:, None]
     xt = torch.tensor(x, dtype=torch.float32)
     yt = torch.tensor(y, dtype=torch.float32)[:, None]
     watch = cfg.patience is not None and x_val is not None and y_val is not None and len(x_val) > 0
@@ -168,7 +211,7 @@ def _fit(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
         for i in range(0, n, cfg.batch_size):
             b = perm[i:i + cfg.batch_size]
             opt.zero_grad()
-            loss = loss_fn(net(xt[b]), yt[b])
+            loss = loss_fn(net(xt[b]), yt[b]) if wt is None else (row_loss(net(xt[b]), yt[b]) * wt[b]).mean()
             loss.backward()
             opt.step()
             total += float(loss.detach()) * len(b)
@@ -215,10 +258,13 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     y = df["i_first"].to_numpy(bool).astype(float)
     if len(np.unique(y[~val])) < 2:
         raise TrainingError("the training split has one class only (every vehicle yielded, or none did)")
-    rows, bal = _balance(df["scene_kind"].to_numpy()[~val], rng)
+    kind = df["scene_kind"].to_numpy()[~val]
+    rows, bal = _balance(kind, rng)
     xtr, ytr = x[~val][rows], y[~val][rows]
+    w = decision_weights(df[~val].iloc[rows], kind[rows]) if cfg.per_decision else None
     mean, std = _norm(xtr)
-    module, tv, best_ep = _fit((xtr - mean) / std, ytr, "bce", cfg, on_epoch, (x[val] - mean) / std, y[val])
+    module, tv, best_ep = _fit((xtr - mean) / std, ytr, "bce", cfg, on_epoch, (x[val] - mean) / std, y[val], w,
+                               cfg.decay("gap"))
     net = _to_numpy(module, mean, std)
     p = 1.0 / (1.0 + np.exp(-reference_forward(net, x[val])[:, 0]))
     base = float(ytr.mean())
@@ -231,7 +277,7 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
         "baseline_accuracy": float(np.mean(yv == float(base > 0.5))),
         "train_base_rate": base, "epoch_kept": best_ep,
     }
-    meta = _meta(cfg, fp, metrics, tv, {"balance": bal})
+    meta = _meta(cfg, fp, metrics, tv, {"balance": bal, "weight_decay": cfg.decay("gap"), "per_decision": cfg.per_decision})
     return Trained("gap", net, 1.0, meta, module)
 
 
@@ -251,7 +297,7 @@ def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     mean, std = _norm(x[~val])
     scale = float(max(y[~val].std(), 1e-3))
     module, tv, best_ep = _fit((x[~val] - mean) / std, y[~val] / scale, "mse", cfg, on_epoch, (x[val] - mean) / std,
-                               y[val] / scale)
+                               y[val] / scale, None, cfg.decay("acc"))
     net = _to_numpy(module, mean, std)
     pred = reference_forward(net, x[val])[:, 0] * scale
     yv = y[val]
@@ -264,7 +310,7 @@ def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
         "val_mse": mse, "val_rmse": float(np.sqrt(mse)), "baseline_mse": bmse, "baseline_rmse": float(np.sqrt(bmse)),
         "train_mean_a": base, "epoch_kept": best_ep,
     }
-    meta = _meta(cfg, fp, metrics, tv, {"method": "bc"})
+    meta = _meta(cfg, fp, metrics, tv, {"method": "bc", "weight_decay": cfg.decay("acc")})
     return Trained("acc", net, scale, meta, module)
 
 

@@ -123,3 +123,50 @@ def test_training_records_the_kept_epoch(label_dirs):
     assert tr.meta["config"]["patience"] == 5
     # early stopping is off by default: every epoch is trained and the last one kept
     assert train_gap(label_dirs, CFG).meta["validation"]["epoch_kept"] == CFG.epochs
+
+
+def test_gap_training_has_weight_decay_and_acc_training_not(label_dirs):
+    """MLP_gap is trained with AdamW weight decay 0.1, MLP_acc with plain Adam; both recorded."""
+    assert CFG.decay("gap") == 0.1 and CFG.decay("acc") == 0.0
+    assert TrainConfig(weight_decay=0.0).decay("gap") == 0.0
+    assert train_gap(label_dirs, CFG).meta["weight_decay"] == 0.1
+    with pytest.raises(ValueError, match="weight_decay"):
+        TrainConfig(weight_decay=-1.0)
+
+
+def test_weight_decay_shrinks_the_weights():
+    """Same data, same seed: a strong decay gives a network of smaller weights."""
+    from coopcli.models.train_mlp import _fit
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(800, 4))
+    y = (x[:, 0] + 0.3 * rng.normal(size=800) > 0).astype(float)
+    cfg = TrainConfig(epochs=60, lr=1e-2, batch_size=64, seed=0)
+
+    def norm(wd: float) -> float:
+        net, _, _ = _fit(x, y, "bce", cfg, None, weight_decay=wd)
+        return float(sum((p.detach() ** 2).sum() for n, p in net.named_parameters() if n.endswith("weight")))
+
+    assert norm(1.0) < 0.5 * norm(0.0)
+
+
+def test_per_decision_weights_give_every_decision_weight_one():
+    """A decision (recording, i, j, zone) seen in 4 frames weighs 1/4 per frame; intersection and
+    roundabout rows end up with equal total weight."""
+    import pandas as pd
+
+    from coopcli.models.train_mlp import decision_weights
+
+    df = pd.DataFrame({"rec_key": ["0:a"] * 5 + ["1:b"] * 2, "track_i": [1, 1, 1, 1, 2, 7, 7],
+                       "track_j": [3, 3, 3, 3, 3, 8, 8], "zone_id": ["Z1"] * 7, "i_first": [False] * 7})
+    kind = np.array(["intersection"] * 5 + ["roundabout"] * 2)
+    w = decision_weights(df, kind)
+    assert np.allclose(w[:5], [0.25] * 4 + [1.0])  # two decisions in the intersection rows: total 2
+    assert w[5:].sum() == pytest.approx(w[:5].sum())  # one roundabout decision, scaled up to total 2
+    with pytest.raises(TrainingError, match="track_j"):
+        decision_weights(df.drop(columns="track_j"), kind)
+
+
+def test_per_decision_training_runs_and_is_recorded(label_dirs):
+    tr = train_gap(label_dirs, TrainConfig(epochs=5, seed=1, per_decision=True))
+    assert tr.meta["per_decision"] is True and np.isfinite(tr.meta["validation"]["val_bce"])
