@@ -10,20 +10,25 @@ recordings separately, as `coop import-dataset --recordings`) -> `extract_labels
 MLP_acc trained on the training labels of all selected maps ("pooled", `train_gap` / `train_acc`, as
 `coop train gap|acc labels/`) -> `coop evaluate-prediction` on the held-out recordings of each map,
 once with unknown routes (the default: HDVs on their entry's most conflicting route) and once with
-`--known-routes`. Besides, per map, an MLP_gap trained on that map's training recordings only
-("per map", as a user with recordings of one site would train), evaluated on the same held-out gap
-samples. The held-out recordings are never used for training. 24 + 12 recordings of 2 min per map:
-with 2 held-out recordings the verdicts moved with the seed (held-out sets of a few hundred
-samples, often one-class).
+`--known-routes`. Besides, per map, MLP_gap trained on that map's recordings only ("per map", as a
+user with recordings of one site would train), by k-fold cross-validation over ALL its recordings:
+in natural order they are cut into blocks of --test recordings (24 + 12: 3 folds of 12, the last
+fold is the held-out split), and each block's gap samples are predicted by a model trained on the
+other blocks. No sample is ever judged by a model that saw its recording. Why folds: a held-out
+set of 12 recordings still moved the verdicts, because a recording's gap samples are one to a few
+dozen decisions seen every 0.2 s, and recordings differ much (the critical-gap rule scored 0.863 on
+the 24 training and 0.935 on the 12 held-out t-junction recordings of seed 1). Cross-validation
+judges every recording once, 36 instead of 12.
 
 Prints one table per map (association share, label counts, gap-acceptance accuracy of the per-map
 and the pooled MLP_gap beside the majority class and the critical-gap rule, with a 90 % bootstrap
 interval by recording of the margin over the better baseline, RMSE@10 s learned / idm / cv,
 crossing-order accuracy learned / idm / arrival order in both route modes) and, as the LAST line,
 one JSON object: `{"association_min": x, "gap_beats_baselines": {map: bool}, "gap_accuracy": {...},
-"gap_margin_ci90": {...}, "rmse_10s": {...}, "crossing_order": {...}, "seconds": x, ...}`.
-`gap_beats_baselines` is the done-when check: the per-map MLP_gap above both baselines on the map's
-held-out samples. Exit code 1 when a map fails the done-when criterion (association < 95 % or
+"gap_margin_ci90": {...}, "gap_accuracy_held_out": {...}, "rmse_10s": {...}, "crossing_order": {...},
+"seconds": x, ...}`. `gap_beats_baselines` is the done-when check: the per-map MLP_gap, out of fold,
+above both baselines on all the map's gap samples (`gap_accuracy`); `gap_accuracy_held_out` gives
+the last fold's and the pooled model on the held-out split alone. Exit code 1 when a map fails the done-when criterion (association < 95 % or
 MLP_gap not above both baselines), 2 on bad arguments.
 
 `--save-models DIR` writes the pooled models (DIR/gap, DIR/acc) with `training_data` metadata that
@@ -36,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -147,41 +153,82 @@ def train_models(work: Path, names: list[str], epochs: int, seed: int, synth_see
     return val
 
 
-def per_map_gap(name: str, work: Path, epochs: int, seed: int) -> dict:
-    """MLP_gap trained on this map's training recordings only, its held-out accuracy beside the
-    baselines (`gap_accuracy`, as evaluate-prediction computes it) and, for it and the pooled
-    model, a 90 % bootstrap interval by recording of (MLP_gap - the better baseline)."""
+def _rec_order(rec_id: str) -> tuple:
+    """Natural order of recording ids ("rdb1_2" before "rdb1_10")."""
+    m = re.search(r"(\d+)$", rec_id)
+    return (rec_id[: m.start()], int(m.group(1))) if m else (rec_id, -1)
+
+
+def _bootstrap(acc: dict, test, model: str, rng) -> list[float]:
+    """90 % interval of (model - the better baseline) over 1000 resamples of whole recordings (their
+    samples are correlated); acc: `gap_accuracy` per recording."""
+    import numpy as np
+
+    from coopcli.evaluation.prediction_eval import OVERALL
+
+    recs = sorted(k for k in acc if k != OVERALL)
+    if not recs:
+        return []
+    n = np.array([acc[r]["samples"] for r in recs], float)
+    pos = test.groupby(test["recording_id"].astype(str))["i_first"].sum().reindex(recs).to_numpy(float)
+    hits = {k: np.array([acc[r][k] for r in recs]) * n for k in (model, "critical_gap")}
+    diffs = []
+    for _ in range(1000):
+        k = rng.integers(0, len(recs), len(recs))
+        tot = n[k].sum()
+        share = pos[k].sum() / tot
+        best = max(hits["critical_gap"][k].sum() / tot, share, 1 - share)
+        diffs.append(hits[model][k].sum() / tot - best)
+    return [round(float(q), 3) for q in np.percentile(diffs, [5, 95])]
+
+
+def per_map_gap(name: str, work: Path, epochs: int, seed: int, n_test: int) -> dict:
+    """MLP_gap of this map alone ("per map", as a user with recordings of one site would train), by
+    k-fold cross-validation over ALL its recordings: the recordings in natural order cut into blocks
+    of `n_test` (the last block is the held-out split), each block's gap samples predicted by a
+    model trained on the other blocks only. Accuracy over all recordings beside the baselines on
+    the same samples, and a 90 % bootstrap interval by recording of (MLP_gap - better baseline).
+    Besides, on the held-out split alone: the last fold's model and the pooled model."""
     import numpy as np
     import pandas as pd
 
-    from coopcli.evaluation.prediction_eval import OVERALL, gap_accuracy
+    from coopcli.evaluation.prediction_eval import OVERALL, gap_accuracy, gap_accuracy_of, gap_decisions
     from coopcli.models.model_files import load_model
     from coopcli.models.train_mlp import TrainConfig, save_trained, train_gap
 
-    tr = train_gap([work / "labels" / "train" / name], TrainConfig(epochs=epochs, seed=seed))
-    save_trained(tr, work / "models_per_map" / name / "gap")
-    test = pd.read_parquet(work / "labels" / "test" / name / "gap.parquet")
-    pooled = load_model(work / "models" / "gap").model
-    models = {"per_map": load_model(work / "models_per_map" / name / "gap").model, "pooled": pooled}
-    acc = gap_accuracy(test, models)
-    out = {"accuracy": {k: acc.get(OVERALL, {}).get(k) for k in ("per_map", "pooled", "majority_class", "critical_gap")},
-           "epoch_kept": tr.meta["validation"]["epoch_kept"], "ci90": {}}
-    recs = sorted(k for k in acc if k != OVERALL)
-    if recs:
-        rng = np.random.default_rng(0)
-        n = np.array([acc[r]["samples"] for r in recs], float)
-        pos = test.groupby(test["recording_id"].astype(str))["i_first"].sum().reindex(recs).to_numpy(float)
-        for m in models:
-            hits = {k: np.array([acc[r][k] for r in recs]) * n for k in (m, "critical_gap")}
-            diffs = []
-            for _ in range(1000):  # resample whole recordings (their samples are correlated)
-                k = rng.integers(0, len(recs), len(recs))
-                tot = n[k].sum()
-                share = pos[k].sum() / tot
-                best = max(hits["critical_gap"][k].sum() / tot, share, 1 - share)
-                diffs.append(hits[m][k].sum() / tot - best)
-            out["ci90"][m] = [round(float(q), 3) for q in np.percentile(diffs, [5, 95])]
-    return out
+    parts = {p: pd.read_parquet(work / "labels" / p / name / "gap.parquet") for p in ("train", "test")}
+    acc_ids = [pd.read_parquet(work / "labels" / p / name / "acc.parquet", columns=["recording_id"])["recording_id"]
+               for p in ("train", "test")]  # every recording has acceleration samples, not all have gap samples
+    recs = sorted({str(r) for ids in acc_ids for r in ids.unique()}, key=_rec_order)
+    fold_of = {r: k // n_test for k, r in enumerate(recs)}
+    gap = pd.concat(parts.values(), ignore_index=True)
+    fold = gap["recording_id"].astype(str).map(fold_of).to_numpy()
+    n_folds = max(fold_of.values()) + 1
+    pred = gap_decisions(gap, {})  # the critical-gap rule; "per_map" filled fold by fold
+    pred["per_map"] = np.zeros(len(gap), bool)
+    kept = []
+    for k in range(n_folds):
+        d = work / "cv" / name / f"fold{k}"
+        d.mkdir(parents=True, exist_ok=True)
+        gap[fold != k].to_parquet(d / "gap.parquet")
+        tr = train_gap([d], TrainConfig(epochs=epochs, seed=seed))
+        save_trained(tr, d / "gap")
+        kept.append(tr.meta["validation"]["epoch_kept"])
+        sel = fold == k
+        if sel.any():
+            pred["per_map"][sel] = gap_decisions(gap[sel], {"m": load_model(d / "gap").model})["m"]
+    cv = gap_accuracy_of(gap, pred)
+    test = parts["test"]
+    last = load_model(work / "cv" / name / f"fold{n_folds - 1}" / "gap").model
+    held = gap_accuracy(test, {"per_map": last, "pooled": load_model(work / "models" / "gap").model})
+    rng = np.random.default_rng(0)
+    return {
+        "accuracy": {k: cv.get(OVERALL, {}).get(k) for k in ("per_map", "majority_class", "critical_gap")},
+        "samples": int(len(gap)), "recordings": len(recs), "folds": n_folds, "epoch_kept": kept,
+        "ci90": {"per_map": _bootstrap(cv, gap, "per_map", rng)},
+        "held_out": {k: held.get(OVERALL, {}).get(k) for k in ("per_map", "pooled", "majority_class", "critical_gap")},
+        "held_out_ci90": {m: _bootstrap(held, test, m, rng) for m in ("per_map", "pooled")},
+    }
 
 
 def _f(x, nd: int = 3) -> str:
@@ -192,7 +239,7 @@ def report(p: dict, ev: dict, kn: dict, pm: dict) -> tuple[str, bool]:
     """Readable table of one map and whether MLP_gap (trained on this map) beats both gap baselines."""
     s, k = ev["summary"], kn["summary"]
     ga = {m: s[m]["gap_acceptance_accuracy"] for m in ("learned", "majority_class", "critical_gap")}
-    pa = pm["accuracy"]
+    pa, ho = pm["accuracy"], pm["held_out"]
     beats = None not in pa.values() and pa["per_map"] > pa["majority_class"] and pa["per_map"] > pa["critical_gap"]
     pooled_beats = None not in ga.values() and ga["learned"] > ga["majority_class"] and ga["learned"] > ga["critical_gap"]
     tr, te = p["train"], p["test"]
@@ -204,10 +251,13 @@ def report(p: dict, ev: dict, kn: dict, pm: dict) -> tuple[str, bool]:
         f"  association            {p['associated']}/{p['vehicles_in_scene']} = {100 * p['association']:.1f} %",
         f"  labels train / test    events {tr['events']} / {te['events']}, precedence {tr['precedence']} / {te['precedence']}, "
         f"gap {tr['gap']} ({tr['gap_i_first']} i first) / {te['gap']} ({te['gap_i_first']} i first), acc {tr['acc']} / {te['acc']}",
-        f"  gap acceptance (test)  MLP_gap of this map {_f(pa['per_map'])} (90 % CI of the margin over the better baseline, "
-        f"by recording: {pm['ci90'].get('per_map')}), pooled MLP_gap {_f(ga['learned'])} ({pm['ci90'].get('pooled')}); "
-        f"majority {_f(ga['majority_class'])}  critical gap {_f(ga['critical_gap'])}  -> this map's model "
-        f"{'beats both' if beats else 'DOES NOT beat both'}, pooled {'beats both' if pooled_beats else 'does not'}",
+        f"  gap acceptance, {pm['folds']}-fold CV over all {pm['recordings']} recordings ({pm['samples']} samples): MLP_gap of "
+        f"this map {_f(pa['per_map'])} (90 % CI of the margin over the better baseline, by recording: {pm['ci90'].get('per_map')}); "
+        f"majority {_f(pa['majority_class'])}  critical gap {_f(pa['critical_gap'])}  -> {'beats both' if beats else 'DOES NOT beat both'}",
+        f"  gap acceptance, held-out {te['recordings']} recordings only: MLP_gap of this map (last fold) {_f(ho['per_map'])} "
+        f"({pm['held_out_ci90'].get('per_map')}), pooled MLP_gap {_f(ga['learned'])} ({pm['held_out_ci90'].get('pooled')}); "
+        f"majority {_f(ga['majority_class'])}  critical gap {_f(ga['critical_gap'])}  -> pooled "
+        f"{'beats both' if pooled_beats else 'does not'}",
         f"  RMSE@10 s [m]          assumed routes: learned {_f(ev['rmse_10s'].get('learned'), 1)} idm {_f(ev['rmse_10s'].get('idm'), 1)} "
         f"cv {_f(ev['rmse_10s'].get('cv'), 1)}; known routes: learned {_f(kn['rmse_10s'].get('learned'), 1)} "
         f"idm {_f(kn['rmse_10s'].get('idm'), 1)}",
@@ -261,7 +311,8 @@ def main() -> int:
             val = train_models(work, names, args.epochs, args.train_seed, args.seed, args.train, args.test,
                                args.recording_minutes, models)
             t_train = time.perf_counter() - t0 - t_prep
-            pm = list(pool.map(per_map_gap, names, [work] * len(names), [args.epochs] * len(names), [args.train_seed] * len(names)))
+            pm = list(pool.map(per_map_gap, names, [work] * len(names), [args.epochs] * len(names), [args.train_seed] * len(names),
+                               [args.test] * len(names)))
             ev = list(pool.map(evaluate_map, names, [work] * len(names), [models] * len(names), [False] * len(names)))
             kn = list(pool.map(evaluate_map, names, [work] * len(names), [models] * len(names), [True] * len(names)))
         if args.save_models:
@@ -284,10 +335,12 @@ def main() -> int:
         summary = {
             "association_min": round(assoc_min, 4),
             "gap_beats_baselines": beats,
-            "gap_accuracy": {p["map"]: {"per_map": g["accuracy"]["per_map"], "pooled": e["summary"]["learned"]["gap_acceptance_accuracy"],
-                                        **{m: e["summary"][m]["gap_acceptance_accuracy"] for m in ("majority_class", "critical_gap")}}
-                             for p, e, g in zip(prep, ev, pm)},
-            "gap_margin_ci90": {p["map"]: g["ci90"] for p, g in zip(prep, pm)},
+            "gap_accuracy": {p["map"]: g["accuracy"] for p, g in zip(prep, pm)},
+            "gap_margin_ci90": {p["map"]: g["ci90"]["per_map"] for p, g in zip(prep, pm)},
+            "gap_accuracy_held_out": {p["map"]: {"per_map": g["held_out"]["per_map"], "pooled": e["summary"]["learned"]["gap_acceptance_accuracy"],
+                                                 **{m: e["summary"][m]["gap_acceptance_accuracy"] for m in ("majority_class", "critical_gap")}}
+                                      for p, e, g in zip(prep, ev, pm)},
+            "gap_margin_ci90_held_out": {p["map"]: g["held_out_ci90"] for p, g in zip(prep, pm)},
             "test_gap_samples": {p["map"]: [p["test"]["gap"], p["test"]["gap_i_first"]] for p in prep},
             "rmse_10s": {p["map"]: e["rmse_10s"] for p, e in zip(prep, ev)},
             "rmse_10s_known_routes": {p["map"]: k["rmse_10s"] for p, k in zip(prep, kn)},

@@ -226,23 +226,34 @@ def gap_accuracy(gap: pd.DataFrame, drivers: Mapping[str, DriverModel]) -> dict[
     """recording_id (and "all") -> {model: accuracy, majority_class, critical_gap, samples} over the
     gap samples (columns of `labels.samples`: d_targ_i, v_i, d_stop_j, v_j, d_stop_i, follow_up,
     i_first). Empty dict without samples. The majority class is that of the samples themselves."""
+    if gap is None or not len(gap):
+        return {}
+    return gap_accuracy_of(gap, gap_decisions(gap, drivers))
+
+
+def gap_decisions(gap: pd.DataFrame, drivers: Mapping[str, DriverModel]) -> dict[str, np.ndarray]:
+    """model -> (n,) bool gap decisions ("i goes first") on the gap samples, with the critical-gap rule."""
     from coopcli.models.gap_acceptance import RuleGapAcceptance
     from coopcli.models.protocol import GapFeatures
 
-    if gap is None or not len(gap):
-        return {}
-    y = gap["i_first"].to_numpy(bool)
     f = GapFeatures(*(gap[c].to_numpy(float) for c in ("d_targ_i", "v_i", "d_stop_j", "v_j", "d_stop_i")),
                     follow_up=gap["follow_up"].to_numpy(bool) if "follow_up" in gap else np.zeros(len(gap), bool),
                     valid=np.ones(len(gap), dtype=bool))
     pred = {m: np.asarray(d.accept_gap(f), dtype=bool) for m, d in drivers.items()}
     pred[CRITICAL_GAP] = np.asarray(RuleGapAcceptance().accept_gap(f), dtype=bool)
+    return pred
+
+
+def gap_accuracy_of(gap: pd.DataFrame, pred: Mapping[str, np.ndarray]) -> dict[str, dict]:
+    """`gap_accuracy` of given decisions: model -> (n,) bool over the rows of `gap` (e.g. out-of-fold
+    predictions of several models)."""
+    y = gap["i_first"].to_numpy(bool)
     rec = gap["recording_id"].astype(str).to_numpy()
     out = {}
     for r in [*sorted(set(rec)), OVERALL]:
         sel = np.ones(len(y), bool) if r == OVERALL else rec == r
         yr = y[sel]
-        d = {m: float(np.mean(p[sel] == yr)) for m, p in pred.items()}
+        d = {m: float(np.mean(np.asarray(p)[sel] == yr)) for m, p in pred.items()}
         d[MAJORITY] = float(max(yr.mean(), 1 - yr.mean()))
         d["samples"] = int(sel.sum())
         out[r] = d
