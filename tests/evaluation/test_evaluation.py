@@ -170,3 +170,22 @@ def test_cli_both_route_modes_side_by_side(recording, tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     o = side["learned"]["crossing_order_accuracy"]
     assert cells[2] == ("-" if o is None else f"{o:.3f}")
+
+
+def test_gap_accuracy_per_recording_and_overall_beside_the_baselines():
+    """Accuracy of given decisions per recording and over all; the majority class is that of the
+    samples themselves; `gap_accuracy` adds the critical-gap rule's decisions."""
+    import pandas as pd
+
+    from coopcli.evaluation.prediction_eval import OVERALL, gap_accuracy, gap_accuracy_of, gap_decisions
+
+    gap = pd.DataFrame({"recording_id": ["a", "a", "a", "b"], "i_first": [True, False, False, True],
+                        "d_targ_i": 10.0, "v_i": 0.0, "d_stop_j": [100.0, 5.0, 100.0, 100.0], "v_j": 10.0,
+                        "d_stop_i": 1.0, "follow_up": False})
+    acc = gap_accuracy_of(gap, {"m": np.array([True, True, False, False])})
+    assert acc["a"]["m"] == pytest.approx(2 / 3) and acc["b"]["m"] == 0.0 and acc[OVERALL]["m"] == 0.5
+    assert acc["a"]["majority_class"] == pytest.approx(2 / 3) and acc[OVERALL]["samples"] == 4
+    # the rule: j 100 m away at 10 m/s arrives in 10 s > t_c + i's ~1.2 s to its line; 5 m away it does not
+    assert gap_decisions(gap, {})["critical_gap"].tolist() == [True, False, True, True]
+    assert gap_accuracy(gap, {})[OVERALL]["critical_gap"] == 0.75
+    assert gap_accuracy(gap.iloc[:0], {}) == {}
