@@ -2,13 +2,15 @@
 
     .venv/bin/python bench/synthetic_pipeline.py [--maps main-road,narrowing] [--train 24] [--test 12]
         [--recording-minutes 2] [--seed 1] [--epochs 150] [--jobs 1] [--work DIR] [--save-models DIR]
+        [--pooled-weight-decay 0]
 
 Per map: `write_synth_dataset` (train + test recordings; layout inD for main-road and
 right-before-left, INTERACTION for t-junction and narrowing, openDD for the roundabouts, so every
 reader and its frame handling is exercised) -> `import_dataset` (training recordings and held-out
 recordings separately, as `coop import-dataset --recordings`) -> `extract_labels` -> MLP_gap and
 MLP_acc trained on the training labels of all selected maps ("pooled", `train_gap` / `train_acc`, as
-`coop train gap|acc labels/`) -> `coop evaluate-prediction` on the held-out recordings of each map,
+`coop train gap|acc labels/ --weight-decay 0`: on 7 sites at once, 10 times the samples of one, the
+weight decay of the one-site default cost accuracy, docs/evaluation.md) -> `coop evaluate-prediction` on the held-out recordings of each map,
 once with unknown routes (the default: HDVs on their entry's most conflicting route) and once with
 `--known-routes`. Besides, per map, MLP_gap trained on that map's recordings only ("per map", as a
 user with recordings of one site would train), by k-fold cross-validation over ALL its recordings:
@@ -123,12 +125,13 @@ def evaluate_map(name: str, work: Path, models: Path, known_routes: bool) -> dic
 
 
 def train_models(work: Path, names: list[str], epochs: int, seed: int, synth_seed: int, n_train: int, n_test: int,
-                 rec_min: float, out: Path) -> dict:
+                 rec_min: float, out: Path, gap_weight_decay: float) -> dict:
     """MLP_gap and MLP_acc on the training labels of `names`, saved to out/gap, out/acc."""
     from coopcli.models.train_mlp import TrainConfig, save_trained, train_acc, train_gap
 
     dirs = [work / "labels" / "train" / n for n in names]
     cfg = TrainConfig(epochs=epochs, seed=seed)
+    gap_cfg = TrainConfig(epochs=epochs, seed=seed, weight_decay=gap_weight_decay)
     note = {
         "synthetic": True,
         "note": "NOT real driving data: trained on `coop synth-dataset` recordings (simulator HDV model with gap "
@@ -136,14 +139,14 @@ def train_models(work: Path, names: list[str], epochs: int, seed: int, synth_see
                 "2 deg heading / 0.1 m/s speed noise, field of view max(scene radius + 10 m, farthest first stop line + "
                 "60 m))",
         "made_by": f"bench/synthetic_pipeline.py --seed {synth_seed} --train {n_train} --test {n_test} "
-                   f"--recording-minutes {rec_min:g} --epochs {epochs}",
+                   f"--recording-minutes {rec_min:g} --epochs {epochs} --pooled-weight-decay {gap_weight_decay:g}",
         "maps": names, "recordings_per_map": n_train, "recording_minutes": rec_min, "synth_seed": synth_seed,
         "held_out_for_evaluation": f"recordings {n_train}-{n_train + n_test - 1} of each map (0-based; openDD tables +1)",
         "labels_note": "labels with right-censored orders (docs/labels.md)", "docs": "docs/evaluation.md",
     }
     val = {}
-    for kind, fn in (("gap", train_gap), ("acc", train_acc)):
-        tr = fn(dirs, cfg)
+    for kind, fn, c in (("gap", train_gap, gap_cfg), ("acc", train_acc, cfg)):
+        tr = fn(dirs, c)
         # fingerprint paths relative to the work folder, so the metadata does not name a temp dir
         fp = tr.meta["training_data"]
         fp["files"] = {str(Path(k).relative_to(work)): v for k, v in fp["files"].items()}
@@ -280,6 +283,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1, help="seed of the synthetic recordings")
     ap.add_argument("--epochs", type=int, default=150, help="training epochs of both models (the `coop train` default)")
     ap.add_argument("--train-seed", type=int, default=0)
+    ap.add_argument("--pooled-weight-decay", type=float, default=0.0,
+                    help="weight decay of the pooled MLP_gap (default 0; the per-map ones use the `coop train` default 0.1)")
     ap.add_argument("--jobs", type=int, default=1, help="maps processed in parallel")
     ap.add_argument("--work", type=Path, default=None, help="keep the intermediate files here")
     ap.add_argument("--save-models", type=Path, default=None, help="write the trained models to DIR/gap, DIR/acc")
@@ -289,9 +294,10 @@ def main() -> int:
     if bad or not names:
         print(f"synthetic_pipeline: error: unknown map(s) {', '.join(bad) or '(none)'}; shipped: {', '.join(MAPS)}", file=sys.stderr)
         return 2
-    if args.train < 2 or args.test < 1 or args.recording_minutes <= 0 or args.epochs < 1 or args.jobs < 1:
+    if (args.train < 2 or args.test < 1 or args.recording_minutes <= 0 or args.epochs < 1 or args.jobs < 1
+            or args.pooled_weight_decay < 0):
         print("synthetic_pipeline: error: need --train >= 2 (validation split by recording), --test >= 1, "
-              "--recording-minutes > 0, --epochs >= 1, --jobs >= 1", file=sys.stderr)
+              "--recording-minutes > 0, --epochs >= 1, --jobs >= 1, --pooled-weight-decay >= 0", file=sys.stderr)
         return 2
     from pinning import pin
 
@@ -309,7 +315,7 @@ def main() -> int:
             t_prep = time.perf_counter() - t0
             models = work / "models"
             val = train_models(work, names, args.epochs, args.train_seed, args.seed, args.train, args.test,
-                               args.recording_minutes, models)
+                               args.recording_minutes, models, args.pooled_weight_decay)
             t_train = time.perf_counter() - t0 - t_prep
             pm = list(pool.map(per_map_gap, names, [work] * len(names), [args.epochs] * len(names), [args.train_seed] * len(names),
                                [args.test] * len(names)))
