@@ -227,7 +227,7 @@ def per_map_gap(name: str, work: Path, epochs: int, seed: int, n_test: int) -> d
     rng = np.random.default_rng(0)
     return {
         "accuracy": {k: cv.get(OVERALL, {}).get(k) for k in ("per_map", "majority_class", "critical_gap")},
-        "samples": int(len(gap)), "recordings": len(recs), "folds": n_folds, "epoch_kept": kept,
+        "samples": int(len(gap)), "samples_i_first": int(gap["i_first"].sum()), "recordings": len(recs), "folds": n_folds, "epoch_kept": kept,
         "ci90": {"per_map": _bootstrap(cv, gap, "per_map", rng)},
         "held_out": {k: held.get(OVERALL, {}).get(k) for k in ("per_map", "pooled", "majority_class", "critical_gap")},
         "held_out_ci90": {m: _bootstrap(held, test, m, rng) for m in ("per_map", "pooled")},
@@ -348,6 +348,7 @@ def main() -> int:
                                       for p, e, g in zip(prep, ev, pm)},
             "gap_margin_ci90_held_out": {p["map"]: g["held_out_ci90"] for p, g in zip(prep, pm)},
             "test_gap_samples": {p["map"]: [p["test"]["gap"], p["test"]["gap_i_first"]] for p in prep},
+            "cv_gap_samples": {p["map"]: [g["samples"], g["samples_i_first"]] for p, g in zip(prep, pm)},
             "rmse_10s": {p["map"]: e["rmse_10s"] for p, e in zip(prep, ev)},
             "rmse_10s_known_routes": {p["map"]: k["rmse_10s"] for p, k in zip(prep, kn)},
             "crossing_order": {p["map"]: {m: e["summary"][m]["crossing_order_accuracy"] for m in ("learned", "idm", "arrival_order")}

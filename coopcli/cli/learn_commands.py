@@ -114,7 +114,7 @@ def train_gap_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="model folder to write")],
     epochs: Annotated[int, typer.Option(min=1, help="training epochs")] = 150,
     seed: Annotated[int, typer.Option(help="seed of the split, resampling and initialization")] = 0,
-    weight_decay: Annotated[Optional[float], typer.Option(min=0.0, help="AdamW weight decay (default 0.1; 0: plain Adam)")] = None,
+    weight_decay: Annotated[Optional[float], typer.Option(min=0.0, help="AdamW weight decay (default 0.1, for the recordings of one site; 0: plain Adam, better on many sites at once: docs/evaluation.md)")] = None,
     per_decision: Annotated[bool, typer.Option("--per-decision", help="every decision (recording, i, j, zone) weighs 1 in the loss, shared by its frames (default: every frame weighs 1)")] = False,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
