@@ -16,7 +16,10 @@ torch is imported only inside the training functions: no other command pays for 
   cross-validation by recording on 36 synthetic recordings of 2 min each (docs/evaluation.md),
   held-out accuracy, training seeds 1 and 2: main-road 0.695 / 0.707 -> 0.737 / 0.731, t-junction
   0.882 / 0.878 -> 0.885 / 0.883 (critical-gap rule 0.688 and 0.870). On MLP_acc it raised the
-  validation RMSE (0.555 -> 0.565 m/s^2). Optional `per_decision` (off): each decision (recording,
+  validation RMSE (0.555 -> 0.565 m/s^2). On the 7 shipped maps at once (10 times the samples of
+  one site) it lowered the held-out accuracy of the pooled MLP_gap on 3 maps and raised it on 4
+  (mean 0.802 -> 0.793): train on many sites with `weight_decay=0` (`--weight-decay 0`), as the
+  shipped models/gap is. Optional `per_decision` (off): each decision (recording,
   i, j, zone) weighs 1 in the loss, shared by its frames; with weight decay it added little
   (main-road 0.745 / 0.737, t-junction 0.884 / 0.883), and alone on a small set of decisions it
   lost to per-frame weights (validation accuracy 0.875 vs 0.978), because the accuracy is counted

@@ -170,3 +170,18 @@ def test_per_decision_weights_give_every_decision_weight_one():
 def test_per_decision_training_runs_and_is_recorded(label_dirs):
     tr = train_gap(label_dirs, TrainConfig(epochs=5, seed=1, per_decision=True))
     assert tr.meta["per_decision"] is True and np.isfinite(tr.meta["validation"]["val_bce"])
+
+
+def test_cli_train_gap_passes_weight_decay_and_per_decision(label_dirs, tmp_path):
+    import subprocess
+    import sys
+
+    def coop(*args):
+        return subprocess.run([sys.executable, "-m", "coopcli.cli.main", *map(str, args)], capture_output=True, text=True)
+
+    r = coop("train", "gap", *label_dirs, "-o", tmp_path / "g", "--epochs", 3, "--weight-decay", 0, "--per-decision")
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "g" / "model.json").read_text())
+    assert meta["weight_decay"] == 0.0 and meta["per_decision"] is True
+    r = coop("train", "gap", *label_dirs, "-o", tmp_path / "h", "--weight-decay", -1)
+    assert r.returncode == 2 and not (tmp_path / "h").exists()
