@@ -17,9 +17,9 @@ user with recordings of one site would train), by k-fold cross-validation over A
 in natural order they are cut into blocks of --test recordings (24 + 12: 3 folds of 12, the last
 fold is the held-out split), and each block's gap samples are predicted by a model trained on the
 other blocks. No sample is ever judged by a model that saw its recording. Why folds: a held-out
-set of 12 recordings still moved the verdicts, because a recording's gap samples are one to a few
-dozen decisions seen every 0.2 s, and recordings differ much (the critical-gap rule scored 0.863 on
-the 24 training and 0.935 on the 12 held-out t-junction recordings of seed 1). Cross-validation
+set of 12 recordings still moved the verdicts, because a recording's gap samples are 10 to a few
+dozen decisions seen every 0.2 s, and recordings differ much (the critical-gap rule scored 0.847 on
+the 24 training and 0.919 on the 12 held-out t-junction recordings of seed 1). Cross-validation
 judges every recording once, 36 instead of 12.
 
 Prints one table per map (association share, label counts, gap-acceptance accuracy of the per-map
