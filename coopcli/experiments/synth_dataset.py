@@ -136,10 +136,7 @@ class SynthParams:
         if min(self.pos_noise, self.heading_noise_deg, self.speed_noise, self.border_margin, self.approach_view) < 0 \
                 or self.pedestrians < 0:
             raise ValueError("noise, border_margin, approach_view and pedestrians must be >= 0")
-        if not 0.0 <= self.gap_distance_weight <= 1.0:
-            raise ValueError(f"gap_distance_weight must be in [0, 1], got {self.gap_distance_weight}")
-        if self.impatience < 0:
-            raise ValueError(f"impatience must be >= 0 s/s, got {self.impatience}")
+        self.hdv()  # HDVParams checks gap_distance_weight and impatience
 
     def hdv(self) -> HDVParams:
         """The recorded drivers: the simulator's HDV model with this gap judgement and impatience."""

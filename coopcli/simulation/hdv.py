@@ -102,8 +102,12 @@ class HDVParams:
             raise ValueError("follow_up_ratio must be in (0, 1], noise_correlation > 0")
         if not (self.a > 0 and self.b > 0 and self.b_max >= self.b and self.s0 >= 0 and self.delta > 0):
             raise ValueError("HDVParams needs a, b, delta > 0, s0 >= 0, b_max >= b")
-        if not (0.0 <= self.gap_distance_weight <= 1.0 and self.impatience >= 0.0 and self.gap_reference_speed > 0):
-            raise ValueError("gap_distance_weight must be in [0, 1], impatience >= 0, gap_reference_speed > 0")
+        if not 0.0 <= self.gap_distance_weight <= 1.0:
+            raise ValueError(f"gap_distance_weight must be in [0, 1], got {self.gap_distance_weight}")
+        if self.impatience < 0:
+            raise ValueError(f"impatience must be >= 0 s/s, got {self.impatience}")
+        if not self.gap_reference_speed > 0:
+            raise ValueError(f"gap_reference_speed must be > 0 m/s, got {self.gap_reference_speed}")
 
     def digest(self) -> str:
         """Short hash of the parameters (recorded in SimRun.meta)."""
