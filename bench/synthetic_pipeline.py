@@ -198,6 +198,7 @@ def per_map_gap(name: str, work: Path, epochs: int, seed: int, n_test: int) -> d
     from coopcli.evaluation.prediction_eval import OVERALL, gap_accuracy, gap_accuracy_of, gap_decisions
     from coopcli.models.model_files import load_model
     from coopcli.models.train_mlp import TrainConfig, save_trained, train_gap
+    from gap_reference import cv_reference
 
     parts = {p: pd.read_parquet(work / "labels" / p / name / "gap.parquet") for p in ("train", "test")}
     acc_ids = [pd.read_parquet(work / "labels" / p / name / "acc.parquet", columns=["recording_id"])["recording_id"]
@@ -220,7 +221,8 @@ def per_map_gap(name: str, work: Path, epochs: int, seed: int, n_test: int) -> d
         sel = fold == k
         if sel.any():
             pred["per_map"][sel] = gap_decisions(gap[sel], {"m": load_model(d / "gap").model})["m"]
-    cv = gap_accuracy_of(gap, pred)
+    ref, ref_info = cv_reference(gap, fold)
+    cv = gap_accuracy_of(gap, {**pred, **ref})
     test = parts["test"]
     last = load_model(work / "cv" / name / f"fold{n_folds - 1}" / "gap").model
     held = gap_accuracy(test, {"per_map": last, "pooled": load_model(work / "models" / "gap").model})
@@ -229,6 +231,7 @@ def per_map_gap(name: str, work: Path, epochs: int, seed: int, n_test: int) -> d
         "accuracy": {k: cv.get(OVERALL, {}).get(k) for k in ("per_map", "majority_class", "critical_gap")},
         "samples": int(len(gap)), "samples_i_first": int(gap["i_first"].sum()), "recordings": len(recs), "folds": n_folds, "epoch_kept": kept,
         "ci90": {"per_map": _bootstrap(cv, gap, "per_map", rng)},
+        "reference": {**{k: cv.get(OVERALL, {}).get(k) for k in ref}, **ref_info},
         "held_out": {k: held.get(OVERALL, {}).get(k) for k in ("per_map", "pooled", "majority_class", "critical_gap")},
         "held_out_ci90": {m: _bootstrap(held, test, m, rng) for m in ("per_map", "pooled")},
     }
@@ -242,7 +245,7 @@ def report(p: dict, ev: dict, kn: dict, pm: dict) -> tuple[str, bool]:
     """Readable table of one map and whether MLP_gap (trained on this map) beats both gap baselines."""
     s, k = ev["summary"], kn["summary"]
     ga = {m: s[m]["gap_acceptance_accuracy"] for m in ("learned", "majority_class", "critical_gap")}
-    pa, ho = pm["accuracy"], pm["held_out"]
+    pa, ho, rf = pm["accuracy"], pm["held_out"], pm["reference"]
     beats = None not in pa.values() and pa["per_map"] > pa["majority_class"] and pa["per_map"] > pa["critical_gap"]
     pooled_beats = None not in ga.values() and ga["learned"] > ga["majority_class"] and ga["learned"] > ga["critical_gap"]
     tr, te = p["train"], p["test"]
@@ -257,6 +260,9 @@ def report(p: dict, ev: dict, kn: dict, pm: dict) -> tuple[str, bool]:
         f"  gap acceptance, {pm['folds']}-fold CV over all {pm['recordings']} recordings ({pm['samples']} samples): MLP_gap of "
         f"this map {_f(pa['per_map'])} (90 % CI of the margin over the better baseline, by recording: {pm['ci90'].get('per_map')}); "
         f"majority {_f(pa['majority_class'])}  critical gap {_f(pa['critical_gap'])}  -> {'beats both' if beats else 'DOES NOT beat both'}",
+        f"  gap reference, same CV (bench/gap_reference.py): boosted trees on MLP_gap's 4 inputs {_f(rf['boosting_4'])}, "
+        f"with the follow-up flag {_f(rf['boosting_4_follow_up'])}; critical gap with t_c fitted on the training folds "
+        f"{_f(rf['critical_gap_fitted'])} (t_c {rf['fitted_t_c']} s)",
         f"  gap acceptance, held-out {te['recordings']} recordings only: MLP_gap of this map (last fold) {_f(ho['per_map'])} "
         f"({pm['held_out_ci90'].get('per_map')}), pooled MLP_gap {_f(ga['learned'])} ({pm['held_out_ci90'].get('pooled')}); "
         f"majority {_f(ga['majority_class'])}  critical gap {_f(ga['critical_gap'])}  -> pooled "
@@ -343,6 +349,7 @@ def main() -> int:
             "gap_beats_baselines": beats,
             "gap_accuracy": {p["map"]: g["accuracy"] for p, g in zip(prep, pm)},
             "gap_margin_ci90": {p["map"]: g["ci90"]["per_map"] for p, g in zip(prep, pm)},
+            "gap_reference": {p["map"]: g["reference"] for p, g in zip(prep, pm)},
             "gap_accuracy_held_out": {p["map"]: {"per_map": g["held_out"]["per_map"], "pooled": e["summary"]["learned"]["gap_acceptance_accuracy"],
                                                  **{m: e["summary"][m]["gap_acceptance_accuracy"] for m in ("majority_class", "critical_gap")}}
                                       for p, e, g in zip(prep, ev, pm)},
