@@ -9,7 +9,7 @@ critical-gap rule with its literature values); they say what the verdict means:
   better than MLP_gap, the network is not what limits the accuracy, the inputs are.
 * `boosting_4_follow_up`: the same trees with the follow-up flag as a fifth input (i's leader is
   inside the zone, the rule's switch from t_c to t_f). MLP_gap does not see it, the rule does.
-* `critical_gap_fitted`: the rule with t_c fitted on the training folds (grid 3.0..9.0 s in steps
+* `critical_gap_fitted`: the rule with t_c fitted on the training folds (grid 1.0..10.0 s in steps
   of 0.25 s, t_f = 0.6 t_c as the rule's 3 s / 5 s, the t_c of highest training accuracy), as a
   practitioner calibrates it on the site's data instead of taking the HCM value.
 
@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 GAP_INPUTS = ("d_targ_i", "v_i", "d_stop_j", "v_j")
-TC_GRID = np.arange(3.0, 9.0 + 1e-9, 0.25)  # [s]
+TC_GRID = np.arange(1.0, 10.0 + 1e-9, 0.25)  # [s]
 FOLLOW_UP_RATIO = 0.6  # t_f / t_c of the rule's defaults (3 s / 5 s)
 
 

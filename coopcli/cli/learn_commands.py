@@ -25,6 +25,13 @@ class AccMethod(str, Enum):
     gail = "gail"
 
 
+class GapInputs(str, Enum):
+    """MLP_gap input sets (`coopcli.models.protocol.GAP_INPUT_SETS`)."""
+
+    follow_up = "follow-up"
+    paper = "paper"
+
+
 def _read_tracks(paths: list[Path]):
     import pandas as pd
 
@@ -86,26 +93,29 @@ def label_folders(paths: list[Path]) -> list[Path]:
 
 
 def _train(kind: str, labels: list[Path], output: Path, force: bool, epochs: int, seed: int,
-           weight_decay: Optional[float] = None, per_decision: bool = False) -> None:
+           weight_decay: Optional[float] = None, per_decision: bool = False, inputs: str = "follow-up",
+           refit: Optional[bool] = None) -> None:
     from coopcli.models.train_mlp import TrainConfig, save_trained, train_acc, train_gap
 
     check_output(output, force)
     labels = label_folders(labels)
-    cfg = TrainConfig(epochs=epochs, seed=seed, weight_decay=weight_decay, per_decision=per_decision)
+    cfg = TrainConfig(epochs=epochs, seed=seed, weight_decay=weight_decay, per_decision=per_decision,
+                      gap_inputs=inputs, refit=refit)
     with _progress() as prog:
-        task = prog.add_task(f"train MLP_{kind}", total=epochs, info="")
+        task = prog.add_task(f"train MLP_{kind}", total=2 * epochs if cfg.refits(kind) else epochs, info="")
 
         def on_epoch(ep: int, n: int, loss: float) -> None:
-            prog.update(task, completed=ep, info=f"loss {loss:.4f}")
+            prog.update(task, completed=ep, total=n, info=f"loss {loss:.4f}")
 
         tr = (train_gap if kind == "gap" else train_acc)(labels, cfg, on_epoch)
     save_trained(tr, output)
     v = tr.meta["validation"]
+    refitted = " (saved weights refitted on all recordings)" if tr.meta.get("refit") else ""
     if kind == "gap":
-        typer.echo(f"{output}: MLP_gap, validation accuracy {v['val_accuracy']:.3f} (constant {v['baseline_accuracy']:.3f}), "
+        typer.echo(f"{output}: MLP_gap ({tr.meta['inputs']} inputs){refitted}, validation accuracy {v['val_accuracy']:.3f} (constant {v['baseline_accuracy']:.3f}), "
                    f"BCE {v['val_bce']:.3f} (constant {v['baseline_bce']:.3f})")
     else:
-        typer.echo(f"{output}: MLP_acc (bc), validation RMSE {v['val_rmse']:.3f} m/s^2 (constant {v['baseline_rmse']:.3f})")
+        typer.echo(f"{output}: MLP_acc (bc){refitted}, validation RMSE {v['val_rmse']:.3f} m/s^2 (constant {v['baseline_rmse']:.3f})")
 
 
 @train_app.command("gap")
@@ -116,10 +126,12 @@ def train_gap_cmd(
     seed: Annotated[int, typer.Option(help="seed of the split, resampling and initialization")] = 0,
     weight_decay: Annotated[Optional[float], typer.Option(min=0.0, help="AdamW weight decay (default 0.1, for the recordings of one site; 0: plain Adam, better on many sites at once: docs/evaluation.md)")] = None,
     per_decision: Annotated[bool, typer.Option("--per-decision", help="every decision (recording, i, j, zone) weighs 1 in the loss, shared by its frames (default: every frame weighs 1)")] = False,
+    inputs: Annotated[GapInputs, typer.Option(help="follow-up: the paper's four inputs and the follow-up flag (i's leader is inside the zone); paper: d_targ_i, v_i, d_stop_j, v_j only (docs/evaluation.md)")] = GapInputs.follow_up,
+    refit: Annotated[bool, typer.Option(help="after validation, train the saved weights again on all recordings (--no-refit: keep the validated weights)")] = True,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
     """Train MLP_gap (gap acceptance) on precedence-labelled gap samples."""
-    _train("gap", labels, output, force, epochs, seed, weight_decay, per_decision)
+    _train("gap", labels, output, force, epochs, seed, weight_decay, per_decision, GapInputs(inputs).value, refit)
 
 
 @train_app.command("acc")
@@ -129,6 +141,7 @@ def train_acc_cmd(
     method: Annotated[AccMethod, typer.Option(help="bc (behaviour cloning), ppo (closed-loop RL pre-training), gail (PPO + GAIL fine-tuning on the labels); ppo/gail need the [rl] extra")] = AccMethod.bc,
     epochs: Annotated[int, typer.Option(min=1, help="training epochs (bc)")] = 150,
     weight_decay: Annotated[Optional[float], typer.Option(min=0.0, help="bc: AdamW weight decay (default 0: plain Adam)")] = None,
+    refit: Annotated[bool, typer.Option(help="bc: after validation, train the saved weights again on all recordings (default off)")] = False,
     seed: Annotated[int, typer.Option(help="seed of the split and initialization (ppo/gail: also of the environment)")] = 0,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
     init: Annotated[Optional[Path], typer.Option(help="ppo/gail: start from this MLP_acc model folder (gail: usually the ppo output)")] = None,
@@ -146,7 +159,7 @@ def train_acc_cmd(
         _train_rl(method, labels, output, force, init, steps, maps, gap_model, scenes_per_map, checkpoint_every, seed,
                   collision_penalty, violation_penalty)
         return
-    _train("acc", labels, output, force, epochs, seed, weight_decay)
+    _train("acc", labels, output, force, epochs, seed, weight_decay, refit=refit)
 
 
 def _train_rl(method: AccMethod, labels: list[Path], output: Path, force: bool, init: Optional[Path], steps: int,

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, AccFeatures, GapFeatures
+from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, GAP_INPUT_SETS, AccFeatures, GapFeatures
 
 
 @dataclass(frozen=True)
@@ -119,18 +119,26 @@ class MLPAcc:
 
 @dataclass(frozen=True)
 class MLPGap:
-    """MLP_gap as a `GapModel`: inputs GAP_FEATURE_NAMES, output a logit; accept where logit > 0."""
+    """MLP_gap as a `GapModel`: inputs `features` (one of GAP_INPUT_SETS; default the paper's
+    GAP_FEATURE_NAMES), output a logit; accept where logit > 0."""
 
     net: MLP
-    inputs = frozenset((*GAP_FEATURE_NAMES, "valid"))
+    features: tuple[str, ...] = GAP_FEATURE_NAMES
 
     def __post_init__(self) -> None:
-        if self.net.n_in != len(GAP_FEATURE_NAMES):
-            raise ValueError(f"MLP_gap takes {len(GAP_FEATURE_NAMES)} inputs, network has {self.net.n_in}")
+        if tuple(self.features) not in GAP_INPUT_SETS.values():
+            raise ValueError(f"unknown MLP_gap inputs {list(self.features)}")
+        if self.net.n_in != len(self.features):
+            raise ValueError(f"MLP_gap with inputs {list(self.features)} takes {len(self.features)} inputs, "
+                             f"network has {self.net.n_in}")
+
+    @property
+    def inputs(self) -> frozenset[str]:
+        return frozenset((*self.features, "valid"))
 
     def accept_gap(self, g: GapFeatures) -> np.ndarray:
         ask = np.broadcast_to(g.valid, g.d_stop_j.shape)
         out = np.zeros(ask.shape, dtype=bool)
         if ask.any():
-            out[ask] = self.net(g.matrix(ask))[:, 0] > 0.0
+            out[ask] = self.net(g.matrix(ask, self.features))[:, 0] > 0.0
         return out & (g.d_stop_j > 0.0)

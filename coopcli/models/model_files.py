@@ -2,7 +2,7 @@
 
 A model folder holds one network (MLP_gap or MLP_acc). The weights are numpy-convention arrays
 `w0, b0, w1, b1, ...` (w_k of shape (n_in, n_out)); model.json gives the kind, the feature list
-(must equal the protocol's GAP_FEATURE_NAMES / ACC_FEATURE_NAMES), the input normalization
+(MLP_gap: one of the protocol's GAP_INPUT_SETS; MLP_acc: ACC_FEATURE_NAMES), the input normalization
 (mean/std), the output scale of MLP_acc, the training-data fingerprint, validation metrics,
 seed and torch version. Loading needs neither torch nor pickle: `load_model(dir)` returns the
 numpy `MLPGap` / `MLPAcc` of `coopcli.models.mlp`.
@@ -19,13 +19,13 @@ import numpy as np
 from coopcli.errors import CoopError
 from coopcli.fileio import atomic_write, atomic_write_text
 from coopcli.models.mlp import MLP, MLPAcc, MLPGap
-from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES
+from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_INPUT_SETS
 
 MODEL_JSON = "model.json"
 WEIGHTS_FILE = "model.safetensors"
 FORMAT = "coop-mlp"
 FORMAT_VERSION = 1
-FEATURES = {"gap": GAP_FEATURE_NAMES, "acc": ACC_FEATURE_NAMES}
+FEATURES = {"gap": tuple(GAP_INPUT_SETS.values()), "acc": (ACC_FEATURE_NAMES,)}  # accepted feature lists
 
 
 class ModelFileError(CoopError):
@@ -64,10 +64,10 @@ def write_mlp_files(out_dir: Path, net: MLP, doc: dict) -> None:
     atomic_write_text(out_dir / MODEL_JSON, json.dumps(full, indent=2, sort_keys=True) + "\n")
 
 
-def read_mlp_files(model_dir: Path, features: dict[str, tuple[str, ...]], made_by: str) -> tuple[MLP, dict]:
+def read_mlp_files(model_dir: Path, features: dict[str, tuple[tuple[str, ...], ...]], made_by: str) -> tuple[MLP, dict]:
     """Read a model folder written by `write_mlp_files` (no pickle, no torch): (MLP, model.json).
 
-    features: accepted kinds and the feature list each must have; made_by: the command that
+    features: accepted kinds and the feature lists each may have; made_by: the command that
     writes such folders (for the error message). Raises ModelFileError on bad content."""
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
@@ -88,9 +88,9 @@ def read_mlp_files(model_dir: Path, features: dict[str, tuple[str, ...]], made_b
     kind = meta.get("kind")
     if kind not in features:
         raise ModelFileError(f"kind must be {' or '.join(features)}, got {kind!r}", path=str(jp))
-    if tuple(meta.get("features", ())) != features[kind]:
-        raise ModelFileError(f"feature list {meta.get('features')} differs from this coop's {list(features[kind])}",
-                             path=str(jp))
+    if tuple(meta.get("features", ())) not in features[kind]:
+        known = " or ".join(str(list(f)) for f in features[kind])
+        raise ModelFileError(f"feature list {meta.get('features')} is not one this coop reads ({known})", path=str(jp))
     try:
         t = load_file(str(wp))
     except (SafetensorError, OSError, ValueError) as e:
@@ -105,13 +105,18 @@ def read_mlp_files(model_dir: Path, features: dict[str, tuple[str, ...]], made_b
     return net, meta
 
 
-def save_model(out_dir: Path, kind: str, net: MLP, meta: dict, out_scale: float = 1.0) -> None:
-    """Write an MLP_gap / MLP_acc folder. meta: extra metadata (metrics, fingerprint, ...)."""
+def save_model(out_dir: Path, kind: str, net: MLP, meta: dict, out_scale: float = 1.0,
+               features: tuple[str, ...] | None = None) -> None:
+    """Write an MLP_gap / MLP_acc folder. meta: extra metadata (metrics, fingerprint, ...);
+    features: the network's inputs (default: the kind's first list, the paper's)."""
     if kind not in FEATURES:
         raise ValueError(f"kind must be gap or acc, got {kind!r}")
+    features = FEATURES[kind][0] if features is None else tuple(features)
+    if features not in FEATURES[kind]:
+        raise ValueError(f"{kind} inputs {list(features)} are not one of {[list(f) for f in FEATURES[kind]]}")
     write_mlp_files(out_dir, net, {
         "kind": kind,
-        "features": list(FEATURES[kind]),
+        "features": list(features),
         "output": "logit (accept where > 0, sigmoid for the probability)" if kind == "gap" else "acceleration / out_scale",
         "out_scale": float(out_scale),
         **meta,
@@ -123,7 +128,7 @@ def load_model(model_dir: Path) -> LoadedModel:
     net, meta = read_mlp_files(model_dir, FEATURES, "coop train")
     try:
         if meta["kind"] == "gap":
-            model: MLPGap | MLPAcc = MLPGap(net)
+            model: MLPGap | MLPAcc = MLPGap(net, tuple(meta["features"]))
         else:
             model = MLPAcc(net, out_scale=float(meta.get("out_scale", 1.0)))
     except (TypeError, ValueError) as e:

@@ -30,7 +30,11 @@ ACC_FEATURE_NAMES = (
     "v_conf",  # [m/s] closest conflicting vehicle (smallest d_stop_conf) not yet past the zone
     "d_stop_conf",  # [m] its front bumper to its stop line (0 when inside)
 )
-GAP_FEATURE_NAMES = ("d_targ_i", "v_i", "d_stop_j", "v_j")
+GAP_FEATURE_NAMES = ("d_targ_i", "v_i", "d_stop_j", "v_j")  # the paper's MLP_gap inputs
+# MLP_gap input sets by name (`coop train gap --inputs`): the paper's four, or with the follow-up
+# flag (1.0 when i's leader is inside the zone, so i would follow it into the same gap: the
+# follow-up headway of gap-acceptance theory, which the critical-gap rule uses too)
+GAP_INPUT_SETS = {"paper": GAP_FEATURE_NAMES, "follow-up": (*GAP_FEATURE_NAMES, "follow_up")}
 
 
 @dataclass(frozen=True)
@@ -99,13 +103,19 @@ class GapFeatures:
     follow_up: np.ndarray
     valid: np.ndarray
 
-    def matrix(self, rows: np.ndarray | None = None) -> np.ndarray:
-        """(..., 4) float in the order of GAP_FEATURE_NAMES over the full entry shape, or (k, 4) for
-        the entries where the bool mask `rows` (entry shape) is True."""
-        cols = np.broadcast_arrays(self.d_targ_i, self.v_i, np.minimum(self.d_stop_j, D_CAP), self.v_j)
+    def matrix(self, rows: np.ndarray | None = None, names: tuple[str, ...] = GAP_FEATURE_NAMES) -> np.ndarray:
+        """(..., F) float over the full entry shape, or (k, F) for the entries where the bool mask
+        `rows` (entry shape) is True; columns `names`, one of GAP_INPUT_SETS (follow_up as 0.0 / 1.0)."""
+        dt = np.result_type(self.v_j.dtype, np.float32)
+        base = [self.d_targ_i, self.v_i, np.minimum(self.d_stop_j, D_CAP), self.v_j]
+        if names[4:] == ("follow_up",):
+            base.append(np.asarray(self.follow_up, dtype=dt))
+        elif names != GAP_FEATURE_NAMES:
+            raise ValueError(f"unknown MLP_gap inputs {list(names)}; known: {[list(v) for v in GAP_INPUT_SETS.values()]}")
+        cols = np.broadcast_arrays(*base)
         if rows is not None:
             cols = [c[rows] for c in cols]
-        return np.stack(cols, axis=-1).astype(np.result_type(self.v_j.dtype, np.float32), copy=False)
+        return np.stack(cols, axis=-1).astype(dt, copy=False)
 
 
 ALL_ACC_INPUTS = frozenset(ACC_FEATURE_NAMES)

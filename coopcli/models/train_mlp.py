@@ -24,6 +24,16 @@ torch is imported only inside the training functions: no other command pays for 
   (main-road 0.745 / 0.737, t-junction 0.884 / 0.883), and alone on a small set of decisions it
   lost to per-frame weights (validation accuracy 0.875 vs 0.978), because the accuracy is counted
   per frame.
+* MLP_gap inputs (`gap_inputs`, `coop train gap --inputs`): by default the paper's four
+  (d_targ_i, v_i, d_stop_j, v_j) and the follow-up flag (i's leader is inside the zone: the
+  follow-up headway of gap-acceptance theory, HCM 2010, which the critical-gap rule uses as well);
+  "paper" gives the four alone. Without the flag no learner beat the rule on the synthetic
+  t-junction recordings, with it both MLP_gap and boosted trees did (docs/evaluation.md).
+* Refit (`refit`, default on for MLP_gap, off for MLP_acc): after the validated run, the saved
+  weights are trained again, same configuration and as many epochs as the validated run kept, on
+  every recording (the validation ones too); model.json keeps the validated run's metrics. A
+  site's gap samples are few independent decisions (above), so leaving 20 % of its recordings
+  out of the saved model costs accuracy; MLP_acc has samples enough.
 * Adam / AdamW (lr 3e-3), mini-batches of 256, `epochs` = 150; torch and numpy seeded; one thread so that
   a run is reproducible. Optional early stopping (`patience`, off by default): keep the weights of
   the epoch with the lowest validation loss and stop `patience` epochs after it (`epoch_kept` in the
@@ -38,7 +48,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,10 +56,12 @@ import pandas as pd
 
 from coopcli.errors import CoopError
 from coopcli.models.mlp import MLP
-from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES
+from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, GAP_INPUT_SETS
 
 HIDDEN = (16, 16)
 DEFAULT_WEIGHT_DECAY = {"gap": 0.1, "acc": 0.0}  # module docstring: measured on synthetic recordings
+DEFAULT_REFIT = {"gap": True, "acc": False}  # module docstring
+DEFAULT_GAP_INPUTS = "follow-up"  # key of GAP_INPUT_SETS (module docstring)
 ROUNDABOUT = "roundabout"
 
 
@@ -67,16 +79,24 @@ class TrainConfig:
     patience: int | None = None  # [epochs] early stopping: stop this long after the best validation loss (None: off)
     weight_decay: float | None = None  # [-] decoupled L2 (AdamW; 0: plain Adam); None: DEFAULT_WEIGHT_DECAY of the model
     per_decision: bool = False  # MLP_gap: each (recording, i, j, zone) decision weighs 1 in total, not 1 per frame
+    gap_inputs: str = DEFAULT_GAP_INPUTS  # MLP_gap input set, a key of GAP_INPUT_SETS ("paper": the paper's four)
+    refit: bool | None = None  # train the saved model again on all recordings after validation; None: DEFAULT_REFIT
 
     def decay(self, kind: str) -> float:
         """The weight decay used for model `kind` ("gap" | "acc")."""
         return DEFAULT_WEIGHT_DECAY[kind] if self.weight_decay is None else self.weight_decay
+
+    def refits(self, kind: str) -> bool:
+        """Whether model `kind` is refitted on all recordings after validation."""
+        return DEFAULT_REFIT[kind] if self.refit is None else self.refit
 
     def __post_init__(self) -> None:
         if self.patience is not None and self.patience < 1:
             raise ValueError("patience must be >= 1 epoch (or None: no early stopping)")
         if self.weight_decay is not None and self.weight_decay < 0:
             raise ValueError("weight_decay must be >= 0")
+        if self.gap_inputs not in GAP_INPUT_SETS:
+            raise ValueError(f"gap_inputs must be one of {', '.join(GAP_INPUT_SETS)}, got {self.gap_inputs!r}")
         if self.epochs < 1 or self.batch_size < 1 or not (0 < self.val_fraction < 1) or not self.lr > 0:
             raise ValueError("epochs, batch_size >= 1, 0 < val_fraction < 1, lr > 0")
 
@@ -91,6 +111,7 @@ class Trained:
     out_scale: float
     meta: dict
     module: object
+    features: tuple[str, ...] | None = None  # the network's inputs (None: the kind's default list)
 
 
 def fingerprint(files: Sequence[Path]) -> dict:
@@ -255,19 +276,26 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     df, fp = load_tables(label_dirs, "gap")
     if df.empty:
         raise TrainingError("no gap-acceptance samples in the labels")
+    features = GAP_INPUT_SETS[cfg.gap_inputs]
+    missing = [c for c in features if c not in df.columns]
+    if missing:
+        raise TrainingError(f"the gap samples lack {', '.join(missing)} (inputs {cfg.gap_inputs!r}); re-run "
+                            "`coop extract-labels` or train with --inputs paper")
     rng = np.random.default_rng(cfg.seed)
     val = split_by_recording(df["rec_key"].to_numpy(), cfg.val_fraction, rng)
-    x = df[list(GAP_FEATURE_NAMES)].to_numpy(float)
+    x = df[list(features)].to_numpy(float)
     y = df["i_first"].to_numpy(bool).astype(float)
     if len(np.unique(y[~val])) < 2:
         raise TrainingError("the training split has one class only (every vehicle yielded, or none did)")
+    refit = cfg.refits("gap")
+    total = 2 * cfg.epochs if refit else cfg.epochs
     kind = df["scene_kind"].to_numpy()[~val]
     rows, bal = _balance(kind, rng)
     xtr, ytr = x[~val][rows], y[~val][rows]
     w = decision_weights(df[~val].iloc[rows], kind[rows]) if cfg.per_decision else None
     mean, std = _norm(xtr)
-    module, tv, best_ep = _fit((xtr - mean) / std, ytr, "bce", cfg, on_epoch, (x[val] - mean) / std, y[val], w,
-                               cfg.decay("gap"))
+    module, tv, best_ep = _fit((xtr - mean) / std, ytr, "bce", cfg, _progress(on_epoch, 0, total),
+                               (x[val] - mean) / std, y[val], w, cfg.decay("gap"))
     net = _to_numpy(module, mean, std)
     p = 1.0 / (1.0 + np.exp(-reference_forward(net, x[val])[:, 0]))
     base = float(ytr.mean())
@@ -280,8 +308,31 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
         "baseline_accuracy": float(np.mean(yv == float(base > 0.5))),
         "train_base_rate": base, "epoch_kept": best_ep,
     }
-    meta = _meta(cfg, fp, metrics, tv, {"balance": bal, "weight_decay": cfg.decay("gap"), "per_decision": cfg.per_decision})
-    return Trained("gap", net, 1.0, meta, module)
+    extra = {"balance": bal, "weight_decay": cfg.decay("gap"), "per_decision": cfg.per_decision,
+             "inputs": cfg.gap_inputs, "refit": refit}
+    if refit:
+        # the saved weights: the same training on every recording (the validation ones too), for
+        # as many epochs as the validated run kept; the metrics above are those of the validated run
+        kind_all = df["scene_kind"].to_numpy()
+        rows_all, extra["balance_refit"] = _balance(kind_all, rng)
+        xa, ya = x[rows_all], y[rows_all]
+        wa = decision_weights(df.iloc[rows_all], kind_all[rows_all]) if cfg.per_decision else None
+        mean, std = _norm(xa)
+        cfg_all = replace(cfg, epochs=best_ep, patience=None)
+        module, tv, _ = _fit((xa - mean) / std, ya, "bce", cfg_all, _progress(on_epoch, cfg.epochs, total),
+                             None, None, wa, cfg.decay("gap"))
+        net = _to_numpy(module, mean, std)
+        extra["n_refit"] = int(len(xa))
+    meta = _meta(cfg, fp, metrics, tv, extra)
+    return Trained("gap", net, 1.0, meta, module, features)
+
+
+def _progress(on_epoch: Callable[[int, int, float], None] | None, done: int,
+              total: int) -> Callable[[int, int, float], None] | None:
+    """on_epoch of one training pass inside `total` epochs of which `done` are behind."""
+    if on_epoch is None:
+        return None
+    return lambda ep, _n, loss: on_epoch(done + ep, total, loss)
 
 
 def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
@@ -299,8 +350,10 @@ def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     y = df["a"].to_numpy(float)
     mean, std = _norm(x[~val])
     scale = float(max(y[~val].std(), 1e-3))
-    module, tv, best_ep = _fit((x[~val] - mean) / std, y[~val] / scale, "mse", cfg, on_epoch, (x[val] - mean) / std,
-                               y[val] / scale, None, cfg.decay("acc"))
+    refit = cfg.refits("acc")
+    total = 2 * cfg.epochs if refit else cfg.epochs
+    module, tv, best_ep = _fit((x[~val] - mean) / std, y[~val] / scale, "mse", cfg, _progress(on_epoch, 0, total),
+                               (x[val] - mean) / std, y[val] / scale, None, cfg.decay("acc"))
     net = _to_numpy(module, mean, std)
     pred = reference_forward(net, x[val])[:, 0] * scale
     yv = y[val]
@@ -313,7 +366,14 @@ def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
         "val_mse": mse, "val_rmse": float(np.sqrt(mse)), "baseline_mse": bmse, "baseline_rmse": float(np.sqrt(bmse)),
         "train_mean_a": base, "epoch_kept": best_ep,
     }
-    meta = _meta(cfg, fp, metrics, tv, {"method": "bc", "weight_decay": cfg.decay("acc")})
+    extra = {"method": "bc", "weight_decay": cfg.decay("acc"), "refit": refit}
+    if refit:  # as in train_gap: the saved weights see every recording; the metrics are the validated run's
+        mean, std = _norm(x)
+        scale = float(max(y.std(), 1e-3))
+        module, tv, _ = _fit((x - mean) / std, y / scale, "mse", replace(cfg, epochs=best_ep, patience=None),
+                             _progress(on_epoch, cfg.epochs, total), None, None, None, cfg.decay("acc"))
+        net = _to_numpy(module, mean, std)
+    meta = _meta(cfg, fp, metrics, tv, extra)
     return Trained("acc", net, scale, meta, module)
 
 
@@ -332,4 +392,4 @@ def _meta(cfg: TrainConfig, fp: dict, metrics: dict, torch_version: str, extra: 
 def save_trained(tr: Trained, out_dir: Path) -> None:
     from coopcli.models.model_files import save_model  # noqa: PLC0415
 
-    save_model(out_dir, tr.kind, tr.net, tr.meta, tr.out_scale)
+    save_model(out_dir, tr.kind, tr.net, tr.meta, tr.out_scale, tr.features)

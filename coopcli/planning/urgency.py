@@ -91,7 +91,7 @@ def save_urgency_model(out_dir: Path, net: MLP, meta: dict) -> None:
 def load_urgency_model(model_dir: Path) -> tuple[MLPUrgency, dict]:
     """Read an urgency model folder (no pickle, no torch): (MLPUrgency, model.json). ModelFileError
     on missing or inconsistent files."""
-    net, meta = read_mlp_files(model_dir, {KIND: FEATURE_NAMES}, "coop train urgency")
+    net, meta = read_mlp_files(model_dir, {KIND: (FEATURE_NAMES,)}, "coop train urgency")
     try:
         model = MLPUrgency(net)
     except ValueError as e:

@@ -241,7 +241,7 @@ def _kernel(
     acc = np.empty(n, dtype=np.float32)
     vmax = np.empty(n, dtype=np.float32)
     xa = np.empty(9, dtype=np.float32)
-    xg = np.empty(4, dtype=np.float32)
+    xg = np.empty(gw0.shape[0] if gap_mode == GAP_MLP else 4, dtype=np.float32)  # 4 or 5 (follow-up) inputs
     ha1 = np.empty(aw0.shape[1], dtype=np.float32)
     ha2 = np.empty(aw1.shape[1], dtype=np.float32)
     hg1 = np.empty(gw0.shape[1], dtype=np.float32)
@@ -331,6 +331,8 @@ def _kernel(
                                 xg[1] = v_i
                                 xg[2] = d_stop_j if d_stop_j < cap else cap
                                 xg[3] = v[j]
+                                if xg.shape[0] > 4:  # the follow-up input (GAP_INPUT_SETS["follow-up"])
+                                    xg[4] = _F32(1.0) if fu else zero
                                 logit = _mlp2(xg, gw0, gb0, gw1, gb1, gw2, gb2, hg1, hg2)
                                 accept = (logit > zero) and (d_stop_j > zero)
                             stop = not accept

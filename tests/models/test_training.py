@@ -29,10 +29,11 @@ def label_dirs(tmp_path_factory):
 
 
 CFG = TrainConfig(epochs=25, seed=1)
+PAPER = TrainConfig(epochs=25, seed=1, gap_inputs="paper", refit=False)  # the paper's MLP_gap, validated weights
 
 
 def test_gap_training_beats_constant_baseline_and_round_trips(label_dirs, tmp_path):
-    tr = train_gap(label_dirs, CFG)
+    tr = train_gap(label_dirs, PAPER)
     v = tr.meta["validation"]
     assert v["val_bce"] < v["baseline_bce"]
     assert v["val_accuracy"] >= v["baseline_accuracy"]
@@ -185,3 +186,50 @@ def test_cli_train_gap_passes_weight_decay_and_per_decision(label_dirs, tmp_path
     assert meta["weight_decay"] == 0.0 and meta["per_decision"] is True
     r = coop("train", "gap", *label_dirs, "-o", tmp_path / "h", "--weight-decay", -1)
     assert r.returncode == 2 and not (tmp_path / "h").exists()
+    r = coop("train", "gap", *label_dirs, "-o", tmp_path / "p", "--epochs", 3, "--inputs", "paper", "--no-refit")
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "p" / "model.json").read_text())
+    assert meta["features"] == ["d_targ_i", "v_i", "d_stop_j", "v_j"] and meta["refit"] is False
+    r = coop("train", "gap", *label_dirs, "-o", tmp_path / "q", "--inputs", "all")
+    assert r.returncode == 2 and not (tmp_path / "q").exists()
+
+
+def test_gap_training_takes_the_follow_up_flag_by_default_and_saves_it(label_dirs, tmp_path):
+    """Default MLP_gap inputs: the paper's four and the follow-up flag, in model.json and in the
+    loaded model, which then reads the flag: flipping it changes some decisions."""
+    from coopcli.models.protocol import GapFeatures
+
+    tr = train_gap(label_dirs, CFG)
+    assert tr.meta["inputs"] == "follow-up" and tr.meta["validation"]["val_bce"] < tr.meta["validation"]["baseline_bce"]
+    save_trained(tr, tmp_path / "gap")
+    meta = json.loads((tmp_path / "gap" / "model.json").read_text())
+    assert meta["features"] == ["d_targ_i", "v_i", "d_stop_j", "v_j", "follow_up"]
+    model = load_model(tmp_path / "gap").model
+    assert model.features == tuple(meta["features"]) and "follow_up" in model.inputs
+    rng = np.random.default_rng(0)
+    n = 4000
+    f = {k: rng.uniform(lo, hi, n) for k, lo, hi in (("d_targ_i", 0, 60), ("v_i", 0, 14), ("d_stop_j", 1, 100),
+                                                      ("v_j", 0, 14), ("d_stop_i", 0, 50))}
+    ones = np.ones(n, bool)
+    go = [model.accept_gap(GapFeatures(**f, follow_up=fu * ones, valid=ones)) for fu in (False, True)]
+    assert (go[0] != go[1]).any()
+
+
+def test_refit_trains_the_saved_weights_on_every_recording(label_dirs):
+    """Validation metrics come from the run without the validation recordings; the saved weights
+    (and normalization) from a second run on all rows, as many epochs as the first kept."""
+    on = train_gap(label_dirs, CFG)
+    off = train_gap(label_dirs, TrainConfig(epochs=25, seed=1, refit=False))
+    assert on.meta["refit"] is True and off.meta["refit"] is False
+    assert on.meta["validation"] == off.meta["validation"]
+    assert on.meta["n_refit"] > on.meta["validation"]["n_train"]
+    assert not np.allclose(on.net._w[0], off.net._w[0])
+    assert CFG.refits("gap") and not CFG.refits("acc")
+    acc = train_acc(label_dirs, TrainConfig(epochs=3, seed=1, refit=True))
+    assert acc.meta["refit"] is True and np.isfinite(acc.meta["validation"]["val_rmse"])
+
+
+def test_paper_inputs_and_unknown_inputs(label_dirs):
+    assert train_gap(label_dirs, PAPER).features == ("d_targ_i", "v_i", "d_stop_j", "v_j")
+    with pytest.raises(ValueError, match="gap_inputs"):
+        TrainConfig(gap_inputs="everything")

@@ -18,7 +18,7 @@ from coopcli.models import mlp as mlp_mod
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM, IDMParams
 from coopcli.models.mlp import MLP, MLPAcc, MLPGap
-from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, Driver
+from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, GAP_INPUT_SETS, Driver
 from coopcli.prediction.priority_sets import from_pairs
 from coopcli.prediction.rollout import predict
 from coopcli.prediction.scene_index import build_scene_index
@@ -38,6 +38,8 @@ DRIVERS = {
     "mlp": MLP_DRIVER,
     "idm+mlp_gap": Driver(IDM(), MLP_DRIVER.gap),
     "mlp_acc+rule": Driver(MLP_DRIVER.acc, RuleGapAcceptance()),
+    # MLP_gap with the follow-up flag as fifth input (GAP_INPUT_SETS["follow-up"])
+    "idm+mlp_gap_follow_up": Driver(IDM(), MLPGap(MLP.random(5, 1, _RNG), GAP_INPUT_SETS["follow-up"])),
 }
 FLAGS = ("overlap", "zone_conflict", "collision", "unfulfilled", "any_unfulfilled", "order",
          "zone_entered", "zone_exited", "feasible")
@@ -252,3 +254,30 @@ def test_kernel_tanh_is_within_one_ulp_of_numpy():
     got = np.array([_tanh(xi) for xi in x], dtype=np.float32)
     ref = np.tanh(x)
     assert np.all(np.abs(got - ref) <= np.spacing(np.abs(ref)) + 1e-45)
+
+
+def _follow_up_only_gap() -> MLPGap:
+    """MLP_gap with the follow-up input that accepts exactly when i follows its leader into the zone."""
+    w0, b0 = np.zeros((5, 16)), np.zeros(16)
+    w0[4, 0], b0[0] = 3.0, -1.5  # h1[0] = tanh(+-1.5) by the flag
+    w1, w2 = np.zeros((16, 16)), np.zeros((16, 1))
+    w1[0, 0], w2[0, 0] = 3.0, 10.0
+    net = MLP((w0, w1, w2), (b0, np.zeros(16), np.zeros(1)), np.zeros(5), np.ones(5))
+    return MLPGap(net, GAP_INPUT_SETS["follow-up"])
+
+
+def test_kernel_feeds_the_follow_up_flag_to_mlp_gap(exact_tanh):
+    """Both engines give the same trajectories with a gap model that only reads the flag, and the
+    flag matters: some scene moves differently from one where no gap is ever accepted."""
+    follow = Driver(IDM(), _follow_up_only_gap())
+    never = Driver(IDM(), MLPGap(MLP((np.zeros((4, 16)), np.zeros((16, 16)), np.zeros((16, 1))),
+                                     (np.zeros(16), np.zeros(16), -np.ones(1)), np.zeros(4), np.ones(4))))
+    differs = False
+    for name in ("crossing", "roundabout", *(k for k in ("main-road", "t-junction", "roundabout-4") if k in _MAPS)):
+        for seed in SEEDS:
+            idx, st, sets, kw = _random_case(name, seed)
+            a, b = both_engines(idx, st, sets, follow, **kw)
+            assert_agree(a, b)
+            c = predict(idx, st, sets, never, engine="numpy", **kw)
+            differs |= not np.allclose(a.s, c.s)
+    assert differs
