@@ -24,10 +24,12 @@ judges every recording once, 36 instead of 12.
 
 Prints one table per map (association share, label counts, gap-acceptance accuracy of the per-map
 and the pooled MLP_gap beside the majority class and the critical-gap rule, with a 90 % bootstrap
-interval by recording of the margin over the better baseline, RMSE@10 s learned / idm / cv,
+interval by recording of the margin over the better baseline, the reference classifiers of
+`gap_reference.py` under the same folds (boosted trees on MLP_gap's four paper inputs, with the
+follow-up flag, the rule with t_c fitted on the training folds; not part of the verdict), RMSE@10 s learned / idm / cv,
 crossing-order accuracy learned / idm / arrival order in both route modes) and, as the LAST line,
 one JSON object: `{"association_min": x, "gap_beats_baselines": {map: bool}, "gap_accuracy": {...},
-"gap_margin_ci90": {...}, "gap_accuracy_held_out": {...}, "rmse_10s": {...}, "crossing_order": {...},
+"gap_margin_ci90": {...}, "gap_reference": {...}, "gap_accuracy_held_out": {...}, "rmse_10s": {...}, "crossing_order": {...},
 "seconds": x, ...}`. `gap_beats_baselines` is the done-when check: the per-map MLP_gap, out of fold,
 above both baselines on all the map's gap samples (`gap_accuracy`); `gap_accuracy_held_out` gives
 the last fold's and the pooled model on the held-out split alone. Exit code 1 when a map fails the done-when criterion (association < 95 % or
