@@ -21,9 +21,12 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-GAP_INPUTS = ("d_targ_i", "v_i", "d_stop_j", "v_j")
+from coopcli.evaluation.prediction_eval import gap_table_features
+from coopcli.models.gap_acceptance import GapAcceptanceParams, RuleGapAcceptance
+from coopcli.models.protocol import GAP_FEATURE_NAMES
+
 TC_GRID = np.arange(1.0, 10.0 + 1e-9, 0.25)  # [s]
-FOLLOW_UP_RATIO = 0.6  # t_f / t_c of the rule's defaults (3 s / 5 s)
+FOLLOW_UP_RATIO = GapAcceptanceParams().follow_up / GapAcceptanceParams().critical_gap  # t_f / t_c of the rule (3 s / 5 s)
 
 
 def _boosting(x: np.ndarray, y: np.ndarray, fold: np.ndarray) -> np.ndarray:
@@ -43,11 +46,7 @@ def _boosting(x: np.ndarray, y: np.ndarray, fold: np.ndarray) -> np.ndarray:
 
 
 def _fitted_rule(gap: pd.DataFrame, y: np.ndarray, fold: np.ndarray) -> tuple[np.ndarray, list[float]]:
-    from coopcli.models.gap_acceptance import GapAcceptanceParams, RuleGapAcceptance
-    from coopcli.models.protocol import GapFeatures
-
-    f = GapFeatures(*(gap[c].to_numpy(float) for c in (*GAP_INPUTS, "d_stop_i")),
-                    follow_up=gap["follow_up"].to_numpy(bool), valid=np.ones(len(gap), bool))
+    f = gap_table_features(gap)
     by_tc = [RuleGapAcceptance(GapAcceptanceParams(critical_gap=tc, follow_up=FOLLOW_UP_RATIO * tc)).accept_gap(f)
              for tc in TC_GRID]
     pred, chosen = np.zeros(len(y), bool), []
@@ -64,7 +63,7 @@ def cv_reference(gap: pd.DataFrame, fold: np.ndarray) -> tuple[dict[str, np.ndar
     (columns of `labels.samples`), fold (n,) int: the fold of each sample. Also returns the
     fitted t_c per fold [s]."""
     y = gap["i_first"].to_numpy(bool)
-    x4 = gap[list(GAP_INPUTS)].to_numpy(float)
+    x4 = gap[list(GAP_FEATURE_NAMES)].to_numpy(float)
     x5 = np.column_stack([x4, gap["follow_up"].to_numpy(float)])
     rule, tc = _fitted_rule(gap, y, fold)
     pred = {"boosting_4": _boosting(x4, y, fold), "boosting_4_follow_up": _boosting(x5, y, fold),

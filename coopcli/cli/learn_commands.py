@@ -93,7 +93,7 @@ def label_folders(paths: list[Path]) -> list[Path]:
 
 
 def _train(kind: str, labels: list[Path], output: Path, force: bool, epochs: int, seed: int,
-           weight_decay: Optional[float] = None, per_decision: bool = False, inputs: str = "follow-up",
+           weight_decay: Optional[float] = None, per_decision: bool = False, inputs: str = GapInputs.follow_up.value,
            refit: Optional[bool] = None) -> None:
     from coopcli.models.train_mlp import TrainConfig, save_trained, train_acc, train_gap
 
@@ -131,7 +131,7 @@ def train_gap_cmd(
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
     """Train MLP_gap (gap acceptance) on precedence-labelled gap samples."""
-    _train("gap", labels, output, force, epochs, seed, weight_decay, per_decision, GapInputs(inputs).value, refit)
+    _train("gap", labels, output, force, epochs, seed, weight_decay, per_decision, inputs.value, refit)
 
 
 @train_app.command("acc")

@@ -48,7 +48,7 @@ from coopcli.geometry.polyline import project
 from coopcli.labels.events import conflict_events, route_divergence
 from coopcli.labels.tracks import TracksError, prepare_tracks
 from coopcli.map.scenario import ScenarioMap
-from coopcli.models.protocol import DriverModel
+from coopcli.models.protocol import DriverModel, GapFeatures
 from coopcli.prediction.rollout import predict
 from coopcli.prediction.scene_index import SceneIndex, build_scene_index
 from coopcli.prediction.state import make_state
@@ -231,14 +231,18 @@ def gap_accuracy(gap: pd.DataFrame, drivers: Mapping[str, DriverModel]) -> dict[
     return gap_accuracy_of(gap, gap_decisions(gap, drivers))
 
 
+def gap_table_features(gap: pd.DataFrame) -> GapFeatures:
+    """`GapFeatures` (n,) of the rows of a gap-sample table (columns of `labels.samples`), every row asked."""
+    return GapFeatures(*(gap[c].to_numpy(float) for c in ("d_targ_i", "v_i", "d_stop_j", "v_j", "d_stop_i")),
+                       follow_up=gap["follow_up"].to_numpy(bool) if "follow_up" in gap else np.zeros(len(gap), bool),
+                       valid=np.ones(len(gap), dtype=bool))
+
+
 def gap_decisions(gap: pd.DataFrame, drivers: Mapping[str, DriverModel]) -> dict[str, np.ndarray]:
     """model -> (n,) bool gap decisions ("i goes first") on the gap samples, with the critical-gap rule."""
     from coopcli.models.gap_acceptance import RuleGapAcceptance
-    from coopcli.models.protocol import GapFeatures
 
-    f = GapFeatures(*(gap[c].to_numpy(float) for c in ("d_targ_i", "v_i", "d_stop_j", "v_j", "d_stop_i")),
-                    follow_up=gap["follow_up"].to_numpy(bool) if "follow_up" in gap else np.zeros(len(gap), bool),
-                    valid=np.ones(len(gap), dtype=bool))
+    f = gap_table_features(gap)
     pred = {m: np.asarray(d.accept_gap(f), dtype=bool) for m, d in drivers.items()}
     pred[CRITICAL_GAP] = np.asarray(RuleGapAcceptance().accept_gap(f), dtype=bool)
     return pred

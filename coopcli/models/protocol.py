@@ -107,11 +107,11 @@ class GapFeatures:
         """(..., F) float over the full entry shape, or (k, F) for the entries where the bool mask
         `rows` (entry shape) is True; columns `names`, one of GAP_INPUT_SETS (follow_up as 0.0 / 1.0)."""
         dt = np.result_type(self.v_j.dtype, np.float32)
-        base = [self.d_targ_i, self.v_i, np.minimum(self.d_stop_j, D_CAP), self.v_j]
-        if names[4:] == ("follow_up",):
-            base.append(np.asarray(self.follow_up, dtype=dt))
-        elif names != GAP_FEATURE_NAMES:
+        if tuple(names) not in GAP_INPUT_SETS.values():
             raise ValueError(f"unknown MLP_gap inputs {list(names)}; known: {[list(v) for v in GAP_INPUT_SETS.values()]}")
+        base = [self.d_targ_i, self.v_i, np.minimum(self.d_stop_j, D_CAP), self.v_j]
+        if "follow_up" in names:  # every input set is the paper's four, then optionally the flag
+            base.append(np.asarray(self.follow_up, dtype=dt))
         cols = np.broadcast_arrays(*base)
         if rows is not None:
             cols = [c[rows] for c in cols]
