@@ -127,9 +127,9 @@ def fingerprint(files: Sequence[Path]) -> dict:
     return {"sha256": total, "files": per}
 
 
-def load_tables(label_dirs: Sequence[Path], table: str) -> tuple[pd.DataFrame, dict]:
+def load_tables(label_dirs: Sequence[Path], table: str, columns: Sequence[str] = ()) -> tuple[pd.DataFrame, dict]:
     """Concatenate `table`.parquet of several labels folders (written by `coop extract-labels`);
-    `rec_key` = folder index + recording id."""
+    `rec_key` = folder index + recording id. columns: needed besides the table's model inputs."""
     frames, files = [], []
     for k, d in enumerate(label_dirs):
         path = Path(d) / f"{table}.parquet"
@@ -139,7 +139,8 @@ def load_tables(label_dirs: Sequence[Path], table: str) -> tuple[pd.DataFrame, d
             df = pd.read_parquet(path)
         except Exception as e:  # pyarrow raises several types for a bad file
             raise TrainingError(f"cannot read Parquet: {e}", path=str(path)) from None
-        need = {"recording_id", "scene_kind", *(GAP_FEATURE_NAMES + ("i_first",) if table == "gap" else ACC_FEATURE_NAMES + ("a",))}
+        need = {"recording_id", "scene_kind", *columns,
+                *(GAP_FEATURE_NAMES + ("i_first",) if table == "gap" else ACC_FEATURE_NAMES + ("a",))}
         if need - set(df.columns):
             raise TrainingError(f"lacks column(s) {', '.join(sorted(need - set(df.columns)))}", path=str(path))
         frames.append(df.assign(rec_key=f"{k}:" + df["recording_id"].astype(str)))
@@ -273,14 +274,10 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     """MLP_gap from the gap samples of labels folders."""
     from coopcli.models.model_files import reference_forward  # noqa: PLC0415
 
-    df, fp = load_tables(label_dirs, "gap")
+    features = GAP_INPUT_SETS[cfg.gap_inputs]
+    df, fp = load_tables(label_dirs, "gap", features)
     if df.empty:
         raise TrainingError("no gap-acceptance samples in the labels")
-    features = GAP_INPUT_SETS[cfg.gap_inputs]
-    missing = [c for c in features if c not in df.columns]
-    if missing:
-        raise TrainingError(f"the gap samples lack {', '.join(missing)} (inputs {cfg.gap_inputs!r}); re-run "
-                            "`coop extract-labels` or train with --inputs paper")
     rng = np.random.default_rng(cfg.seed)
     val = split_by_recording(df["rec_key"].to_numpy(), cfg.val_fraction, rng)
     x = df[list(features)].to_numpy(float)
