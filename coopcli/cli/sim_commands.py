@@ -9,6 +9,7 @@ import typer
 
 from coopcli.cli.main import app
 from coopcli.cli.options import check_output
+from coopcli.text import plural
 
 CSV_COLUMNS = ["map", "scene_kind", "planner", "cav_share", "seed", "status", "wait_time_s", "throughput_per_h",
                "stopped_share", "critical_pet_share", "collisions_cav_cav", "collisions_other", "max_cycle_ms"]
@@ -44,11 +45,9 @@ def simulate_cmd(
 ) -> None:
     """Simulate maps x planners x CAV shares x seeds into a results store; a rerun does only what is missing."""
     from coopcli.experiments import SweepSpec, load_spec_file, parse_floats, run_sweep
-    from coopcli.experiments.runner import require_simulator
     from coopcli.experiments.spec import expand_map_globs
     from coopcli.errors import UsageError
 
-    require_simulator()
     if planner is not None and planners is not None:
         raise UsageError("give --planner or --planners, not both")
     if cav_share is not None and cav_shares is not None:
@@ -78,18 +77,20 @@ def simulate_cmd(
         sim=_sim_table(file_values, realtime, simulator, prediction_models),
         planner=_planner_table(file_values, realtime, fallback),
     )
-    _check_planners(spec.planners)
     exec_options = {}
     if log_plans is not None:
         exec_options["log_plans"] = str(log_plans)
+    # every map, planner, setting and model folder is checked before the first run (exit 2, no store)
     summary = run_sweep(spec, output, jobs=jobs, backend=backend, address=address, exec_options=exec_options,
-                        save_tracks_dir=save_tracks, progress=progress)
+                        save_tracks_dir=save_tracks, progress=progress,
+                        notify=lambda line: typer.echo(f"coop: warning: {line}", err=True))
     typer.echo(
-        f"{output}: {summary.total} runs ({summary.skipped} already done, {summary.ok} ok, {summary.error} failed) "
-        f"in {summary.elapsed_s:.1f} s"
+        f"{output}: {plural(summary.total, 'run')} ({summary.skipped} already done, {summary.ok} ok, "
+        f"{summary.error} failed) in {summary.elapsed_s:.1f} s"
     )
-    if summary.error:
-        typer.echo(f"{summary.error} run(s) failed: see the error column of {output}; rerun to retry them", err=True)
+    if summary.error:  # the store holds them; exit 1 (not 2: the input was fine, runs failed)
+        typer.echo(f"coop: error: {summary.failure_line(output)}", err=True)
+        raise typer.Exit(1)
 
 
 def _sim_table(file_values: dict, realtime: bool, simulator: str, prediction_models: Path | None = None) -> dict | None:
@@ -127,18 +128,6 @@ def _seeds_option(seeds: str | None, preset: str | None):
     return parse_ints(seeds, "--seeds") if seeds else None
 
 
-def _check_planners(names: tuple[str, ...]) -> None:
-    from coopcli.errors import UsageError
-
-    try:
-        from coopcli.planning.planners import PLANNERS
-    except ImportError:
-        return
-    unknown = [p for p in names if p not in PLANNERS]
-    if unknown:
-        raise UsageError(f"unknown planner(s) {', '.join(unknown)} (one of {', '.join(PLANNERS)})")
-
-
 @app.command("report")
 def report_cmd(
     results: Annotated[Path, typer.Argument(help="results store from `coop simulate`")],
@@ -147,11 +136,12 @@ def report_cmd(
     n_boot: Annotated[int, typer.Option(help="bootstrap resamples for the confidence intervals")] = 2000,
     force: Annotated[bool, typer.Option(help="overwrite an existing report / CSV")] = False,
 ) -> None:
-    """Tables (ratios to `none` with paired bootstrap CIs), figures and a Markdown/HTML report of a sweep."""
+    """Tables (ratios to `none` with paired bootstrap CIs), figures and a Markdown/HTML report of a sweep
+    (one report per settings when the store holds runs of several: never pooled)."""
     from coopcli.errors import UsageError
     from coopcli.experiments import ResultsStore
     from coopcli.fileio import atomic_write_text
-    from coopcli.report.report import write_report
+    from coopcli.report.report import settings_column, write_store_report
 
     check_output(output / "report.md", force)
     if csv is not None:
@@ -160,47 +150,24 @@ def report_cmd(
         runs = store.to_frame()
     if runs.empty:
         raise UsageError("the results store holds no runs", path=str(results))
-    from coopcli.report.tables import simulator_of
-
-    runs["simulator"] = simulator_of(runs)
-    several = runs["simulator"].nunique() > 1
-    # native and SUMO runs of one scenario are different scenarios for the pooled tables
-    pooled = runs.assign(map=runs["map"] + runs["simulator"].map(lambda s: "" if s == "native" else f"@{s}")) if several else runs
-    written = write_report(pooled, output, source=str(results), n_boot=n_boot)
-    if several:
-        _write_simulator_table(runs, output, n_boot)
+    reports = write_store_report(runs, output, source=str(results), n_boot=n_boot)
     if csv is not None:
+        runs["settings"] = settings_column(runs)
         cols = CSV_COLUMNS + [c for c in runs.columns if c not in CSV_COLUMNS and c != "meta"]
         atomic_write_text(csv, runs[cols].to_csv(index=False))
+    if len(reports) > 1:
+        typer.echo(f"{results}: runs of {len(reports)} different settings, reported apart (never pooled):")
+    for r in reports:
+        if len(reports) > 1:
+            typer.echo(f"{r.folder / 'report.md'} ({r.label}): {plural(r.runs, 'run')} ({r.ok} ok)")
+        _echo_claims(r.claims)
     ok = int((runs["status"] == "ok").sum())
-    _echo_claims(written["table-claims.csv"])
-    typer.echo(f"{output / 'report.md'}: {len(runs)} runs ({ok} ok)" + (f"; {csv}" if csv else ""))
+    typer.echo(f"{output / 'report.md'}: {plural(len(runs), 'run')} ({ok} ok)"
+               + (f" in {len(reports)} reports" if len(reports) > 1 else "") + (f"; {csv}" if csv else ""))
 
 
-def _write_simulator_table(runs, output: Path, n_boot: int) -> None:
-    """table-simulators.csv and a section of report.md: native and SUMO side by side."""
-    from coopcli.fileio import atomic_write_text
-    from coopcli.report.tables import markdown_table, simulator_safety_table, simulator_table
-
-    side = simulator_table(runs, n_boot=n_boot)
-    safety = simulator_safety_table(runs)
-    atomic_write_text(output / "table-simulators-safety.csv", safety.to_csv(index=False))
-    atomic_write_text(output / "table-simulators.csv", side.to_csv(index=False))
-    md = output / "report.md"
-    text = (md.read_text() if md.is_file() else "") + (
-        "\n\n## Native vs SUMO simulator\n\nnone: absolute values; other planners: ratio to none on the same "
-        "scenarios of the same simulator [95 % paired bootstrap CI]; 'agree': both CIs on the same side of 1 "
-        "(or both containing 1). The tables above count a map's SUMO runs as the scenarios '<map>@sumo'.\n\n"
-        + markdown_table(side) + "\n\nCollisions (sums) and critical PET (pooled over runs) per simulator:\n\n"
-        + markdown_table(safety) + "\n")
-    atomic_write_text(md, text)
-
-
-def _echo_claims(path: Path) -> None:
+def _echo_claims(claims) -> None:
     """The claims check as a plain-text table 'claim | holds? | evidence' on stdout."""
-    import pandas as pd
-
-    claims = pd.read_csv(path)
     typer.echo("claim | holds? | evidence")
     for _, r in claims.iterrows():
         typer.echo(f"{r['claim']} | {r['holds']} | {r['evidence']}")

@@ -1,7 +1,7 @@
 """Sweeps: scenarios x planners x CAV shares x seeds, run in parallel into a resumable SQLite store."""
 
 from coopcli.experiments.errors import BackendUnavailableError, SimulatorUnavailableError, SweepError
-from coopcli.experiments.runner import RunResult, RunTask, SweepSummary, execute_run, run_sweep
+from coopcli.experiments.runner import RunResult, RunTask, SweepSummary, execute_run, run_sweep, validate_sweep
 from coopcli.experiments.spec import RunKey, SweepSpec, expand, load_spec_file, parse_floats, parse_ints
 from coopcli.experiments.store import ResultsStore
 
@@ -21,4 +21,5 @@ __all__ = [
     "parse_floats",
     "parse_ints",
     "run_sweep",
+    "validate_sweep",
 ]

@@ -14,4 +14,4 @@ class BackendUnavailableError(CoopError):
 
 
 class SimulatorUnavailableError(CoopError):
-    """The simulator (`coopcli.simulation.simulator`) is missing from this install."""
+    """A simulator that is not installed (SUMO for `--simulator sumo`)."""

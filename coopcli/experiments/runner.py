@@ -6,9 +6,11 @@ cluster) or ray (`ray.util.joblib`, `--address` of a ray cluster or a local one)
 small `RunTask` (the map *path*, not the map) and reload the map themselves (cached per worker
 process), run the simulator and compute `RunMetrics`; only the row of metrics travels back.
 
-The parent writes each row to the store as it arrives, so a sweep killed midway keeps every
-finished run and a rerun does only the rest. A run that raises is recorded with status 'error'
-and its error text; the sweep goes on (and a rerun tries it again).
+Before the first run `validate_sweep` checks every map, planner, setting and model folder, so bad
+input fails in one line and no store is written. The parent writes each row to the store as it
+arrives, so a sweep killed midway keeps every finished run and a rerun does only the rest. A run
+that raises is recorded with status 'error' and its error text; the sweep goes on (a rerun tries it
+again) and the summary counts the failures and names the first (`coop simulate` then exits 1).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from coopcli.experiments.errors import BackendUnavailableError, SimulatorUnavailableError, SweepError
+from coopcli.experiments.settings import describe_settings, settings_key
 from coopcli.experiments.spec import RunKey, SweepSpec, expand
 from coopcli.experiments.store import ResultsStore
 from coopcli.map.scenario import ScenarioMap
@@ -67,50 +70,24 @@ class SweepSummary:
     ok: int  # done ok now
     error: int  # done with an error now
     elapsed_s: float
+    first_error: str | None = None  # 'map/planner/cav_share=S/seed=N: ErrorType: text' of the first failed run (spec order)
 
     @property
     def ran(self) -> int:
         return self.ok + self.error
 
+    def failure_line(self, store_path: Path) -> str:
+        """One line for a sweep whose runs failed: the count, that a rerun retries them, the first error."""
+        return (f"{store_path}: {self.error} of {self.total} runs failed (each error is in the store's error "
+                f"column; a rerun retries them); first: {self.first_error}")
+
+
+def describe_run(key: RunKey) -> str:
+    """'t-junction/fifo/cav_share=0.4/seed=1': a run in a message."""
+    return f"{key.map_name}/{key.planner}/cav_share={key.cav_share:g}/seed={key.seed}"
+
 
 # ----------------------------------------------------------------------------- the simulator
-
-
-SIMULATOR_MODULES = ("coopcli.simulation.simulator", "coopcli.simulation.simulate")  # where simulate_run may live
-
-
-def load_simulator() -> tuple[Callable[..., SimRun], type] | None:
-    """(simulate_run, SimConfig) of the installed simulator, or None when it is missing."""
-    import importlib
-
-    for name in SIMULATOR_MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name and name.startswith(e.name):
-                continue
-            raise
-        fn = getattr(mod, "simulate_run", None)
-        cfg = getattr(mod, "SimConfig", None)
-        if cfg is None:
-            cfg = getattr(importlib.import_module("coopcli.simulation.config"), "SimConfig", None)
-        if fn is not None and cfg is not None:
-            return fn, cfg
-    return None
-
-
-def simulator_available() -> bool:
-    return load_simulator() is not None
-
-
-def require_simulator() -> tuple[Callable[..., SimRun], type]:
-    sim = load_simulator()
-    if sim is None:
-        raise SimulatorUnavailableError(
-            "the simulator (coopcli.simulation.simulator: simulate_run) is not part of this install yet; "
-            "`coop simulate` needs it"
-        )
-    return sim
 
 
 def simulate_with_options(scenario: ScenarioMap, planner: str, cav_share: float, seed: int, options: dict) -> SimRun:
@@ -118,13 +95,15 @@ def simulate_with_options(scenario: ScenarioMap, planner: str, cav_share: float,
 
     options["log_plans"]: a file for the planner's per-cycle records (JSON lines, written at the end).
     """
-    simulate_run, sim_config = require_simulator()
+    from coopcli.simulation.config import SimConfig
+    from coopcli.simulation.simulate import simulate_run
+
     options = dict(options)
     log_path = options.pop("log_plans", None)
     simulator = options.pop("simulator", "native")
     map_path = options.pop("map_path", None)
     pred = options.pop(PREDICTION_MODELS, None)
-    config = build_sim_config(sim_config, options)
+    config = build_sim_config(SimConfig, options)
     if pred is not None:
         config = dataclasses.replace(config, prediction_driver=prediction_driver(pred))
     if simulator == "sumo":  # SUMO co-simulation (optional extra): same SimRun, meta["simulator"] == "sumo"
@@ -141,22 +120,53 @@ def simulate_with_options(scenario: ScenarioMap, planner: str, cav_share: float,
     return run
 
 
+def validate_sweep(spec: SweepSpec, *, exec_options: dict[str, Any] | None = None, jobs: int | None = None,
+                   backend: str = "loky", address: str | None = None, simulate: bool = True) -> None:
+    """Check everything a sweep needs before its first run, so bad input fails with one `CoopError`
+    line and writes nothing: the backend and jobs, every planner, every map (loaded as a scenario map;
+    the error names the file and the field), and with `simulate` (the real simulator, not a stand-in
+    run function) the simulation settings, the prediction model folder and, for SUMO, each map's net."""
+    if backend not in BACKENDS:
+        raise SweepError(f"unknown backend '{backend}' (one of {', '.join(BACKENDS)})")
+    if address and backend == "loky":
+        raise SweepError("--address needs --backend dask or ray")
+    if jobs is not None and jobs == 0:
+        raise SweepError("--jobs must be a positive number or -1 (all cores)")
+    check_planners(spec.planners)
+    for path in spec.maps:
+        load_scenario(Path(path))
+    if simulate:
+        options = {**spec.sim_options(), **(exec_options or {})}
+        check_sim_config(options)
+        if options.get("simulator") == "sumo":
+            check_sumo_maps(spec.maps)
+
+
+def check_planners(names: tuple[str, ...]) -> None:
+    """Every name is a registered planner (`coopcli.planning.planners.PLANNERS`)."""
+    from coopcli.planning.planners import PLANNERS
+
+    unknown = [p for p in names if p not in PLANNERS]
+    if unknown:
+        raise SweepError(f"unknown planner(s) {', '.join(unknown)} (one of {', '.join(PLANNERS)})")
+
+
 def check_sim_config(options: dict) -> None:
-    """Fail up front (not once per run) when the simulator is missing or rejects the settings."""
-    _, sim_config = require_simulator()
+    """Fail up front (not once per run) when the simulator rejects the settings."""
+    from coopcli.simulation.config import SimConfig
+
     check_simulator(options.get("simulator", "native"))
     if PREDICTION_MODELS in options:
         prediction_driver(options[PREDICTION_MODELS])
     options = {k: v for k, v in options.items() if k not in ("log_plans", "simulator", PREDICTION_MODELS)}
     try:
-        build_sim_config(sim_config, options)
+        build_sim_config(SimConfig, options)
     except (TypeError, ValueError) as e:
         raise SweepError(f"bad simulation settings: {e}") from None
 
 
 def check_sumo_maps(maps) -> None:
     """Every map has a SUMO net that passes the route-mapping check, or the sweep fails up front."""
-    from coopcli.map.scenario_io import load_scenario
     from coopcli.simulation.sumo.network import SumoMapError, scene_net
 
     for path in maps:
@@ -226,18 +236,14 @@ def check_simulator(name: str) -> None:
 
 
 def build_sim_config(config_cls: type, options: dict) -> Any:
-    """`config_cls(**options)` for the options it has; an option it lacks is an error unless its value
-    is the neutral default (latency 0, realtime off, no plan log), so older simulators still run.
+    """`config_cls(**options)`; an option it lacks is an error naming it.
 
     options["planner"] (a dict) becomes the `planner` field: the default `PlannerConfig` with those
     fields replaced; any other dict value replaces fields of that sub-config (`cav`, `hdv`).
     """
     import dataclasses
 
-    from coopcli.experiments.spec import PENDING_PLANNER_KEYS
-
     defaults = {f.name: f.default for f in dataclasses.fields(config_cls)}
-    neutral = {"latency": 0.0, "realtime": False}
     kwargs, missing = {}, []
     for k, v in options.items():
         if k in defaults:
@@ -246,20 +252,15 @@ def build_sim_config(config_cls: type, options: dict) -> Any:
                 if not dataclasses.is_dataclass(sub):
                     raise SweepError(f"SimConfig.{k} is not a table of settings")
                 have = {f.name for f in dataclasses.fields(sub)}
-                v = dict(v)
-                for pk, neutral_value in (PENDING_PLANNER_KEYS.items() if k == "planner" else ()):
-                    if pk in v and pk not in have:
-                        if v.pop(pk) != neutral_value:
-                            raise SweepError(f"PlannerConfig has no '{pk}' yet: only {pk} = {neutral_value} runs")
                 unknown = sorted(set(v) - have)
                 if unknown:
                     raise SweepError(f"unknown {k} setting(s) {', '.join(unknown)} (known: {', '.join(sorted(have))})")
                 v = dataclasses.replace(sub, **v)
             kwargs[k] = v
-        elif not (k in neutral and v == neutral[k]):
+        else:
             missing.append(k)
     if missing:
-        raise SweepError(f"the simulator's SimConfig has no setting(s) {', '.join(missing)}")
+        raise SweepError(f"unknown simulation setting(s) {', '.join(missing)} (SimConfig has no such field)")
     return config_cls(**kwargs)
 
 
@@ -359,40 +360,56 @@ def run_sweep(
     save_tracks_dir: Path | None = None,
     progress: bool = True,
     on_result: Callable[[RunResult], None] | None = None,
+    notify: Callable[[str], None] | None = None,
 ) -> SweepSummary:
     """Run every run of `spec` that is not yet ok in the store at `store_path`; return counts.
 
+    Everything is checked first (`validate_sweep`): bad input raises before the store is opened. An
+    existing `store_path` must be a coop results store. When the store holds runs of other settings,
+    `notify` gets one line saying so (the runs are kept apart, see `experiments.settings`).
     jobs: parallel workers (None or -1: all cores). backend: loky | dask | ray (address: the
     scheduler / cluster to join; without it a local one). run_fn replaces the simulator (tests).
     """
-    if backend not in BACKENDS:
-        raise SweepError(f"unknown backend '{backend}' (one of {', '.join(BACKENDS)})")
-    if jobs is not None and jobs == 0:
-        raise SweepError("--jobs must be a positive number or -1 (all cores)")
-    if run_fn is None:
-        check_sim_config({**spec.sim_options(), **(exec_options or {})})
-        if spec.sim_options().get("simulator") == "sumo":
-            check_sumo_maps(spec.maps)
+    validate_sweep(spec, exec_options=exec_options, jobs=jobs, backend=backend, address=address,
+                   simulate=run_fn is None)
     t0 = time.perf_counter()
     runs = expand(spec)
     with ResultsStore(store_path) as store:
+        note = other_settings_note(store, spec)
+        if note and notify is not None:
+            notify(note)
         store.set_info("last_spec", json.dumps(spec.to_dict(), sort_keys=True, default=str))
         done = store.ok_ids()
         todo = [(rid, key) for rid, key in runs if rid not in done]
         tasks = [RunTask(rid, key, spec.sim_options(), _task_exec_options(exec_options, rid, len(runs)), run_fn,
                          str(save_tracks_dir) if save_tracks_dir else None) for rid, key in todo]
-        n_ok = n_err = 0
+        n_ok = 0
+        errors: dict[str, str] = {}  # run_id -> error text
         with _progress(len(tasks), len(runs) - len(tasks), enabled=progress) as advance:
             for row in _parallel_map(tasks, jobs=jobs, backend=backend, address=address):
                 store.record(row)
                 if row["status"] == "ok":
                     n_ok += 1
                 else:
-                    n_err += 1
+                    errors[row["run_id"]] = " ".join(str(row.get("error")).split())  # one line
                 advance(row)
                 if on_result is not None:
                     on_result(row)
-    return SweepSummary(len(runs), len(runs) - len(tasks), n_ok, n_err, time.perf_counter() - t0)
+    first = next((f"{describe_run(key)}: {errors[rid]}" for rid, key in todo if rid in errors), None)
+    return SweepSummary(len(runs), len(runs) - len(tasks), n_ok, len(errors), time.perf_counter() - t0, first)
+
+
+def other_settings_note(store: ResultsStore, spec: SweepSpec) -> str | None:
+    """One line when `store` holds runs of settings other than `spec`'s, else None."""
+    mine = settings_key(spec.sim_options())
+    counts = store.settings_counts()
+    others = {k: n for k, n in counts.items() if k != mine}
+    if not others:
+        return None
+    labels = describe_settings([mine, *others])
+    shown = "; ".join(f"{n} run{'s' * (n != 1)} with {labels[k]}" for k, n in others.items())
+    return (f"{store.path}: the store also holds runs of other settings ({shown}; this sweep: {labels[mine]}); "
+            "they are kept apart, never pooled: `coop report` writes one report per settings")
 
 
 def _task_exec_options(exec_options: dict[str, Any] | None, rid: str, n_runs: int) -> dict[str, Any]:
@@ -429,8 +446,6 @@ def _parallel_map(tasks: list[RunTask], *, jobs: int | None, backend: str, addre
 def _backend(backend: str, address: str | None, n_jobs: int) -> Iterator[str]:
     """Set up the joblib backend (dask client / ray connection) and yield its joblib name."""
     if backend == "loky":
-        if address:
-            raise SweepError("--address needs --backend dask or ray")
         yield "loky"
         return
     if backend == "dask":

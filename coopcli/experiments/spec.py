@@ -221,34 +221,22 @@ def expand_map_globs(patterns: list[str], base: Path | None = None) -> tuple[str
     return tuple(dict.fromkeys(out))
 
 
-def config_fields(which: str) -> dict[str, Any] | None:
-    """name -> default of `SimConfig` ('simulation') or `PlannerConfig` ('planner'); None when the
-    simulator is not installed (then the keys are checked when the runs start)."""
+def config_fields(which: str) -> dict[str, Any]:
+    """name -> default of `SimConfig` ('simulation') or `PlannerConfig` ('planner')."""
     import dataclasses
 
-    try:
-        if which == "planner":
-            from coopcli.planning.problem import PlannerConfig as cls
-        else:
-            from coopcli.simulation.config import SimConfig as cls
-    except ImportError:
-        return None
+    from coopcli.planning.problem import PlannerConfig
+    from coopcli.simulation.config import SimConfig
+
     out = {}
-    for f in dataclasses.fields(cls):
+    for f in dataclasses.fields(PlannerConfig if which == "planner" else SimConfig):
         if f.default is not dataclasses.MISSING:
             out[f.name] = f.default
         elif f.default_factory is not dataclasses.MISSING:
             out[f.name] = f.default_factory()
         else:
             out[f.name] = None
-    if which == "planner":
-        out.update({k: v for k, v in PENDING_PLANNER_KEYS.items() if k not in out})
     return out
-
-
-# Method constants the planners do not have yet: accepted in [planner] and passed through; only their
-# neutral value runs until PlannerConfig gains the field (then the real field takes over).
-PENDING_PLANNER_KEYS: dict[str, Any] = {}  # stop_penalty is a PlannerConfig field now
 
 
 def check_config_keys(table: dict[str, Any], which: str, prefix: str = "") -> None:
@@ -256,8 +244,6 @@ def check_config_keys(table: dict[str, Any], which: str, prefix: str = "") -> No
     import dataclasses
 
     known = config_fields(which)
-    if known is None:
-        return
     name = prefix or which
     for k, v in table.items():
         if k not in known:

@@ -2,8 +2,13 @@
 
 Table `runs`: run_id (primary key), map, map_path, scene_kind, planner, cav_share, seed, status
 ('ok' | 'error'), error (text of the exception, NULL when ok), one column per `RunMetrics` field,
-elapsed_s (wall time of the run), meta (JSON: the SimRun's meta, settings, host), created (ISO 8601 UTC).
-Table `info`: key/value (schema_version, last sweep spec as JSON).
+elapsed_s (wall time of the run), meta (JSON: the settings `sim_options`, the SimRun's meta, host),
+created (ISO 8601 UTC). Table `info`: key/value (schema_version, last sweep spec as JSON).
+
+A store is marked at creation: the SQLite header's application_id is `APPLICATION_ID` ('coop'), so
+`-o` pointed at any other file (an openDD trajectories database, a store of another tool) is refused
+before anything is written to it. Stores written before the mark are recognised by their schema
+(exactly the tables runs and info, with run_id, status and schema_version) and marked when resumed.
 
 Only the parent process writes (one connection, one transaction per result), so no lock contention
 with parallel workers; WAL mode lets `coop report` read while a sweep writes. An error row is
@@ -22,9 +27,11 @@ from typing import Any
 import pandas as pd
 
 from coopcli.experiments.errors import SweepError
+from coopcli.experiments.settings import settings_of_meta
 from coopcli.metrics import RunMetrics
 
 SCHEMA_VERSION = 1
+APPLICATION_ID = int.from_bytes(b"coop", "big")  # SQLite header field marking a coop results store
 KEY_COLUMNS = {"run_id": "TEXT PRIMARY KEY", "map": "TEXT", "map_path": "TEXT", "scene_kind": "TEXT",
                "planner": "TEXT", "cav_share": "REAL", "seed": "INTEGER", "status": "TEXT", "error": "TEXT"}
 _SQL_TYPES = {"float": "REAL", "int": "INTEGER", "bool": "INTEGER"}
@@ -37,32 +44,66 @@ class ResultsStore:
     """A sweep's SQLite results file. Use as a context manager or call `close()`."""
 
     def __init__(self, path: Path, *, create: bool = True) -> None:
+        """Open the store at `path`. create: make a new store when `path` is missing or empty (else the
+        store must exist); either way an existing file that is not a coop results store is refused."""
         self.path = Path(path)
-        if not create and not self.path.is_file():
-            raise SweepError("results store not found", path=str(self.path))
+        fresh = not self.path.exists() or (self.path.is_file() and self.path.stat().st_size == 0)
+        if not create and fresh:
+            raise SweepError("results store not found" if not self.path.exists() else "empty file, not a coop results store",
+                             path=str(self.path))
+        if self.path.exists() and not self.path.is_file():
+            raise SweepError("not a coop results store (a folder); give a file", path=str(self.path))
         if create:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             self._db = sqlite3.connect(self.path, timeout=30.0)
+            if not fresh:
+                self._check_coop_store(mark=create)  # before anything (even the journal mode) is written
             self._db.execute("PRAGMA journal_mode=WAL")
-            self._init_schema(create)
+            if fresh:
+                self._create_schema()
+            elif create:
+                self._add_missing_columns()
         except sqlite3.DatabaseError as e:
+            self._db.close()
             raise SweepError(f"not a coop results store ({e})", path=str(self.path)) from None
+        except SweepError:
+            self._db.close()
+            raise
 
-    def _init_schema(self, create: bool) -> None:
-        tables = {r[0] for r in self._db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-        if "runs" not in tables:
-            if not create:
-                raise SweepError("not a coop results store (no runs table)", path=str(self.path))
-            cols = ", ".join(f'"{k}" {v}' for k, v in COLUMNS.items())
-            with self._db:
-                self._db.execute(f"CREATE TABLE runs ({cols})")
-                self._db.execute("CREATE TABLE info (key TEXT PRIMARY KEY, value TEXT)")
-                self._db.execute("INSERT INTO info VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+    def _check_coop_store(self, *, mark: bool) -> None:
+        """Refuse a file that is not a coop results store; mark an unmarked store of the old schema."""
+        tables = sorted(r[0] for r in self._db.execute("SELECT name FROM sqlite_master WHERE type='table'")
+                        if not r[0].startswith("sqlite_"))
+        if self._db.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID:
+            if "runs" not in tables or "info" not in tables:
+                raise SweepError("a damaged coop results store (no runs or info table)", path=str(self.path))
             return
+        if tables == ["info", "runs"]:
+            have = {r[1] for r in self._db.execute("PRAGMA table_info(runs)")}
+            keys = {r[0] for r in self._db.execute("SELECT key FROM info")}
+            if {"run_id", "status", "map", "planner", "cav_share", "seed"} <= have and "schema_version" in keys:
+                if mark:  # a store of before the mark
+                    self._db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                return
+        shown = ", ".join(tables[:5]) + (", ..." if len(tables) > 5 else "")
+        what = f"an SQLite database with the table(s) {shown}" if tables else "an SQLite database without tables"
+        raise SweepError(f"not a coop results store ({what}); give -o a new file or a store of `coop simulate`",
+                         path=str(self.path))
+
+    def _create_schema(self) -> None:
+        cols = ", ".join(f'"{k}" {v}' for k, v in COLUMNS.items())
+        with self._db:
+            self._db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+            self._db.execute(f"CREATE TABLE runs ({cols})")
+            self._db.execute("CREATE TABLE info (key TEXT PRIMARY KEY, value TEXT)")
+            self._db.execute("INSERT INTO info VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+
+    def _add_missing_columns(self) -> None:
+        """An older store: add new metric columns (NULL for old rows)."""
         have = {r[1] for r in self._db.execute("PRAGMA table_info(runs)")}
         missing = [k for k in COLUMNS if k not in have]
-        if missing and create:  # an older store: add new metric columns (NULL for old rows)
+        if missing:
             with self._db:
                 for k in missing:
                     self._db.execute(f'ALTER TABLE runs ADD COLUMN "{k}" {COLUMNS[k]}')
@@ -76,7 +117,7 @@ class ResultsStore:
             raise ValueError("a row needs run_id and status 'ok' or 'error'")
         if isinstance(row.get("meta"), dict):
             row["meta"] = json.dumps(row["meta"], sort_keys=True, default=str)
-        row.setdefault("created", datetime.now(timezone.utc).isoformat(timespec="seconds"))
+        row.setdefault("created", datetime.now(timezone.utc).isoformat(timespec="milliseconds"))
         unknown = set(row) - set(COLUMNS)
         if unknown:
             raise ValueError(f"unknown columns: {sorted(unknown)}")
@@ -96,6 +137,14 @@ class ResultsStore:
 
     def counts(self) -> dict[str, int]:
         return dict(self._db.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
+
+    def settings_counts(self) -> dict[str, int]:
+        """settings key (`experiments.settings`) -> number of rows of those settings."""
+        out: dict[str, int] = {}
+        for (meta,) in self._db.execute("SELECT meta FROM runs"):
+            key = settings_of_meta(meta)
+            out[key] = out.get(key, 0) + 1
+        return out
 
     def info(self) -> dict[str, str]:
         return dict(self._db.execute("SELECT key, value FROM info").fetchall())

@@ -3,30 +3,43 @@
 `write_report(runs, out_dir)` writes report.md, report.html, metrics-<kind>.png, and the tables as CSV
 (table-comparison.csv: the long form with CIs; table-runtime.csv). Paper numbers are from DESIGN.md
 (Mertens & Buchholz, all scenarios pooled): they apply to the pooled table at 40 % and 100 % CAVs.
+
+`write_store_report(runs, out_dir)` is the report of a whole results store (`coop report`): runs of
+different settings (`experiments.settings`) are never pooled. A store of one setting gets one report in
+`out_dir`; a store of several gets one report per setting in `out_dir/settings-<k>/` (k in the order the
+settings were first run) and an index report.md / report.html in `out_dir` naming each setting. Within
+a setting, native and SUMO runs are pooled as different scenarios and also set side by side.
 """
 
 from __future__ import annotations
 
 import html
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from coopcli.experiments.settings import describe_settings, settings_of_meta
 from coopcli.fileio import atomic_write_text
 from coopcli.report.sweep_plots import render_sweep_plots
 from coopcli.report.tables import (
     BASE,
     METRICS,
+    N_BOOT,
     PAPER_SHARES,
     claims_table,
     comparison_table,
     markdown_table,
     ok_runs,
     runtime_table,
+    simulator_of,
+    simulator_safety_table,
+    simulator_table,
     wide_table,
 )
+from coopcli.text import plural
 
 # The paper's results (DESIGN.md): base values of `none`, ratios of the others to `none`.
 PAPER = {
@@ -111,8 +124,8 @@ def write_report(runs: pd.DataFrame, out_dir: Path, *, title: str = "coop sweep 
         written[name] = out_dir / name
 
     sections = _sections(ok, long, rt, claims, shares, figures, n_err)
-    header = (f"{len(runs)} runs ({len(ok)} ok, {n_err} failed), {ok['map'].nunique() if len(ok) else 0} maps, "
-              f"{ok['seed'].nunique() if len(ok) else 0} seeds, planners {', '.join(sorted(ok['planner'].unique())) if len(ok) else '–'}, "
+    header = (f"{plural(len(runs), 'run')} ({len(ok)} ok, {n_err} failed), {plural(ok['map'].nunique() if len(ok) else 0, 'map')}, "
+              f"{plural(ok['seed'].nunique() if len(ok) else 0, 'seed')}, planners {', '.join(sorted(ok['planner'].unique())) if len(ok) else '–'}, "
               f"CAV shares {', '.join(f'{s:g}' for s in shares) or '–'}")
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     md = [f"# {title}", "", f"{header}.  " + (f"Source: `{source}`.  " if source else "") + f"Written {stamp}.", ""]
@@ -139,7 +152,7 @@ def write_report(runs: pd.DataFrame, out_dir: Path, *, title: str = "coop sweep 
 
 
 def _sections(ok, long, rt, claims, shares, figures, n_err):
-    out = [("Claims check", "The fixed claims of issue 6. Each interval is a paired bootstrap 95 % CI over "
+    out = [("Claims check", "The paper's claims. Each interval is a paired bootstrap 95 % CI over "
             "scenarios (map + seed); 'yes' when every interval lies on the claimed side, 'no' when one lies wholly "
             "on the other side, 'inconclusive' otherwise.",
             [("claim | holds? | evidence", claims.rename(columns={"holds": "holds?"}))], None)]
@@ -163,6 +176,93 @@ def _sections(ok, long, rt, claims, shares, figures, n_err):
     for kind, path in figures.items():
         out.append((f"Scene kind: {kind.replace('_', ' ')}", "Each metric against the CAV share; mean over "
                     "scenarios with 95 % bootstrap band.", [], path))
-    notes = " ".join(PAPER_NOTES[:1] + PAPER_NOTES[3:]) + (f" {n_err} run(s) failed and are left out." if n_err else "")
+    notes = " ".join(PAPER_NOTES[:1] + PAPER_NOTES[3:]) + (f" {plural(n_err, 'run')} failed and {'is' if n_err == 1 else 'are'} left out." if n_err else "")
     out.append(("Notes", notes, [], None))
     return out
+
+
+# ----------------------------------------------------------------------------- a whole results store
+
+SETTINGS_FOLDER = "settings-{k}"  # subfolder of the k-th setting (1-based) when a store holds several
+
+
+@dataclass(frozen=True)
+class SettingsReport:
+    """The report of one setting of a store: where it is, what sets it apart, its runs and claims."""
+
+    folder: Path  # holds its report.md
+    label: str  # the options in which it differs from the store's other settings ('same settings' alone)
+    runs: int
+    ok: int
+    claims: pd.DataFrame  # claim, holds, evidence
+
+
+def settings_column(runs: pd.DataFrame) -> pd.Series:
+    """Per run its settings key (`experiments.settings.settings_key`), from the stored meta."""
+    if "meta" not in runs:
+        return pd.Series(settings_of_meta(None), index=runs.index)
+    return runs["meta"].map(settings_of_meta)
+
+
+def write_store_report(runs: pd.DataFrame, out_dir: Path, *, source: str = "", n_boot: int = N_BOOT,
+                       title: str = "coop sweep report") -> list[SettingsReport]:
+    """The report of a store's runs (`ResultsStore.to_frame`): one per setting, never pooled (see the
+    module docstring); returns one `SettingsReport` per setting, in folder order."""
+    out_dir = Path(out_dir)
+    settings = settings_column(runs)
+    first = runs.assign(_s=settings).groupby("_s")["created"].min() if "created" in runs else None
+    keys = sorted(settings.unique(), key=lambda k: ("" if first is None else str(first[k]), k))
+    labels = describe_settings(keys)
+    if len(keys) == 1:
+        return [_settings_report(runs, out_dir, labels[keys[0]], source, n_boot, title)]
+    reports = [_settings_report(runs[settings == k], out_dir / SETTINGS_FOLDER.format(k=i), labels[k], source, n_boot,
+                                f"{title}: {labels[k]}") for i, k in enumerate(keys, 1)]
+    _write_settings_index(reports, out_dir, source, title)
+    return reports
+
+
+def _settings_report(runs: pd.DataFrame, out_dir: Path, label: str, source: str, n_boot: int, title: str) -> SettingsReport:
+    """`write_report` of one setting; native and SUMO runs of a scenario count as two scenarios
+    ('<map>@sumo') in its tables, and a section sets the simulators side by side."""
+    sims = simulator_of(runs)
+    several = sims.nunique() > 1
+    pooled = runs.assign(map=runs["map"] + sims.map(lambda s: "" if s == "native" else f"@{s}")) if several else runs
+    written = write_report(pooled, out_dir, title=title, source=source, n_boot=n_boot)
+    if several:
+        _write_simulator_section(runs, out_dir, n_boot)
+    claims = pd.read_csv(written["table-claims.csv"])
+    return SettingsReport(out_dir, label, len(runs), int((runs["status"] == "ok").sum()), claims)
+
+
+def _write_simulator_section(runs: pd.DataFrame, out_dir: Path, n_boot: int) -> None:
+    """table-simulators.csv, table-simulators-safety.csv and a section of report.md: native and SUMO side by side."""
+    side = simulator_table(runs, n_boot=n_boot)
+    safety = simulator_safety_table(runs)
+    atomic_write_text(out_dir / "table-simulators-safety.csv", safety.to_csv(index=False))
+    atomic_write_text(out_dir / "table-simulators.csv", side.to_csv(index=False))
+    md = out_dir / "report.md"
+    text = md.read_text(encoding="utf-8") + (
+        "\n\n## Native vs SUMO simulator\n\nnone: absolute values; other planners: ratio to none on the same "
+        "scenarios of the same simulator [95 % paired bootstrap CI]; 'agree': both CIs on the same side of 1 "
+        "(or both containing 1). The tables above count a map's SUMO runs as the scenarios '<map>@sumo'.\n\n"
+        + markdown_table(side) + "\n\nCollisions (sums) and critical PET (pooled over runs) per simulator:\n\n"
+        + markdown_table(safety) + "\n")
+    atomic_write_text(md, text)
+
+
+def _write_settings_index(reports: list[SettingsReport], out_dir: Path, source: str, title: str) -> None:
+    """report.md and report.html of a store of several settings: one row (and link) per setting."""
+    table = pd.DataFrame([{"report": f"{r.folder.name}/report.md", "settings": r.label, "runs": r.runs, "ok": r.ok}
+                          for r in reports])
+    text = (f"{source or 'The store'} holds runs of {len(reports)} different settings. Runs of different settings are "
+            "never pooled: each setting has its own report (tables, claims check, figures) in its folder. The "
+            "settings column names only the options in which they differ ('default': the simulator's default).")
+    stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    md = [f"# {title}", "", text, "", markdown_table(table), "", f"Written {stamp}.", ""]
+    atomic_write_text(out_dir / "report.md", "\n".join(md))
+    links = table.assign(report=[f'<a href="{html.escape(r.folder.name)}/report.html">{html.escape(r.folder.name)}</a>'
+                                 for r in reports], settings=[html.escape(r.label) for r in reports])
+    page = (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}</title></head><body>\n"
+            f"<h1>{html.escape(title)}</h1>\n<p>{html.escape(text)}</p>\n"
+            + links.to_html(index=False, escape=False, border=0) + f"\n<p>Written {stamp}.</p>\n</body></html>\n")
+    atomic_write_text(out_dir / "report.html", page)

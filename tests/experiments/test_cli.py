@@ -1,8 +1,11 @@
-"""`coop simulate` and `coop report` end to end (the fake simulator in-process; the real one when present)."""
+"""`coop simulate` and `coop report` end to end (the fake simulator in-process, and the real one)."""
 
 from __future__ import annotations
 
+import shutil
 import sqlite3
+import subprocess
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -23,9 +26,21 @@ def invoke(*args: str):
     return CLI.invoke(app, list(args), catch_exceptions=True)
 
 
+def coop(*args, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    """The real entry point: exit code and stderr as a user sees them."""
+    return subprocess.run([sys.executable, "-m", "coopcli.cli.main", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=600)
+
+
+def one_error_line(r: subprocess.CompletedProcess[str], code: int = 2) -> str:
+    assert r.returncode == code, (r.returncode, r.stdout, r.stderr)
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("coop: error: "), r.stderr
+    return lines[0]
+
+
 @pytest.fixture
 def fake_simulator(monkeypatch):
-    monkeypatch.setattr(runner, "require_simulator", lambda: None)
     monkeypatch.setattr(runner, "check_sim_config", lambda options: None)
     monkeypatch.setattr(runner, "simulate_with_options", fake_run)
 
@@ -76,20 +91,11 @@ def test_simulate_bad_options(tmp_path, fake_simulator):
     assert r.exit_code != 0 and "no map matches" in str(r.exception)
 
 
-def test_simulate_without_simulator_fails_clearly(tmp_path):
-    if runner.simulator_available():
-        pytest.skip("the simulator is installed")
-    r = invoke("simulate", "--map", str(TJ), "-o", str(tmp_path / "r.sqlite"))
-    assert r.exit_code != 0 and "simulator" in str(r.exception)
-    assert not (tmp_path / "r.sqlite").exists()
-
-
 def test_report_of_missing_store(tmp_path):
     r = invoke("report", str(tmp_path / "none.sqlite"), "-o", str(tmp_path / "rep"))
     assert r.exit_code != 0 and "results store not found" in str(r.exception)
 
 
-@pytest.mark.skipif(not runner.simulator_available(), reason="the simulator has not landed")
 def test_real_simulator_tiny_sweep(tmp_path):
     store = tmp_path / "r.sqlite"
     args = ["simulate", "--map", str(TJ), "--planners", "none,fifo", "--cav-share", "1.0", "--seeds", "0",
@@ -103,3 +109,124 @@ def test_real_simulator_tiny_sweep(tmp_path):
     assert r.exit_code == 0, r.output
     df = pd.read_csv(tmp_path / "runs.csv")
     assert set(df.status) == {"ok"} and (df.collisions_cav_cav == 0).all()
+
+
+# ----------------------------------------------------------------------------- bad input: one line, exit 2, no store
+
+
+@pytest.mark.parametrize("case", ["not-a-scenario-map", "not-json", "unknown-planner", "models-folder", "jobs-0"])
+def test_simulate_checks_every_input_before_the_first_run(tmp_path, case):
+    """A bad map, planner, model folder or option fails in one line (exit 2) and writes no store."""
+    bad = tmp_path / "w.json"
+    bad.write_text('{"hello": 1}\n' if case != "not-json" else "hello\n")
+    (tmp_path / "empty" / "gap").mkdir(parents=True)
+    args = {"not-a-scenario-map": ["--map", bad], "not-json": ["--map", TJ, "--map", bad],
+            "unknown-planner": ["--map", TJ, "--planners", "none,fiffo"],
+            "models-folder": ["--map", TJ, "--prediction-models", tmp_path / "empty"],
+            "jobs-0": ["--map", TJ, "--jobs", "0"]}[case]
+    store = tmp_path / "r.sqlite"
+    r = coop("simulate", *args, "--duration", "5", "--seeds", "0", "--no-progress", "-o", store)
+    line = one_error_line(r)
+    expect = {"not-a-scenario-map": f"{bad}: $: missing field 'schema_version'", "not-json": f"{bad}: not JSON",
+              "unknown-planner": "unknown planner(s) fiffo", "models-folder": "cannot read prediction model",
+              "jobs-0": "--jobs"}[case]
+    assert expect in line
+    assert not store.exists() and not any(p.name.startswith("r.sqlite") for p in tmp_path.iterdir())
+
+
+def test_simulate_exits_1_with_the_count_and_the_first_error_when_runs_fail(tmp_path, fake_simulator, monkeypatch):
+    def failing(scenario, planner, cav_share, seed, options):
+        if seed == 1:
+            raise ValueError(f"simulated failure for seed {seed}\nsecond line")
+        return fake_run(scenario, planner, cav_share, seed, options)
+
+    monkeypatch.setattr(runner, "simulate_with_options", failing)
+    store = tmp_path / "r.sqlite"
+    args = ["simulate", "--map", str(TJ), "--planners", "none,fifo", "--cav-shares", "0,1", "--seeds", "0-2",
+            "--duration", "10", "--jobs", "1", "--no-progress", "-o", str(store)]
+    r = invoke(*args)
+    assert r.exit_code == 1, r.output
+    assert "12 runs (0 already done, 8 ok, 4 failed)" in r.stdout
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"coop: error: {store}: 4 of 12 runs failed"), r.stderr
+    assert "rerun retries them" in lines[0]
+    assert lines[0].endswith("first: t-junction/none/cav_share=0/seed=1: ValueError: simulated failure for seed 1 second line")
+    assert count_runs(store) == {"ok": 8, "error": 4}
+    monkeypatch.setattr(runner, "simulate_with_options", fake_run)  # fixed: the rerun does the 4, exit 0
+    r = invoke(*args)
+    assert r.exit_code == 0 and "8 already done, 4 ok, 0 failed" in r.stdout and not r.stderr
+    assert count_runs(store) == {"ok": 12}
+
+
+# ----------------------------------------------------------------------------- only a coop store is resumed
+
+
+@pytest.mark.parametrize("kind", ["opendd-database", "text-file"])
+def test_simulate_and_report_refuse_a_file_that_is_not_a_coop_store(tmp_path, kind):
+    target = tmp_path / "trajectories.sqlite"
+    if kind == "opendd-database":
+        shutil.copy(REPO / "datasets" / "opendd-roundabout-4" / "trajectories_rdb1_v3.sqlite", target)
+    else:
+        target.write_text("map,planner\n" * 50)
+    before = target.read_bytes()
+    r = coop("simulate", "--map", TJ, "--planner", "none", "--cav-share", "0", "--seeds", "0", "--duration", "5",
+             "--no-progress", "-o", target)
+    line = one_error_line(r)
+    assert f"coop: error: {target}: not a coop results store" in line
+    if kind == "opendd-database":
+        assert "rdb1_1" in line  # says what the file is
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trajectories.sqlite"]  # no -wal / -shm left
+    r = coop("report", target, "-o", tmp_path / "rep")
+    assert f"{target}: not a coop results store" in one_error_line(r)
+    assert target.read_bytes() == before and not (tmp_path / "rep").exists()
+
+
+# ----------------------------------------------------------------------------- settings are never pooled
+
+
+def test_rerun_with_other_settings_says_so_and_the_report_keeps_them_apart(tmp_path, fake_simulator):
+    store = tmp_path / "r.sqlite"
+    base = ["simulate", "--map", str(TJ), "--planners", "none,fifo", "--cav-shares", "0,1", "--seeds", "0-1",
+            "--jobs", "1", "--no-progress", "-o", str(store)]
+    r = invoke(*base, "--duration", "5")
+    assert r.exit_code == 0 and not r.stderr, r.output
+    r = invoke(*base, "--duration", "10")
+    assert r.exit_code == 0, r.output
+    assert "8 runs (0 already done, 8 ok, 0 failed)" in r.stdout  # other settings: other runs
+    (warning,) = r.stderr.splitlines()
+    assert warning.startswith(f"coop: warning: {store}: the store also holds runs of other settings")
+    assert "8 runs with duration=5; this sweep: duration=10" in warning and "never pooled" in warning
+    r = invoke(*base, "--duration", "10")  # the same settings again: nothing new to say
+    assert "8 already done" in r.stdout and "coop: warning" in r.stderr  # the 5 s runs are still there
+
+    rep, csv = tmp_path / "rep", tmp_path / "runs.csv"
+    r = invoke("report", str(store), "-o", str(rep), "--csv", str(csv), "--n-boot", "100")
+    assert r.exit_code == 0, r.output
+    assert f"{store}: runs of 2 different settings, reported apart (never pooled):" in r.stdout
+    assert f"{rep / 'settings-1' / 'report.md'} (duration=5): 8 runs (8 ok)" in r.stdout
+    assert f"{rep / 'settings-2' / 'report.md'} (duration=10): 8 runs (8 ok)" in r.stdout
+    assert r.stdout.count("claim | holds? | evidence") == 2
+    index = (rep / "report.md").read_text()
+    assert "holds runs of 2 different settings" in index and "never pooled" in index
+    assert "| settings-1/report.md | duration=5 | 8 | 8 |" in index and "| settings-2/report.md | duration=10 | 8 | 8 |" in index
+    for k, seconds in ((1, 5), (2, 10)):
+        md = (rep / f"settings-{k}" / "report.md").read_text()
+        assert md.startswith(f"# coop sweep report: duration={seconds}\n") and "8 runs (8 ok, 0 failed), 1 map, 2 seeds" in md
+        claims = pd.read_csv(rep / f"settings-{k}" / "table-comparison.csv")
+        assert claims["n_scenarios"].max() == 2  # 2 seeds of one map: the other setting's runs are not pooled in
+    df = pd.read_csv(csv)
+    assert len(df) == 16 and df.groupby("settings").size().to_dict() == {'{"duration":10.0}': 8, '{"duration":5.0}': 8}
+
+
+def test_report_of_one_setting_stays_in_one_folder(tmp_path, fake_simulator):
+    store = tmp_path / "r.sqlite"
+    r = invoke("simulate", "--map", str(TJ), "--planners", "none,fifo", "--cav-share", "1", "--seeds", "0",
+               "--duration", "5", "--jobs", "1", "--no-progress", "-o", str(store))
+    assert r.exit_code == 0, r.output
+    assert "2 runs (0 already done" in r.stdout
+    r = invoke("report", str(store), "-o", str(tmp_path / "rep"), "--n-boot", "50")
+    assert r.exit_code == 0, r.output
+    assert not list((tmp_path / "rep").glob("settings-*")) and "different settings" not in r.stdout
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "2 runs (2 ok, 0 failed), 1 map, 1 seed, " in md and "issue 6" not in md and "the paper's claims" in md.lower()

@@ -28,15 +28,15 @@ def models(tmp_path):
 
 
 def test_the_setting_reaches_the_planner_and_enters_the_run_id(models, monkeypatch):
-    from coopcli.simulation.config import SimConfig
-
     seen = {}
 
     def fake_simulate_run(scenario, planner, cav_share, seed, config, **kw):
         seen["config"] = config
         return "run"
 
-    monkeypatch.setattr(runner, "require_simulator", lambda: (fake_simulate_run, SimConfig))
+    import coopcli.simulation.simulate as simulate
+
+    monkeypatch.setattr(simulate, "simulate_run", fake_simulate_run)
     setting = runner.prediction_models_setting(models)
     assert runner.simulate_with_options(load_scenario(TJ), "fifo", 0.5, 0, {"duration": 5.0, "prediction_models": setting}) == "run"
     drv = seen["config"].prediction_driver

@@ -71,7 +71,6 @@ def test_cli_preset_options_reach_the_spec(tmp_path, monkeypatch):
     from typer.testing import CliRunner
 
     import coopcli.experiments as experiments
-    import coopcli.experiments.runner as runner
     from coopcli.cli.main import app
     from coopcli.experiments.runner import SweepSummary
 
@@ -81,7 +80,6 @@ def test_cli_preset_options_reach_the_spec(tmp_path, monkeypatch):
         seen["spec"] = spec
         return SweepSummary(spec.n_runs, 0, spec.n_runs, 0, 0.0)
 
-    monkeypatch.setattr(runner, "require_simulator", lambda: None)
     monkeypatch.setattr(experiments, "run_sweep", fake_sweep)
     monkeypatch.chdir(REPO)
     cfg = tmp_path / "abl.toml"

@@ -272,13 +272,8 @@ def test_save_tracks(tmp_path):
 
 
 @pytest.mark.parametrize("backend", ["dask", "ray"])
-def test_cluster_backends_missing_fail_clearly(tmp_path, backend):
-    pytest.importorskip("sys")
-    try:
-        __import__("distributed" if backend == "dask" else "ray")
-        pytest.skip(f"{backend} is installed")
-    except ImportError:
-        pass
+def test_cluster_backends_missing_fail_clearly(tmp_path, backend, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed" if backend == "dask" else "ray", None)  # not installed
     with pytest.raises(BackendUnavailableError, match=r"pip install 'coopcli\[cluster\]'"):
         run_sweep(small_spec(), tmp_path / "r.sqlite", jobs=2, backend=backend, run_fn=fake_run, progress=False)
 
@@ -290,3 +285,80 @@ def test_bad_backend_and_store(tmp_path):
     junk.write_text("not a database at all" * 100)
     with pytest.raises(SweepError, match="not a coop results store"):
         ResultsStore(junk)
+
+
+def test_a_foreign_sqlite_file_is_refused_untouched(tmp_path):
+    other = tmp_path / "tracks.sqlite"
+    with sqlite3.connect(other) as db:
+        db.execute("CREATE TABLE runs (run_id TEXT, status TEXT)")  # even a table of the same name
+        db.execute("CREATE TABLE tracks (x REAL)")
+    db.close()
+    before = other.read_bytes()
+    for create in (True, False):
+        with pytest.raises(SweepError, match=r"tracks.sqlite: not a coop results store \(an SQLite database with the table\(s\) runs, tracks\)"):
+            ResultsStore(other, create=create)
+    with pytest.raises(SweepError, match="not a coop results store"):
+        run_sweep(small_spec(), other, jobs=1, run_fn=fake_run, progress=False)
+    assert other.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["tracks.sqlite"]
+
+
+def test_a_store_is_marked_and_a_store_of_before_the_mark_is_resumed(tmp_path):
+    from coopcli.experiments.store import APPLICATION_ID
+
+    store = tmp_path / "r.sqlite"
+    run_sweep(small_spec(seeds=(0,)), store, jobs=1, run_fn=fake_run, progress=False)
+    with sqlite3.connect(store) as db:
+        assert db.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID
+        db.execute("PRAGMA application_id = 0")  # as written before the mark
+    db.close()
+    s = run_sweep(small_spec(), store, jobs=1, run_fn=fake_run, progress=False)
+    assert (s.skipped, s.ok) == (8, 16)
+    with sqlite3.connect(store) as db:
+        assert db.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID
+    db.close()
+    empty = tmp_path / "empty.sqlite"
+    empty.touch()  # an empty file holds nothing to lose: it becomes a store
+    assert run_sweep(small_spec(seeds=(0,)), empty, jobs=1, run_fn=fake_run, progress=False).ok == 8
+    touched = tmp_path / "touched.sqlite"
+    touched.touch()
+    with pytest.raises(SweepError, match="empty file, not a coop results store"):
+        ResultsStore(touched, create=False)  # `coop report` of it
+
+
+def test_bad_input_fails_before_the_store_is_written(tmp_path):
+    from coopcli.errors import SchemaError
+
+    bad = tmp_path / "w.json"
+    bad.write_text('{"hello": 1}\n')
+    store = tmp_path / "r.sqlite"
+    with pytest.raises(SchemaError, match=r"w.json: \$: missing field 'schema_version'"):
+        run_sweep(small_spec(maps=(TJ, str(bad))), store, jobs=1, run_fn=fake_run, progress=False)
+    with pytest.raises(SweepError, match="unknown planner"):
+        run_sweep(small_spec(planners=("none", "fifi")), store, jobs=1, run_fn=fake_run, progress=False)
+    with pytest.raises(SweepError, match="unknown simulation setting"):
+        run_sweep(small_spec(sim={"warp": 9}), store, jobs=1, progress=False)
+    with pytest.raises(SweepError, match="--address needs"):
+        run_sweep(small_spec(), store, jobs=1, address="tcp://x:1", run_fn=fake_run, progress=False)
+    assert not store.exists()
+
+
+def test_summary_counts_failures_and_names_the_first_in_spec_order(tmp_path):
+    store = tmp_path / "r.sqlite"
+    s = run_sweep(small_spec(), store, jobs=2, run_fn=fake_run, exec_options={"fail_seed": 2}, progress=False)
+    assert (s.ok, s.error) == (16, 8)
+    assert s.first_error == "t-junction/none/cav_share=0/seed=2: ValueError: simulated failure for seed 2"
+    line = s.failure_line(store)
+    assert line.startswith(f"{store}: 8 of 24 runs failed") and "\n" not in line and line.endswith(s.first_error)
+    assert run_sweep(small_spec(), store, jobs=1, run_fn=fake_run, progress=False).first_error is None
+
+
+def test_other_settings_are_noted_once_per_sweep(tmp_path):
+    store, notes = tmp_path / "r.sqlite", []
+    run_sweep(small_spec(seeds=(0,)), store, jobs=1, run_fn=fake_run, progress=False, notify=notes.append)
+    run_sweep(small_spec(seeds=(0, 1)), store, jobs=1, run_fn=fake_run, progress=False, notify=notes.append)
+    assert notes == []  # more seeds of the same settings
+    run_sweep(small_spec(seeds=(0,), latency=0.3, planner={"switching_cost": 0.0}), store, jobs=1, run_fn=fake_run,
+              progress=False, notify=notes.append)
+    assert notes == [f"{store}: the store also holds runs of other settings (16 runs with latency=default, "
+                     "planner.switching_cost=default; this sweep: latency=0.3, planner.switching_cost=0); "
+                     "they are kept apart, never pooled: `coop report` writes one report per settings"]

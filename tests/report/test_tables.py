@@ -120,7 +120,7 @@ def test_write_report(tmp_path):
     assert "0.50 [" in fifo_row  # ours: fifo waits half as long
     assert "## Claims check" in md and "| claim | holds? | evidence |" in md
     assert "metrics-main_road.png" in md and "metrics-roundabout.png" in md
-    assert "1 run(s) failed" in md
+    assert "1 run failed and is left out" in md and "1 runs" not in md
     html = (tmp_path / "rep" / "report.html").read_text()
     assert html.startswith("<!DOCTYPE html>") and "<table" in html and "metrics-roundabout.png" in html
     for name in ("metrics-main_road.png", "metrics-roundabout.png", "table-comparison.csv", "table-runtime.csv"):
