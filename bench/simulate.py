@@ -37,10 +37,9 @@ PLANNERS = ("none", "nc", "fifo")
 
 
 def realtime_factors(map_path: Path, duration: float) -> dict[str, float]:
-    from coopcli.experiments.runner import require_simulator
     from coopcli.map.scenario_io import load_scenario
-
-    simulate_run, SimConfig = require_simulator()  # noqa: N806
+    from coopcli.simulation.config import SimConfig
+    from coopcli.simulation.simulate import simulate_run
 
     scenario = load_scenario(map_path)
     out = {}

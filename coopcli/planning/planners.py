@@ -1,4 +1,5 @@
-"""The planners `none`, `nc` and `fifo`, and the registry (OPT and HEUR plug in here later)."""
+"""The planners `none`, `nc` and `fifo`, and the `PLANNERS` registry (`coopcli.planning` adds `heur` and
+`opt` to it: they import this module's helpers, so this module cannot import them)."""
 
 from __future__ import annotations
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from coopcli.text import plural
+
 BASE = "none"
 PAPER_SHARES = (0.4, 1.0)  # CAV shares the paper tabulates
 N_BOOT = 2000  # bootstrap resamples
@@ -196,7 +198,7 @@ def _cell(v) -> str:
     return str(v).replace("|", "\\|")
 
 
-# ----------------------------------------------------------------------------- the issue's claims
+# ----------------------------------------------------------------------------- the paper's claims
 
 WAIT_ORDER = ("opt", "heur", "fifo", "nc", "none")  # claimed at 100 % CAVs: each waits at most as long as the next
 OPT_CUT = 0.10  # claimed at 40 % CAVs: OPT cuts the waiting time by more than this share
@@ -232,7 +234,7 @@ def _paired(df: pd.DataFrame, share: float | None, column: str, planners: list[s
 
 
 def claims_table(runs: pd.DataFrame, *, n_boot: int = N_BOOT, seed: int = 0) -> pd.DataFrame:
-    """The fixed claims of issue 6, each with paired bootstrap 95 % intervals over scenarios.
+    """The paper's claims, each with paired bootstrap 95 % intervals over scenarios.
 
     Columns: claim, holds ('yes' | 'no' | 'inconclusive' | 'no data'), evidence (text). A claim holds
     when every interval lies on its side; it fails when an interval lies wholly on the other side.
@@ -260,7 +262,7 @@ def claims_table(runs: pd.DataFrame, *, n_boot: int = N_BOOT, seed: int = 0) -> 
         holds = "no" if "no" in verdicts else "yes" if all(v == "yes" for v in verdicts) and not missing else "inconclusive"
         note = f"; missing planners: {', '.join(missing)}" if missing else ""
         rows.append({"claim": claim, "holds": holds,
-                     "evidence": "; ".join(parts) + f" (paired differences of mean waiting time, n = {len(wide)} scenarios){note}"})
+                     "evidence": "; ".join(parts) + f" (paired differences of mean waiting time, n = {plural(len(wide), 'scenario')}){note}"})
 
     wide = _paired(df, 0.4, "wait_time_s", ["none", "opt"])
     claim = f"at 40 % CAVs opt cuts waiting time by more than {OPT_CUT * 100:.0f} %"
@@ -271,7 +273,7 @@ def claims_table(runs: pd.DataFrame, *, n_boot: int = N_BOOT, seed: int = 0) -> 
         limit = 1.0 - OPT_CUT  # strict: the whole interval below 0.9
         holds = "inconclusive" if not np.isfinite(hi) else "yes" if hi < limit else "no" if lo >= limit else "inconclusive"
         rows.append({"claim": claim, "holds": holds,
-                     "evidence": f"opt/none {_fmt_ratio(r, lo, hi)} (cut {(1 - r) * 100:.0f} %, n = {len(wide)} scenarios)"})
+                     "evidence": f"opt/none {_fmt_ratio(r, lo, hi)} (cut {(1 - r) * 100:.0f} %, n = {plural(len(wide), 'scenario')})"})
 
     others = [p for p in planner_order(df["planner"].unique()) if p != BASE]
     wide = _paired(df, None, "critical_pet_share", [BASE] + others)
@@ -286,7 +288,7 @@ def claims_table(runs: pd.DataFrame, *, n_boot: int = N_BOOT, seed: int = 0) -> 
             parts.append(f"{p}−none {d * 100:+.2f} pp [{lo * 100:+.2f}, {hi * 100:+.2f}]")
         holds = "no" if "no" in verdicts else "yes" if all(v == "yes" for v in verdicts) else "inconclusive"
         rows.append({"claim": claim, "holds": holds,
-                     "evidence": "; ".join(parts) + f" (none: {wide[BASE].mean() * 100:.2f} %, n = {len(wide)} scenario-shares)"})
+                     "evidence": "; ".join(parts) + f" (none: {wide[BASE].mean() * 100:.2f} %, n = {plural(len(wide), 'scenario-share')})"})
     return pd.DataFrame(rows, columns=["claim", "holds", "evidence"])
 
 
