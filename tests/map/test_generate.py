@@ -337,19 +337,10 @@ def test_write_map_atomic_and_refuses_overwrite(tmp_path: Path) -> None:
     assert sorted(p.name for p in path.parent.iterdir()) == ["rbl.xodr"]  # no temp file left
 
 
-def _reader():
-    try:
-        from coopcli.map.opendrive import read_opendrive
-    except ImportError:
-        return None
-    return read_opendrive
-
-
 @pytest.mark.parametrize("kind", ALL_KINDS, ids=lambda k: k.value)
 def test_reads_into_road_network(kind: GeneratedKind, tmp_path: Path) -> None:
-    read_opendrive = _reader()
-    if read_opendrive is None:
-        pytest.skip("coopcli.map.opendrive.read_opendrive is not available yet")
+    from coopcli.map.opendrive import read_opendrive
+
     path = write_map(kind, tmp_path / f"{kind.value}.xodr")
     net = read_opendrive(path)
     assert net.lanes

@@ -88,9 +88,9 @@ def test_fifo_keeps_arrival_order():
         assert u[near] < u[far]
         plan = make_planner("fifo").plan(problem)
         assert plan.priority[near, far] and not plan.priority[far, near]
-        if not plan.fallback:
-            c = plan.constraints
-            # the later vehicle waits at its stop line until the first has left the zone
-            rows = [r for r in c.rows() if r[0] == far and np.isfinite(r[3])]
-            first = [r for r in c.rows() if r[0] == near and np.isfinite(r[4])]
-            assert rows and first and rows[0][3] == pytest.approx(first[0][4])
+        assert not plan.fallback  # the set is feasible: a real maneuver, with constraints
+        c = plan.constraints
+        # the later vehicle waits at its stop line until the first has left the zone
+        rows = [r for r in c.rows() if r[0] == far and np.isfinite(r[3])]
+        first = [r for r in c.rows() if r[0] == near and np.isfinite(r[4])]
+        assert rows and first and rows[0][3] == pytest.approx(first[0][4])

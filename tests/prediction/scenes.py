@@ -176,19 +176,14 @@ def same_entry() -> ScenarioMap:
 
 from pathlib import Path  # noqa: E402
 
-import pytest  # noqa: E402
-
 MAPS = Path(__file__).resolve().parents[2] / "maps"
 
 
 def shipped(name: str) -> ScenarioMap:
-    """A shipped scenario map (maps/<name>.json); skips the test when the file is missing."""
+    """A shipped scenario map (maps/<name>.json); a missing one fails (SchemaError: file not found)."""
     from coopcli.map.scenario_io import load_scenario
 
-    path = MAPS / f"{name}.json"
-    if not path.exists():
-        pytest.skip(f"shipped map {path.name} not present")
-    return load_scenario(path)
+    return load_scenario(MAPS / f"{name}.json")
 
 
 def lines(m: ScenarioMap, zone_id: str, route_id: str) -> tuple[float, float]:

@@ -1,7 +1,7 @@
 """Behavioural scenes: right of way, priority pairs, car following, cost.
 
 Each scene runs on a map built in code (tests/prediction/scenes.py) and, where the issue asks
-for it, on the shipped maps (maps/*.json; those tests skip when the file is missing).
+for it, on the shipped maps (maps/*.json; a missing one is an error).
 """
 
 from __future__ import annotations

@@ -73,10 +73,7 @@ def both_engines(idx, st, sets, driver, **kw):
 
 _MAPS = {"crossing": S.crossing(), "merge": S.merge(), "roundabout": S.roundabout(), "same_entry": S.same_entry()}
 for _name in ("main-road", "t-junction", "roundabout-4", "right-before-left", "narrowing"):
-    if (S.MAPS / f"{_name}.json").exists():
-        from coopcli.map.scenario_io import load_scenario
-
-        _MAPS[_name] = load_scenario(S.MAPS / f"{_name}.json")
+    _MAPS[_name] = S.shipped(_name)  # a missing shipped map is an error, not a map fewer
 _INDEX = {k: build_scene_index(m) for k, m in _MAPS.items()}
 _INDEX_BY_ID = {id(_MAPS[k]): v for k, v in _INDEX.items()}
 

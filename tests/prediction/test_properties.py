@@ -18,11 +18,7 @@ from .random_scenes import random_sets, random_state
 
 _MAPS = {"crossing": S.crossing(), "merge": S.merge(), "roundabout": S.roundabout()}
 for _name in ("main-road", "t-junction", "roundabout-4", "right-before-left", "narrowing"):
-    _p = S.MAPS / f"{_name}.json"
-    if _p.exists():
-        from coopcli.map.scenario_io import load_scenario
-
-        _MAPS[_name] = load_scenario(_p)
+    _MAPS[_name] = S.shipped(_name)  # a missing shipped map is an error, not a map fewer
 _INDEX = {k: build_scene_index(m) for k, m in _MAPS.items()}
 DRIVER = Driver(IDM(), RuleGapAcceptance())
 
@@ -40,12 +36,10 @@ def test_rollouts_are_collision_free_and_deterministic(name, seed, n):
     a = predict(idx, state, sets, DRIVER, horizon=10.0)
     # no two vehicles of conflicting routes inside one zone at the same time
     assert not a.zone_conflict.any(), (name, seed, n, np.argwhere(a.zone_conflict))
-    # no overlap of vehicle rectangles in 2D (narrowing.json: its zone lines sit inside the taper,
-    # so a car waiting at the stop line touches an opposing car just past the target line; a map
-    # issue, checked by the zone invariant above instead)
-    if name != "narrowing":
-        assert not a.overlap.any(), (name, seed, n, np.argwhere(a.overlap))
-        assert not a.collision.any()
+    # no overlap of vehicle rectangles in 2D, on every map (the narrowing's opposing zones cover its
+    # tapers since 7f7be47; with the zones of before, cars met inside the taper in ~half the scenes)
+    assert not a.overlap.any(), (name, seed, n, np.argwhere(a.overlap))
+    assert not a.collision.any()
     assert np.all(a.v >= 0) and np.all(np.diff(a.s, axis=-1) >= -1e-12)
     # identical inputs, identical results; and no cross-talk between candidates of one batch
     b = predict(idx, state, sets, DRIVER, horizon=10.0)

@@ -13,8 +13,9 @@ from coopcli.simulation.run import CollisionKind
 from coopcli.simulation.scenario_sampling import SimScenario
 from coopcli.simulation.simulate import simulate_run
 from tests.conftest import REPO
+from tests.shipped_maps import SHIPPED_MAPS, found_maps
 
-SHIPPED = sorted(REPO.glob("maps/*.json")) + sorted(REPO.glob("maps/real/*/*.json"))
+SHIPPED = SHIPPED_MAPS
 
 
 def _polyline(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -38,6 +39,12 @@ def test_drivable_rejects_a_second_lap_and_a_cusp():
     a = np.linspace(-np.pi / 2, 1.5 * np.pi, 12)[1:-1]
     pigtail = np.vstack([line[:100], np.column_stack([49.5 + 0.8 * np.cos(a), 0.8 + 0.8 * np.sin(a)]), line[100:]])
     assert not drivable(*_polyline(pigtail))
+
+
+def test_the_list_of_shipped_maps_matches_maps_folder():
+    missing = [str(p) for p in SHIPPED if not p.is_file()]
+    assert not missing, f"shipped maps missing: {missing}"
+    assert found_maps() == set(SHIPPED), "a map in maps/ is not in tests/shipped_maps.py (add it there)"
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)

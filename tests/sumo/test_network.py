@@ -7,18 +7,19 @@ from pathlib import Path
 import pytest
 
 from coopcli.simulation.sumo.env import INSTALL_HINT, sumo_available
+from tests.shipped_maps import SHIPPED_MAPS, found_maps
 
 pytestmark = pytest.mark.skipif(not sumo_available(), reason=f"SUMO is not installed: {INSTALL_HINT}")
 
 ROOT = Path(__file__).resolve().parents[2]
-MAPS = sorted(ROOT.glob("maps/*.json")) + sorted(ROOT.glob("maps/real/*/*.json"))
+MAPS = SHIPPED_MAPS  # listed by name: a missing map fails instead of dropping out
 LANELET2 = ROOT.parent / "shared/maps/lanelet2/mapping_example.osm"
 # refused, with the reason the check must give (docs/sumo.md)
 REFUSED = {"narrowing": "driven in both directions"}
 
 
 def test_every_shipped_map_is_listed():
-    assert len(MAPS) >= 17
+    assert found_maps() == set(MAPS)
 
 
 @pytest.mark.parametrize("path", MAPS, ids=lambda p: p.stem)
