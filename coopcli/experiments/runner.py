@@ -121,11 +121,18 @@ def simulate_with_options(scenario: ScenarioMap, planner: str, cav_share: float,
 
 
 def validate_sweep(spec: SweepSpec, *, exec_options: dict[str, Any] | None = None, jobs: int | None = None,
-                   backend: str = "loky", address: str | None = None, simulate: bool = True) -> None:
+                   backend: str = "loky", address: str | None = None, save_tracks_dir: Path | None = None,
+                   simulate: bool = True) -> None:
     """Check everything a sweep needs before its first run, so bad input fails with one `CoopError`
-    line and writes nothing: the backend and jobs, every planner, every map (loaded as a scenario map;
-    the error names the file and the field), and with `simulate` (the real simulator, not a stand-in
-    run function) the simulation settings, the prediction model folder and, for SUMO, each map's net."""
+    line and writes nothing: the backend and jobs, the output paths of runs, every planner, every map
+    (loaded as a scenario map; the error names the file and the field), and with `simulate` (the real
+    simulator, not a stand-in run function) the simulation settings, the prediction model folder and,
+    for SUMO, each map's net."""
+    if save_tracks_dir is not None and Path(save_tracks_dir).exists() and not Path(save_tracks_dir).is_dir():
+        raise SweepError("--save-tracks needs a folder, this is a file", path=str(save_tracks_dir))
+    log = (exec_options or {}).get("log_plans")
+    if log and Path(log).is_dir():
+        raise SweepError("--log-plans needs a file name, this is a folder", path=str(log))
     if backend not in BACKENDS:
         raise SweepError(f"unknown backend '{backend}' (one of {', '.join(BACKENDS)})")
     if address and backend == "loky":
@@ -371,7 +378,7 @@ def run_sweep(
     scheduler / cluster to join; without it a local one). run_fn replaces the simulator (tests).
     """
     validate_sweep(spec, exec_options=exec_options, jobs=jobs, backend=backend, address=address,
-                   simulate=run_fn is None)
+                   save_tracks_dir=save_tracks_dir, simulate=run_fn is None)
     t0 = time.perf_counter()
     runs = expand(spec)
     with ResultsStore(store_path) as store:

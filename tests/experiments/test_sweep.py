@@ -339,6 +339,11 @@ def test_bad_input_fails_before_the_store_is_written(tmp_path):
         run_sweep(small_spec(sim={"warp": 9}), store, jobs=1, progress=False)
     with pytest.raises(SweepError, match="--address needs"):
         run_sweep(small_spec(), store, jobs=1, address="tcp://x:1", run_fn=fake_run, progress=False)
+    (tmp_path / "a-file").write_text("x")
+    with pytest.raises(SweepError, match="a-file: --save-tracks needs a folder"):
+        run_sweep(small_spec(), store, jobs=1, run_fn=fake_run, save_tracks_dir=tmp_path / "a-file", progress=False)
+    with pytest.raises(SweepError, match="--log-plans needs a file name"):
+        run_sweep(small_spec(), store, jobs=1, run_fn=fake_run, exec_options={"log_plans": str(tmp_path)}, progress=False)
     assert not store.exists()
 
 
