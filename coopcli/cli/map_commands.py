@@ -53,17 +53,26 @@ def import_map_cmd(
 def show_map_cmd(
     map_file: Annotated[Path, typer.Argument(help="scenario map JSON (from import-map)")],
     output: Annotated[Path, typer.Option("-o", "--output", help="picture to write (.png, .svg, .pdf)")],
-    dpi: Annotated[int, typer.Option(help="resolution of a PNG")] = 150,
+    dpi: Annotated[int, typer.Option(help="resolution of a PNG (dots per inch, 20-1200)")] = 150,
     label_routes: Annotated[bool, typer.Option(help="write route ids along the routes")] = False,
+    labels: Annotated[bool, typer.Option("--labels/--no-labels", help="write zone, entry and exit ids (placed without overlap)")] = True,
+    inset: Annotated[bool, typer.Option("--inset/--no-inset", help="a zoomed panel of the junction core beside the map when its zone ids crowd")] = True,
+    center: Annotated[Optional[str], typer.Option(help="X,Y (m): show only the square around this point (with --radius)")] = None,
+    radius: Annotated[Optional[float], typer.Option(help="half side (m) of the square around --center")] = None,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
     """Draw a scenario map: lanes, routes, conflict zones, stop and target lines, right of way."""
+    from coopcli.errors import UsageError
     from coopcli.map.scenario_io import load_scenario
-    from coopcli.report.map_plot import render_map
+    from coopcli.report.map_plot import Crop, check_dpi, render_map
 
+    check_dpi(dpi)
+    if (center is None) != (radius is None):
+        raise UsageError("give --center and --radius together", where="--center" if center is None else "--radius")
+    crop = Crop(pair(center, "--center"), radius) if center is not None else None
     check_output(output, force)
     scenario = load_scenario(map_file)
-    render_map(scenario, output, dpi=dpi, label_routes=label_routes)
+    render_map(scenario, output, dpi=dpi, label_routes=label_routes, labels=labels, inset=inset, crop=crop)
     typer.echo(f"{output}: {scenario.name} ({scenario.kind.value})")
 
 

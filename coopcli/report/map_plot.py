@@ -2,12 +2,16 @@
 
 Matplotlib's object API (`Figure` + Agg canvas), no pyplot and no global state. Every item kind is
 one collection (lanes, routes, zones, stop lines, ...), so a map with hundreds of routes and zones
-renders in well under a second. Files are written atomically (temp file in the same folder, then
-`os.replace`); the format follows the suffix: .png, .svg or .pdf.
+renders in well under a second. Labels are placed without overlap (`label_layout`). When the
+conflict zones of a scene sit too close together to label at the scale of the whole scene (real
+junctions: a dozen zones within 20 m), a second panel beside the map shows the junction core
+zoomed in, with the zone ids and right-of-way markers. Files are written atomically (temp file in
+the same folder, then `os.replace`); the format follows the suffix: .png, .svg or .pdf.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +22,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Patch
+from matplotlib.patches import Circle, ConnectionPatch, Patch, Rectangle
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from coopcli.errors import UsageError
@@ -26,13 +30,18 @@ from coopcli.fileio import atomic_write
 from coopcli.geometry.polyline import arc_length, offset, position_at
 from coopcli.map.network import FrameKind, Lane, MapFrame, RoadNetwork
 from coopcli.map.scenario import ConflictZone, ScenarioMap, ZoneKind
+from coopcli.report.label_layout import Label, Placement, place_labels, point_boxes
 
 FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
 # Fixed metadata so re-rendering a map gives the same SVG/PDF bytes.
 _METADATA = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
 
-FIG_SIZE = (10.0, 8.0)  # [in]; the axes box below is square (6.8 in x 6.8 in)
-AXES_RECT = (0.075, 0.085, 0.68, 0.85)  # [figure fraction] left, bottom, width, height
+DPI = 150  # [dots per inch] of a PNG
+DPI_RANGE = (20, 1200)  # [dots per inch] accepted
+# Figure layout [in]: a square map box, optionally the core box beside it, the legend on the right.
+BOX = 6.8  # side of a map box
+LEFT, BOTTOM, GAP, LEGEND_WIDTH, FIG_HEIGHT = 0.75, 0.68, 0.75, 2.45, 8.0
+FIG_SIZE = (LEFT + BOX + LEGEND_WIDTH, FIG_HEIGHT)  # one map box
 LANE_FACE = "#dedede"
 JUNCTION_LANE_FACE = "#c6c6c6"
 LANE_CENTERLINE = "#a3a3a3"
@@ -41,6 +50,7 @@ ZONE_FACE = (0.55, 0.0, 0.0, 0.6)  # dark red, alpha 0.6
 ZONE_EDGE = "#4a0000"
 PRIORITY_GREEN = "#1a9641"
 YIELD_RED = "#d7191c"
+CORE_EDGE = "#1f3f8f"
 ZONE_STYLE = {  # kind -> (hatch, edge line style)
     ZoneKind.CROSSING: ("x", "solid"),
     ZoneKind.MERGING: ("//", "dashed"),
@@ -48,11 +58,26 @@ ZONE_STYLE = {  # kind -> (hatch, edge line style)
 }
 ARROW_SPACING = 15.0  # [m] between driving-direction arrowheads on a lane
 ROUTE_LABEL_AHEAD = 4.0  # [m] route ids sit this far past the route's last target line
-ROUTE_LABEL_GAP = 4.0  # [m] least distance between two route ids
 SIGN_SETBACK = 2.0  # [m] right-of-way markers sit this far upstream of the stop line
+MARKER_RADIUS = 3.5  # [pt] of a right-of-way marker (labels keep off it)
 MARGIN = 6.0  # [m] around the drawn content (at least)
 VIEW_MARGIN = 0.3  # [scene radius] shown around the scene border
-SCALE_BARS = (10, 20, 50, 100, 200, 500, 1000, 2000, 5000)  # [m]
+CORE_MARGIN = 4.0  # [m] around the zone ids and markers of the junction core
+CORE_ROOM = 0.4  # [in] zone ids closer than this at the scene's scale call for the core panel
+CORE_MIN_ZOOM = 1.8  # the core panel is drawn only when it magnifies at least this much
+SCALE_BARS = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000)  # [m]
+
+
+@dataclass(frozen=True)
+class Crop:
+    """A square view of a map: centre (x, y) [m] and half side `radius` [m] (`--center`, `--radius`)."""
+
+    center: tuple[float, float]
+    radius: float
+
+    def __post_init__(self) -> None:
+        if not (np.all(np.isfinite(self.center)) and np.isfinite(self.radius) and self.radius > 0):
+            raise UsageError(f"must be a positive number of metres, got {self.radius}", where="--radius")
 
 
 # ----------------------------------------------------------------------------- public API
@@ -62,13 +87,22 @@ def render_map(
     scenario: ScenarioMap,
     path: Path,
     *,
-    dpi: int = 150,
+    dpi: int = DPI,
     show_lanes: bool = True,
     label_routes: bool = False,
+    labels: bool = True,
+    inset: bool = True,
+    crop: Crop | None = None,
 ) -> None:
-    """Draw a scenario map (lanes, routes, conflict zones, lines, right of way) to `path`."""
+    """Draw a scenario map (lanes, routes, conflict zones, lines, right of way) to `path`.
+
+    labels: False draws no ids at all; inset: False never adds the junction-core panel;
+    crop: show only this square (then no core panel either).
+    """
     fmt = _format_of(Path(path))
-    fig = build_map_figure(scenario, dpi=dpi, show_lanes=show_lanes, label_routes=label_routes)
+    check_dpi(dpi)
+    fig = build_map_figure(scenario, dpi=dpi, show_lanes=show_lanes, label_routes=label_routes, labels=labels,
+                           inset=inset, crop=crop)
     save_figure(fig, Path(path), dpi=dpi, fmt=fmt)
 
 
@@ -77,42 +111,66 @@ def render_map_overview(
     path: Path,
     *,
     highlight: ScenarioMap | None = None,
-    dpi: int = 150,
+    dpi: int = DPI,
 ) -> None:
     """Draw every lane of a road network (junction lanes darker, junction ids labelled) to `path`.
 
     highlight: a scene whose border circle and name are drawn on top, e.g. the one chosen.
     """
     fmt = _format_of(Path(path))
+    check_dpi(dpi)
     fig = build_overview_figure(network, highlight=highlight, dpi=dpi)
     save_figure(fig, Path(path), dpi=dpi, fmt=fmt)
 
 
-def build_map_figure(
-    scenario: ScenarioMap, *, dpi: int = 150, show_lanes: bool = True, label_routes: bool = False
-) -> Figure:
-    """The figure `render_map` saves (for embedding in reports). Axes in metres, equal aspect."""
-    fig, ax = _new_figure(dpi)
-    m = scenario
-    # the view: the scene (border, zones, gates) with a margin; routes run on, fainter, to the edge
-    ring = [m.center[None, :] - m.radius, m.center[None, :] + m.radius]
-    gates = [g.position[None, :] for g in (*m.entries, *m.exits)]
-    lo, hi = _bounds([*ring, *gates, *(z.polygon for z in m.conflict_zones)], margin=max(MARGIN, VIEW_MARGIN * m.radius))
-    _set_view(ax, lo, hi)
-    extent = float(np.max(hi - lo))
+def check_dpi(dpi: int) -> None:
+    """A resolution outside DPI_RANGE is a usage error (matplotlib would raise deep inside)."""
+    if not DPI_RANGE[0] <= dpi <= DPI_RANGE[1]:
+        raise UsageError(f"must be in [{DPI_RANGE[0]}, {DPI_RANGE[1]}] dots per inch, got {dpi}", where="--dpi")
 
-    if show_lanes and m.lanes:
-        _draw_lanes(ax, m.lanes, arrow_spacing=ARROW_SPACING, zorder=1)
-    ax.add_patch(
-        Circle(tuple(m.center), m.radius, fill=False, ls=(0, (6, 4)), lw=1.0, ec="#555555", zorder=2)
-    )
+
+def build_map_figure(
+    scenario: ScenarioMap,
+    *,
+    dpi: int = DPI,
+    show_lanes: bool = True,
+    label_routes: bool = False,
+    labels: bool = True,
+    inset: bool = True,
+    crop: Crop | None = None,
+) -> Figure:
+    """The figure `render_map` saves (for embedding in reports). Axes in metres, equal aspect.
+
+    fig.axes[0] is the map; fig.axes[1], when present, the junction core zoomed in.
+    """
+    m = scenario
+    if crop is not None:
+        lo, hi = np.asarray(crop.center, float) - crop.radius, np.asarray(crop.center, float) + crop.radius
+    else:
+        # the scene (border, zones, gates) with a margin; routes run on, fainter, to the edge
+        ring = [m.center[None, :] - m.radius, m.center[None, :] + m.radius]
+        gates = [g.position[None, :] for g in (*m.entries, *m.exits)]
+        lo, hi = _bounds([*ring, *gates, *(z.polygon for z in m.conflict_zones)],
+                         margin=max(MARGIN, VIEW_MARGIN * m.radius))
+    core = junction_core(m, float(np.max(hi - lo))) if inset and crop is None else None
+    fig, ax = _new_figure(dpi, n_boxes=1 if core is None else 2)
+    _set_view(ax, lo, hi)
     colors = _entry_colors(m)
-    _draw_routes(ax, m, colors, label_routes=label_routes)
-    _draw_zones(ax, m.conflict_zones)
-    _draw_zone_lines(ax, m)
-    _draw_right_of_way(ax, m)
-    _draw_gates(ax, m, colors)
-    _add_scale_bar(ax, extent)
+    details = core is None  # zone ids and right-of-way markers: in the core panel when there is one
+    _draw_scene(ax, m, colors, show_lanes=show_lanes, markers=details)
+    panels = [(ax, details)]
+    if core is not None:
+        cax = _add_box(fig, dpi, 1)
+        _set_view(cax, *core)
+        _draw_scene(cax, m, colors, show_lanes=show_lanes, markers=True)
+        _mark_core(ax, cax, *core)
+        panels.append((cax, True))
+    dropped = 0
+    for a, with_details in panels:
+        _add_scale_bar(a, float(np.diff(a.get_xlim())[0]))
+        if labels:
+            dropped += _place_map_labels(a, m, colors, zones=with_details, gates=a is ax,
+                                         routes=label_routes and with_details).dropped
 
     kind = m.kind.value.replace("_", " ")
     ax.set_title(
@@ -121,12 +179,36 @@ def build_map_figure(
         loc="left",
         pad=8,
     )
-    fig.text(0.99, 0.012, _frame_text(m.frame), ha="right", va="bottom", fontsize=7, color="#555555")
-    _map_legend(fig, m, colors)
+    if core is not None:
+        zoom = float(np.diff(ax.get_xlim())[0] / np.diff(panels[1][0].get_xlim())[0])
+        panels[1][0].set_title(f"junction core  ·  zoomed {zoom:.1f} ×", fontsize=11, loc="left", pad=8, color=CORE_EDGE)
+    note = _frame_text(m.frame)
+    if dropped:
+        note = f"{_count(dropped, 'label')} left out for lack of room: zoom in with --center X,Y --radius R  ·  " + note
+    fig.text(0.99, 0.012, note, ha="right", va="bottom", fontsize=7, color="#555555")
+    _map_legend(fig, m, colors, core is not None)
     return fig
 
 
-def build_overview_figure(network: RoadNetwork, *, highlight: ScenarioMap | None = None, dpi: int = 150) -> Figure:
+def junction_core(m: ScenarioMap, view_size: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lo (2,), hi (2,)) [m] of the junction core (zone ids, right-of-way markers) when its zone ids
+    sit closer than CORE_ROOM at the scale of a view `view_size` [m] wide and a panel of it magnifies at
+    least CORE_MIN_ZOOM; else None."""
+    if len(m.conflict_zones) < 2:
+        return None
+    c = np.array([_polygon_centroid(z.polygon) for z in m.conflict_zones])
+    d = np.hypot(*(c[:, None, :] - c[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    if d.min() * BOX / view_size >= CORE_ROOM:
+        return None
+    # zone ids and markers, not whole zones: a long merging zone would widen the view for little gain
+    lo, hi = _bounds([c, *_marker_points(m)], margin=CORE_MARGIN)
+    if view_size / float(np.max(hi - lo)) < CORE_MIN_ZOOM:
+        return None
+    return lo, hi
+
+
+def build_overview_figure(network: RoadNetwork, *, highlight: ScenarioMap | None = None, dpi: int = DPI) -> Figure:
     """The figure `render_map_overview` saves."""
     fig, ax = _new_figure(dpi)
     lanes = list(network.lanes.values())
@@ -140,13 +222,13 @@ def build_overview_figure(network: RoadNetwork, *, highlight: ScenarioMap | None
         _draw_lanes(ax, lanes, arrow_spacing=max(ARROW_SPACING, extent / 40), zorder=1)
 
     # junction ids at the centroid of their lanes' points, so a scene can be chosen by id
+    ids = []
     for jid, junction in sorted(network.junctions.items()):
         jl = [network.lanes[i].centerline for i in junction.lane_ids if i in network.lanes]
-        if not jl:
-            continue
-        c = np.vstack(jl).mean(axis=0)
-        ax.text(*c, jid, ha="center", va="center", fontsize=7, color="#1f3f8f", weight="bold", zorder=6,
-                path_effects=[pe.withStroke(linewidth=2.2, foreground="white")])
+        if jl:
+            ids.append(Label(tuple(np.vstack(jl).mean(axis=0)), jid, {
+                "fontsize": 7, "color": "#1f3f8f", "weight": "bold",
+                "path_effects": [pe.withStroke(linewidth=2.2, foreground="white")]}))
 
     handles: list = [
         Patch(fc=LANE_FACE, ec="none", label="lane"),
@@ -160,21 +242,28 @@ def build_overview_figure(network: RoadNetwork, *, highlight: ScenarioMap | None
                 fontsize=9, ha="center", va="bottom", zorder=7,
                 path_effects=[pe.withStroke(linewidth=2.5, foreground="white")])
         handles.append(Line2D([], [], color=YIELD_RED, ls=(0, (6, 4)), label="chosen scene"))
-    _add_scale_bar(ax, extent)
+    bar = _add_scale_bar(ax, extent)
+    place_labels(ax, ids, obstacles=_artist_box(ax, bar))
     name = network.name or "road network"
     fmt = f"{network.source_format}  ·  " if network.source_format else ""
     ax.set_title(f"{name}  ·  {fmt}{_count(len(network.lanes), 'lane')}, {_count(len(network.junctions), 'junction')}",
                  fontsize=12, loc="left", pad=8)
     fig.text(0.99, 0.012, _frame_text(network.frame), ha="right", va="bottom", fontsize=7, color="#555555")
-    fig.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.775, 0.935), fontsize=8, frameon=False)
+    fig.legend(handles=handles, loc="upper left", bbox_to_anchor=_legend_anchor(fig), fontsize=8, frameon=False)
     return fig
 
 
-def save_figure(fig: Figure, path: Path, *, dpi: int = 150, fmt: str | None = None) -> None:
-    """Save `fig` atomically: a temp file in the same folder, then `os.replace` onto `path`."""
+def save_figure(fig: Figure, path: Path, *, dpi: int = DPI, fmt: str | None = None, tight: bool = False) -> None:
+    """Save `fig` atomically: a temp file in the same folder, then `os.replace` onto `path`.
+
+    tight: crop the page to what is drawn (bbox_inches="tight"), so nothing outside the figure is cut.
+    """
     path = Path(path)
     fmt = fmt or _format_of(path)
-    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi, metadata=_METADATA[fmt], facecolor="white"))
+    check_dpi(dpi)
+    extra = {"bbox_inches": "tight", "pad_inches": 0.15} if tight else {}
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi, metadata=_METADATA[fmt], facecolor="white",
+                                               **extra))
 
 
 # ----------------------------------------------------------------------------- layout helpers
@@ -187,10 +276,18 @@ def _format_of(path: Path) -> str:
     return fmt
 
 
-def _new_figure(dpi: int) -> tuple[Figure, Axes]:
-    fig = Figure(figsize=FIG_SIZE, dpi=dpi, facecolor="white")
+def _new_figure(dpi: int, n_boxes: int = 1) -> tuple[Figure, Axes]:
+    """A figure with room for `n_boxes` square map boxes side by side and the legend; the first box's axes."""
+    width = LEFT + n_boxes * BOX + (n_boxes - 1) * GAP + LEGEND_WIDTH
+    fig = Figure(figsize=(width, FIG_HEIGHT), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
-    ax = fig.add_axes(AXES_RECT)
+    return fig, _add_box(fig, dpi, 0)
+
+
+def _add_box(fig: Figure, dpi: int, k: int) -> Axes:
+    """The axes of map box `k` (0: leftmost), in metres."""
+    w, h = fig.get_size_inches()
+    ax = fig.add_axes(((LEFT + k * (BOX + GAP)) / w, BOTTOM / h, BOX / w, BOX / h))
     ax.set_aspect("equal", adjustable="box")  # limits are already square (`_set_view`)
     ax.set_xlabel("x [m]", fontsize=8)
     ax.set_ylabel("y [m]", fontsize=8)
@@ -199,7 +296,13 @@ def _new_figure(dpi: int) -> tuple[Figure, Axes]:
     ax.set_axisbelow(True)
     for spine in ax.spines.values():
         spine.set_color("#bbbbbb")
-    return fig, ax
+    return ax
+
+
+def _legend_anchor(fig: Figure) -> tuple[float, float]:
+    """Figure-fraction (x, y) of the legend's upper left corner: right of the last map box."""
+    w, h = fig.get_size_inches()
+    return 1.0 - (LEGEND_WIDTH - 0.2) / w, (BOTTOM + BOX + 0.1) / h
 
 
 def _bounds(point_sets: list[np.ndarray], margin: float = MARGIN) -> tuple[np.ndarray, np.ndarray]:
@@ -210,16 +313,17 @@ def _bounds(point_sets: list[np.ndarray], margin: float = MARGIN) -> tuple[np.nd
 
 def _set_view(ax: Axes, lo: np.ndarray, hi: np.ndarray) -> None:
     """Limits that contain [lo, hi] and have the axes box's aspect, so 1 m is as long in x as in y."""
-    box_w = AXES_RECT[2] * FIG_SIZE[0]
-    box_h = AXES_RECT[3] * FIG_SIZE[1]
-    center, size = (lo + hi) / 2, np.maximum(hi - lo, 1.0)
+    pos = ax.get_position()
+    fw, fh = ax.figure.get_size_inches()
+    box_w, box_h = pos.width * fw, pos.height * fh
+    center, size = (np.asarray(lo) + np.asarray(hi)) / 2, np.maximum(np.asarray(hi) - np.asarray(lo), 1.0)
     scale = max(size[0] / box_w, size[1] / box_h)  # [m per inch]
     half = np.array([box_w, box_h]) * scale / 2
     ax.set_xlim(center[0] - half[0], center[0] + half[0])
     ax.set_ylim(center[1] - half[1], center[1] + half[1])
 
 
-def _add_scale_bar(ax: Axes, extent: float) -> None:
+def _add_scale_bar(ax: Axes, extent: float) -> AnchoredSizeBar:
     size = max([b for b in SCALE_BARS if b <= extent / 4] or [SCALE_BARS[0]])
     bar = AnchoredSizeBar(
         ax.transData, size, f"{size} m", loc="lower left", pad=0.5, borderpad=0.6, sep=3,
@@ -228,6 +332,13 @@ def _add_scale_bar(ax: Axes, extent: float) -> None:
     bar.patch.set(alpha=0.85, ec="#cccccc", fc="white")
     bar.set_zorder(10)
     ax.add_artist(bar)
+    return bar
+
+
+def _artist_box(ax: Axes, artist) -> np.ndarray:
+    """(1, 4) display box [px] of an artist drawn in `ax`."""
+    b = artist.get_window_extent(ax.figure.canvas.get_renderer())
+    return np.array([[b.x0, b.y0, b.x1, b.y1]])
 
 
 def _count(n: int, noun: str) -> str:
@@ -249,6 +360,20 @@ def _frame_text(frame: MapFrame) -> str:
 
 
 # ----------------------------------------------------------------------------- drawing
+
+
+def _draw_scene(ax: Axes, m: ScenarioMap, colors: dict[str, tuple], *, show_lanes: bool, markers: bool) -> None:
+    """Everything of the scene but the labels: lanes, border, routes, zones, lines, right of way."""
+    if show_lanes and m.lanes:
+        _draw_lanes(ax, m.lanes, arrow_spacing=ARROW_SPACING, zorder=1)
+    ax.add_patch(
+        Circle(tuple(m.center), m.radius, fill=False, ls=(0, (6, 4)), lw=1.0, ec="#555555", zorder=2)
+    )
+    _draw_routes(ax, m, colors)
+    _draw_zones(ax, m.conflict_zones)
+    _draw_zone_lines(ax, m)
+    if markers:
+        _draw_right_of_way(ax, m)
 
 
 def _draw_lanes(ax: Axes, lanes: list[Lane] | tuple[Lane, ...], *, arrow_spacing: float, zorder: float) -> None:
@@ -305,7 +430,7 @@ def _split_route(r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return piece(r.s[0], s0), piece(s0, s1), piece(s1, r.s[-1])
 
 
-def _draw_routes(ax: Axes, m: ScenarioMap, colors: dict[str, tuple], *, label_routes: bool) -> None:
+def _draw_routes(ax: Axes, m: ScenarioMap, colors: dict[str, tuple]) -> None:
     inside, outside, in_c, out_c = [], [], [], []
     for r in m.routes:
         before, mid, after = _split_route(r)
@@ -317,29 +442,20 @@ def _draw_routes(ax: Axes, m: ScenarioMap, colors: dict[str, tuple], *, label_ro
     # above the zones (zorder 4), so one sees which routes run through a zone
     ax.add_collection(LineCollection(outside, colors=out_c, linewidths=1.1, alpha=0.3, zorder=4.5, capstyle="round"))
     ax.add_collection(LineCollection(inside, colors=in_c, linewidths=1.3, alpha=0.9, zorder=4.6, capstyle="round"))
-    if label_routes:
-        _label_routes(ax, m, colors)
 
 
-def _label_routes(ax: Axes, m: ScenarioMap, colors: dict[str, tuple]) -> None:
-    """Route ids just past each route's last target line (where routes of one entry have parted),
-    moved on along the route while they would sit on an earlier label."""
+def _route_label_points(m: ScenarioMap) -> list[np.ndarray]:
+    """Per route the anchor (2,) [m] of its id: just past its last target line, where routes of one entry
+    have parted (mid-scene for a route through no zone)."""
     last: dict[str, float] = {}
     for z in m.conflict_zones:
         for zr in z.routes:
             last[zr.route_id] = max(last.get(zr.route_id, -np.inf), zr.s_target)
-    placed: list[np.ndarray] = []
+    out = []
     for r in m.routes:
-        s = last.get(r.id, 0.5 * (r.s_entry + r.s_exit)) + ROUTE_LABEL_AHEAD
-        p = position_at(r.centerline, r.s, s)
-        for _ in range(8):
-            if all(np.hypot(*(p - q)) > ROUTE_LABEL_GAP for q in placed) or s >= r.s_exit:
-                break
-            s = min(s + ROUTE_LABEL_GAP, r.s_exit)
-            p = position_at(r.centerline, r.s, s)
-        placed.append(p)
-        ax.text(*p, r.id, fontsize=6, color=colors[r.entry_id], ha="center", va="center", zorder=8,
-                path_effects=[pe.withStroke(linewidth=2, foreground="white")], clip_on=True)
+        s = min(last.get(r.id, 0.5 * (r.s_entry + r.s_exit)) + ROUTE_LABEL_AHEAD, r.s_exit)
+        out.append(position_at(r.centerline, r.s, s))
+    return out
 
 
 def _polygon_centroid(poly: np.ndarray) -> np.ndarray:
@@ -359,11 +475,6 @@ def _draw_zones(ax: Axes, zones: tuple[ConflictZone, ...]) -> None:
         if polys:
             ax.add_collection(PolyCollection(polys, facecolors=[ZONE_FACE], edgecolors=ZONE_EDGE, linewidths=0.9,
                                              linestyles=ls, hatch=hatch, zorder=4))
-    stroke = [pe.withStroke(linewidth=1.8, foreground=ZONE_EDGE)]
-    size = 7 if len(zones) <= 40 else 5
-    for z in zones:
-        ax.text(*_polygon_centroid(z.polygon), z.id, fontsize=size, color="white", weight="bold", ha="center",
-                va="center", zorder=9, path_effects=stroke, clip_on=True)
 
 
 def _cross_bars(m: ScenarioMap, which: str) -> list[np.ndarray]:
@@ -400,8 +511,9 @@ def right_of_way_marks(zone: ConflictZone) -> tuple[set[str], set[str]]:
     return high - low, low
 
 
-def _draw_right_of_way(ax: Axes, m: ScenarioMap) -> None:
-    """Green triangle before the stop line of prioritized routes, an inverted red-rimmed one (the sign) for yielders."""
+def _marker_points(m: ScenarioMap) -> tuple[np.ndarray, np.ndarray]:
+    """(prioritized (P, 2), yielding (Q, 2)) [m]: one marker SIGN_SETBACK before the stop line of each
+    zone route that has priority over all / yields, one per place (routes sharing a lane share it)."""
     idx = m.route_index()
     prio_xy, yield_xy = [], []
     for z in m.conflict_zones:
@@ -412,32 +524,71 @@ def _draw_right_of_way(ax: Axes, m: ScenarioMap) -> None:
             r = m.routes[idx[zr.route_id]]
             p = position_at(r.centerline, r.s, max(zr.s_stop - SIGN_SETBACK, float(r.s[0])))
             (prio_xy if zr.route_id in prioritized else yield_xy).append(p)
-    if prio_xy:
-        xy = np.unique(np.round(np.array(prio_xy), 2), axis=0)
-        ax.scatter(xy[:, 0], xy[:, 1], marker="^", s=28, c=PRIORITY_GREEN, edgecolors="white", linewidths=0.6,
+
+    def unique(xy: list) -> np.ndarray:
+        return np.unique(np.round(np.array(xy), 2), axis=0) if xy else np.zeros((0, 2))
+
+    return unique(prio_xy), unique(yield_xy)
+
+
+def _draw_right_of_way(ax: Axes, m: ScenarioMap) -> None:
+    """Green triangle before the stop line of prioritized routes, an inverted red-rimmed one (the sign) for yielders."""
+    prio_xy, yield_xy = _marker_points(m)
+    if len(prio_xy):
+        ax.scatter(prio_xy[:, 0], prio_xy[:, 1], marker="^", s=28, c=PRIORITY_GREEN, edgecolors="white",
+                   linewidths=0.6, zorder=7)
+    if len(yield_xy):
+        ax.scatter(yield_xy[:, 0], yield_xy[:, 1], marker="v", s=30, c="white", edgecolors=YIELD_RED, linewidths=1.4,
                    zorder=7)
-    if yield_xy:
-        xy = np.unique(np.round(np.array(yield_xy), 2), axis=0)
-        ax.scatter(xy[:, 0], xy[:, 1], marker="v", s=30, c="white", edgecolors=YIELD_RED, linewidths=1.4, zorder=7)
 
 
-def _draw_gates(ax: Axes, m: ScenarioMap, colors: dict[str, tuple]) -> None:
-    """Entry labels (bold with 'main' for main-road entries) outside the border; exit labels small, inside."""
-    major = set(m.major_entries)
-    for g in m.entries:
-        back = -np.array([np.cos(g.heading), np.sin(g.heading)]) * 5.0  # [m] upstream, outside the border
-        label = f"{g.id} · main" if g.id in major else g.id
-        ax.text(*(g.position + back), label, fontsize=8, ha="center", va="center", zorder=9,
-                weight="bold" if g.id in major else "normal", color="black",
-                bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": colors.get(g.id, "#777777"),
-                      "lw": 2.0 if g.id in major else 1.0})
-    for g in m.exits:  # inside the border, so they do not collide with the entry labels outside
-        before = -np.array([np.cos(g.heading), np.sin(g.heading)]) * 4.0
-        ax.text(*(g.position + before), g.id, fontsize=6.5, ha="center", va="center", zorder=8, color="#555555",
-                style="italic", path_effects=[pe.withStroke(linewidth=2, foreground="white")])
+def _place_map_labels(ax: Axes, m: ScenarioMap, colors: dict[str, tuple], *, zones: bool, gates: bool,
+                      routes: bool) -> Placement:
+    """Zone ids (on their zone), entry labels (bold with 'main' for main-road entries, upstream of the
+    border), exit labels (small, inside) and route ids, placed so that none overlaps another or a
+    right-of-way marker; the axes' limits must be final."""
+    labels: list[Label] = []
+    if zones:
+        stroke = [pe.withStroke(linewidth=1.8, foreground=ZONE_EDGE)]
+        size = 7 if len(m.conflict_zones) <= 40 else 5
+        labels += [Label(tuple(_polygon_centroid(z.polygon)), z.id, {
+            "fontsize": size, "color": "white", "weight": "bold", "path_effects": stroke})
+            for z in m.conflict_zones]
+    if gates:
+        major = set(m.major_entries)
+        for g in m.entries:
+            back = -np.array([np.cos(g.heading), np.sin(g.heading)]) * 5.0  # [m] upstream, outside the border
+            labels.append(Label(tuple(g.position + back), f"{g.id} · main" if g.id in major else g.id, {
+                "fontsize": 8, "weight": "bold" if g.id in major else "normal", "color": "black",
+                "bbox": {"boxstyle": "round,pad=0.25", "fc": "white", "ec": colors.get(g.id, "#777777"),
+                         "lw": 2.0 if g.id in major else 1.0}}))
+        for g in m.exits:  # inside the border, so they do not collide with the entry labels outside
+            before = -np.array([np.cos(g.heading), np.sin(g.heading)]) * 4.0
+            labels.append(Label(tuple(g.position + before), g.id, {
+                "fontsize": 6.5, "color": "#555555", "style": "italic",
+                "path_effects": [pe.withStroke(linewidth=2, foreground="white")]}))
+    if routes:
+        labels += [Label(tuple(p), r.id, {"fontsize": 6, "color": colors[r.entry_id],
+                                          "path_effects": [pe.withStroke(linewidth=2, foreground="white")]})
+                   for r, p in zip(m.routes, _route_label_points(m))]
+    obstacles = [_artist_box(ax, a) for a in ax.artists]  # the scale bar
+    if zones:  # the right-of-way markers are drawn where the zone ids are
+        obstacles += [point_boxes(ax, xy, MARKER_RADIUS) for xy in _marker_points(m)]
+    return place_labels(ax, labels, obstacles=np.vstack(obstacles) if obstacles else None)
 
 
-def _map_legend(fig: Figure, m: ScenarioMap, colors: dict[str, tuple]) -> None:
+def _mark_core(ax: Axes, cax: Axes, lo: np.ndarray, hi: np.ndarray) -> None:
+    """The core panel's view as a rectangle on the map, joined to the panel by two lines."""
+    (x0, x1), (y0, y1) = cax.get_xlim(), cax.get_ylim()
+    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec=CORE_EDGE, lw=1.2, zorder=8))
+    for ya, yb in ((y1, y1), (y0, y0)):
+        ax.figure.add_artist(ConnectionPatch((x1, ya), (x0, yb), coordsA=ax.transData, coordsB=cax.transData,
+                                             color=CORE_EDGE, lw=0.8, alpha=0.6, zorder=0))
+    for spine in cax.spines.values():
+        spine.set(color=CORE_EDGE, lw=1.2)
+
+
+def _map_legend(fig: Figure, m: ScenarioMap, colors: dict[str, tuple], core: bool) -> None:
     kinds = [k for k in ZoneKind if any(z.kind is k for z in m.conflict_zones)] or [ZoneKind.CROSSING]
     handles: list = [
         Patch(fc=ZONE_FACE, ec=ZONE_EDGE, hatch=ZONE_STYLE[k][0], ls=ZONE_STYLE[k][1], label=f"{k.value} zone")
@@ -451,8 +602,10 @@ def _map_legend(fig: Figure, m: ScenarioMap, colors: dict[str, tuple]) -> None:
         Line2D([], [], color="#555555", lw=1.0, ls=(0, (6, 4)), label="scene border"),
         Patch(fc=LANE_FACE, ec="none", label="lane"),
     ]
+    if core:
+        handles.append(Patch(fc="none", ec=CORE_EDGE, lw=1.2, label="junction core (zoomed)"))
     major = set(m.major_entries)
     for e, col in colors.items():
         handles.append(Line2D([], [], color=col, lw=2, label=f"from {e}" + (" (main)" if e in major else "")))
-    fig.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.775, 0.935), fontsize=8, frameon=False,
+    fig.legend(handles=handles, loc="upper left", bbox_to_anchor=_legend_anchor(fig), fontsize=8, frameon=False,
                handlelength=2.2)

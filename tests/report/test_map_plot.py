@@ -178,3 +178,97 @@ def test_render_map_draws_a_big_scene(tmp_path: Path) -> None:
     assert (len(scene.routes), len(scene.conflict_zones)) == (100, 200)
     render_map(scene, tmp_path / "big.png", label_routes=True)
     assert (tmp_path / "big.png").read_bytes()[:8] == PNG_MAGIC
+
+
+# ----------------------------------------------------------------------------- labels on real maps
+
+from matplotlib.text import Text  # noqa: E402
+
+from coopcli.map.scenario_io import load_scenario  # noqa: E402
+from coopcli.report.label_layout import overlapping_pairs, text_box  # noqa: E402
+from coopcli.report.map_plot import Crop, junction_core  # noqa: E402
+from tests.conftest import REPO  # noqa: E402
+
+BENDPLATZ = REPO / "maps/real/ind/bendplatz.json"  # inD location 1: 15 zones within ~20 m
+CROWDED = [BENDPLATZ, REPO / "maps/real/ind/frankenburg.json", REPO / "maps/main-road.json"]
+ROOMY = [REPO / "maps/roundabout-4.json", REPO / "maps/roundabout-3.json"]
+
+
+def _texts(ax) -> list[Text]:
+    """Every text drawn inside the axes' area (not the title or tick labels), visible ones only."""
+    return [t for t in ax.texts if t.get_visible() and t.get_text().strip()]
+
+
+def _boxes(fig, ax) -> np.ndarray:
+    renderer = fig.canvas.get_renderer()
+    return np.array([text_box(t, renderer) for t in _texts(ax)]).reshape(-1, 4)
+
+
+@pytest.mark.parametrize("path", CROWDED + ROOMY + [REPO / "maps/real/opendd/rdb1.json"], ids=lambda p: p.stem)
+def test_no_two_labels_overlap(path: Path) -> None:
+    m = load_scenario(path)
+    fig = build_map_figure(m, label_routes=True)
+    fig.canvas.draw()
+    for ax in fig.axes:
+        boxes = _boxes(fig, ax)
+        pairs = overlapping_pairs(boxes)
+        texts = [t.get_text() for t in _texts(ax)]
+        assert not pairs, [(texts[i], texts[j]) for i, j in pairs]
+    # nothing was left out to get there: every zone, entry and exit id is on the picture
+    shown = {t.get_text().split(" ·")[0] for ax in fig.axes for t in _texts(ax)}
+    ids = {z.id for z in m.conflict_zones} | {g.id for g in (*m.entries, *m.exits)}
+    assert ids <= shown, ids - shown
+
+
+def test_bendplatz_core_is_zoomed_beside_the_map() -> None:
+    m = load_scenario(BENDPLATZ)
+    fig = build_map_figure(m)
+    fig.canvas.draw()
+    main, core = fig.axes[:2]
+    zoom = np.diff(main.get_xlim())[0] / np.diff(core.get_xlim())[0]
+    assert zoom >= 3.0
+    zone_ids = {z.id for z in m.conflict_zones}
+    assert {t.get_text() for t in _texts(core)} >= zone_ids  # the zone ids are in the core panel ...
+    assert not zone_ids & {t.get_text() for t in _texts(main)}  # ... not crammed into the whole-scene view
+    # every zone id sits at least 3 mm from every other one in the core panel
+    c = np.array([t.get_window_extent(fig.canvas.get_renderer()).get_points().mean(axis=0)
+                  for t in _texts(core) if t.get_text() in zone_ids])
+    d = np.hypot(*(c[:, None] - c[None, :]).transpose(2, 0, 1)) + np.eye(len(c)) * 1e9
+    assert d.min() / fig.dpi * 25.4 >= 3.0
+    # and the right-of-way markers are drawn only there, so they are >= 1 mm apart on average
+    assert len(core.collections) > len(main.collections)
+
+
+@pytest.mark.parametrize("path", ROOMY, ids=lambda p: p.stem)
+def test_roomy_maps_get_no_core_panel(path: Path) -> None:
+    m = load_scenario(path)
+    assert junction_core(m, 110.0) is None
+    assert len(build_map_figure(m).axes) == 1
+
+
+def test_crop_shows_the_square_around_the_center(tmp_path: Path) -> None:
+    m = load_scenario(BENDPLATZ)
+    fig = build_map_figure(m, crop=Crop((56.0, -33.0), 9.0))
+    fig.canvas.draw()
+    assert len(fig.axes) == 1  # cropping replaces the core panel
+    ax = fig.axes[0]
+    assert np.allclose(ax.get_xlim(), (47.0, 65.0)) and np.allclose(ax.get_ylim(), (-42.0, -24.0))
+    shown = {t.get_text() for t in _texts(ax)}
+    assert {"Z7", "Z8", "Z9"} <= shown and not shown & {"E1", "E4"}  # gates lie 40 m out
+    assert not overlapping_pairs(_boxes(fig, ax))
+    render_map(m, tmp_path / "crop.png", crop=Crop((56.0, -33.0), 9.0))
+    assert imread(tmp_path / "crop.png").shape[:2] == (1200, 1500)
+    with pytest.raises(UsageError, match="--radius"):
+        Crop((0.0, 0.0), -1.0)
+
+
+def test_no_labels_draws_no_text() -> None:
+    fig = build_map_figure(load_scenario(BENDPLATZ), labels=False, label_routes=True)
+    assert fig.axes and all(not _texts(ax) for ax in fig.axes)
+
+
+@pytest.mark.parametrize("dpi", [-3, 0, 5, 5000])
+def test_dpi_out_of_range_is_a_usage_error(tmp_path: Path, dpi: int) -> None:
+    with pytest.raises(UsageError, match="--dpi"):
+        render_map(crossing_scene(), tmp_path / "m.png", dpi=dpi)
+    assert list(tmp_path.iterdir()) == []
