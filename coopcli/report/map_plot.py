@@ -174,7 +174,7 @@ def build_map_figure(
 
     kind = m.kind.value.replace("_", " ")
     ax.set_title(
-        f"{m.name}  ·  {kind}  ·  {_count(len(m.routes), 'route')}, {_count(len(m.conflict_zones), 'conflict zone')}",
+        f"{m.name}  ·  {kind}  ·  {counted(len(m.routes), 'route')}, {counted(len(m.conflict_zones), 'conflict zone')}",
         fontsize=12,
         loc="left",
         pad=8,
@@ -184,7 +184,7 @@ def build_map_figure(
         panels[1][0].set_title(f"junction core  ·  zoomed {zoom:.1f} ×", fontsize=11, loc="left", pad=8, color=CORE_EDGE)
     note = _frame_text(m.frame)
     if dropped:
-        note = f"{_count(dropped, 'label')} left out for lack of room: zoom in with --center X,Y --radius R  ·  " + note
+        note = f"{counted(dropped, 'label')} left out for lack of room: zoom in with --center X,Y --radius R  ·  " + note
     fig.text(0.99, 0.012, note, ha="right", va="bottom", fontsize=7, color="#555555")
     _map_legend(fig, m, colors, core is not None)
     return fig
@@ -246,7 +246,7 @@ def build_overview_figure(network: RoadNetwork, *, highlight: ScenarioMap | None
     place_labels(ax, ids, obstacles=_artist_box(ax, bar))
     name = network.name or "road network"
     fmt = f"{network.source_format}  ·  " if network.source_format else ""
-    ax.set_title(f"{name}  ·  {fmt}{_count(len(network.lanes), 'lane')}, {_count(len(network.junctions), 'junction')}",
+    ax.set_title(f"{name}  ·  {fmt}{counted(len(network.lanes), 'lane')}, {counted(len(network.junctions), 'junction')}",
                  fontsize=12, loc="left", pad=8)
     fig.text(0.99, 0.012, _frame_text(network.frame), ha="right", va="bottom", fontsize=7, color="#555555")
     fig.legend(handles=handles, loc="upper left", bbox_to_anchor=_legend_anchor(fig), fontsize=8, frameon=False)
@@ -341,7 +341,8 @@ def _artist_box(ax: Axes, artist) -> np.ndarray:
     return np.array([[b.x0, b.y0, b.x1, b.y1]])
 
 
-def _count(n: int, noun: str) -> str:
+def counted(n: int, noun: str) -> str:
+    """'1 route', '3 routes'."""
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 

@@ -34,6 +34,13 @@ METRICS = (
     Metric("critical_pet_share", "critical PET < 1 s", "%"),
 )
 SCENARIO = ["map", "seed"]
+# why a metric is NaN in a run (RunMetrics): what a table or figure without a value says
+NO_VALUE = {
+    "wait_time_s": "no trip passed the scene",
+    "stopped_share": "no trip passed the scene",
+    "throughput_per_h": "no run window",
+    "critical_pet_share": "no conflicting passages",
+}
 
 
 def bootstrap_ratio(base: np.ndarray, other: np.ndarray, *, n_boot: int = N_BOOT, level: float = LEVEL,
@@ -248,7 +255,7 @@ def claims_table(runs: pd.DataFrame, *, n_boot: int = N_BOOT, seed: int = 0) -> 
     present = [p for p in WAIT_ORDER if p in wide]
     claim = "at 100 % CAVs waiting time opt <= heur <= fifo <= nc <= none"
     if len(present) < 2 or len(wide) == 0:
-        rows.append({"claim": claim, "holds": "no data", "evidence": "no paired runs at 100 % CAVs"})
+        rows.append({"claim": claim, "holds": "no data", "evidence": _why_unpaired(df, 1.0, "wait_time_s", list(WAIT_ORDER))})
     else:
         verdicts, parts = [], []
         for a, b in zip(present, present[1:]):
@@ -265,7 +272,8 @@ def claims_table(runs: pd.DataFrame, *, n_boot: int = N_BOOT, seed: int = 0) -> 
     wide = _paired(df, 0.4, "wait_time_s", ["none", "opt"])
     claim = f"at 40 % CAVs opt cuts waiting time by more than {OPT_CUT * 100:.0f} %"
     if {"none", "opt"} - set(wide) or len(wide) == 0:
-        rows.append({"claim": claim, "holds": "no data", "evidence": "no paired none/opt runs at 40 % CAVs"})
+        rows.append({"claim": claim, "holds": "no data",
+                     "evidence": _why_unpaired(df, 0.4, "wait_time_s", ["none", "opt"], required=("none", "opt"))})
     else:
         r, lo, hi = bootstrap_ratio(wide["none"].to_numpy(), wide["opt"].to_numpy(), n_boot=n_boot, rng=rng)
         limit = 1.0 - OPT_CUT  # strict: the whole interval below 0.9
@@ -277,7 +285,8 @@ def claims_table(runs: pd.DataFrame, *, n_boot: int = N_BOOT, seed: int = 0) -> 
     wide = _paired(df, None, "critical_pet_share", [BASE] + others)
     claim = f"critical PET (< 1 s) no worse than none (margin {PET_MARGIN * 100:.1f} pp, CAV shares > 0)"
     if BASE not in wide or len(wide.columns) < 2 or len(wide) == 0:
-        rows.append({"claim": claim, "holds": "no data", "evidence": "no paired runs with CAVs"})
+        rows.append({"claim": claim, "holds": "no data",
+                     "evidence": _why_unpaired(df, None, "critical_pet_share", [BASE] + others, required=(BASE,))})
     else:
         verdicts, parts = [], []
         for p in [p for p in others if p in wide]:
@@ -288,6 +297,27 @@ def claims_table(runs: pd.DataFrame, *, n_boot: int = N_BOOT, seed: int = 0) -> 
         rows.append({"claim": claim, "holds": holds,
                      "evidence": "; ".join(parts) + f" (none: {wide[BASE].mean() * 100:.2f} %, n = {len(wide)} scenario-shares)"})
     return pd.DataFrame(rows, columns=["claim", "holds", "evidence"])
+
+
+def _why_unpaired(df: pd.DataFrame, share: float | None, column: str, planners: list[str], *,
+                  required: tuple[str, ...] = ()) -> str:
+    """Why `_paired` found no scenario where two of `planners` (with every `required` one) have a value
+    of `column` at `share` (None: every share > 0): the real cause, for the claims table."""
+    at = df[np.isclose(df["cav_share"], share)] if share is not None else df[df["cav_share"] > 0]
+    where = f"at {share * 100:.0f} % CAVs" if share is not None else "with CAVs"
+    ran = [p for p in planners if p in set(at["planner"])]
+    lacking = [p for p in required if p not in ran]
+    if lacking:
+        return f"no runs of {', '.join(lacking)} {where}"
+    if len(ran) < 2:
+        return f"no runs {where}" if not ran else f"only {ran[0]} ran {where}: nothing to pair it with"
+    runs = at[at["planner"].isin(ran)]
+    empty = int(runs[column].isna().sum())
+    why = NO_VALUE.get(column, "no value")
+    label = next((m.label for m in METRICS if m.column == column), column)
+    if empty == len(runs):
+        return f"{why} in any of the {len(runs)} runs {where}: no {label} to compare"
+    return f"no scenario {where} where two of the planners both have a {label} ({why} in {empty} of {len(runs)} runs)"
 
 
 def _fmt_ratio(r: float, lo: float, hi: float) -> str:
