@@ -208,35 +208,68 @@ def _echo_claims(path: Path) -> None:
 
 @app.command("render")
 def render_cmd(
-    map_file: Annotated[Path, typer.Option("--map", help="scenario map JSON")],
     output: Annotated[Path, typer.Option("-o", "--output", help="animation to write (.gif)")],
-    planner: Annotated[str, typer.Option(help="planner: none | nc | fifo | heur | opt")] = "fifo",
-    cav_share: Annotated[float, typer.Option(help="share of CAVs in [0, 1]")] = 0.5,
-    seed: Annotated[int, typer.Option(help="scenario seed")] = 0,
-    duration: Annotated[float, typer.Option(help="simulated time [s]")] = 30.0,
+    map_file: Annotated[Optional[Path], typer.Option("--map", help="scenario map JSON (the one the run was made on, with --run)")] = None,
+    run_file: Annotated[Optional[Path], typer.Option("--run", help="replay DIR/<run id>.npz saved by coop simulate --save-tracks DIR (no simulation)")] = None,
+    plan_log: Annotated[Optional[Path], typer.Option(help="with --run: the run's plan log (coop simulate --log-plans) for the ranks")] = None,
+    config: Annotated[Optional[Path], typer.Option(help="sweep TOML as coop simulate takes it; the options below narrow it to one run")] = None,
+    run_id: Annotated[Optional[str], typer.Option(help="the run of the sweep to show, by the id coop simulate gave it")] = None,
+    planner: Annotated[Optional[str], typer.Option(help="planner: none | nc | fifo | heur | opt (default fifo)")] = None,
+    cav_share: Annotated[Optional[float], typer.Option(help="share of CAVs in [0, 1] (default 0.5)")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="scenario seed (default 0)")] = None,
+    duration: Annotated[Optional[float], typer.Option(help="simulated time (s), as coop simulate (default 60)")] = None,
+    dt: Annotated[Optional[float], typer.Option(help="simulation step (s), as coop simulate (default 0.1)")] = None,
+    latency: Annotated[Optional[float], typer.Option(help="V2X delay of planner messages (s), as coop simulate (default 0.1)")] = None,
+    n_vehicles: Annotated[Optional[int], typer.Option(help="vehicles in the scene, as coop simulate (default 10)")] = None,
+    realtime: Annotated[bool, typer.Option(help="real-time planning, as coop simulate --realtime")] = False,
+    fallback: Annotated[Optional[str], typer.Option(help="with --realtime: keep | heur, as coop simulate")] = None,
+    simulator: Annotated[str, typer.Option(help="native | sumo, as coop simulate")] = "native",
+    prediction_models: Annotated[Optional[Path], typer.Option("--prediction-models", help="folder with gap/ and acc/, as coop simulate")] = None,
     speedup: Annotated[float, typer.Option(help="simulated seconds per second of animation")] = 2.0,
     fps: Annotated[int, typer.Option(help="frames per second of animation")] = 10,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
-    """Simulate one run and animate it: CAVs blue, HDVs orange, constrained CAVs by their rank."""
-    from dataclasses import replace
+    """Animate one run (CAVs blue, HDVs orange, constrained CAVs by their rank): a run saved by
+    `coop simulate --save-tracks`, or the run of a sweep that the same options (or --config) select,
+    simulated exactly as `coop simulate` runs it (same run id)."""
+    from coopcli.errors import UsageError
+    from coopcli.experiments import load_spec_file
+    from coopcli.report.animation import check_animation_path, render_run
+    from coopcli.report.replay import render_spec, saved_run, sweep_run
 
-    from coopcli.map.scenario_io import load_scenario
-    from coopcli.planning.planners import PLANNERS
-    from coopcli.report.animation import render_run
-    from coopcli.simulation.config import SimConfig
-    from coopcli.simulation.io import PlanLog
-    from coopcli.simulation.simulate import simulate_run
-
+    check_animation_path(output, speedup=speedup, fps=fps)
     check_output(output, force)
-    if output.suffix.lower() != ".gif":
-        raise typer.BadParameter("animations are written as .gif", param_hint="--output")
-    if planner not in PLANNERS:
-        raise typer.BadParameter(f"unknown planner '{planner}' (one of {', '.join(PLANNERS)})", param_hint="--planner")
-    if not 0.0 <= cav_share <= 1.0:
-        raise typer.BadParameter("must be in [0, 1]", param_hint="--cav-share")
-    scenario = load_scenario(map_file)
-    log = PlanLog()
-    run = simulate_run(scenario, planner, cav_share, seed, replace(SimConfig(), duration=duration), on_cycle=log.append)
-    n = render_run(run, scenario, output, plan_log=log.records, speedup=speedup, fps=fps)
-    typer.echo(f"{output}: {n} frames, {run.duration:.0f} s of {planner} at {100 * cav_share:.0f} % CAVs")
+    if run_file is not None:
+        given = [name for name, v in (("--config", config), ("--run-id", run_id), ("--planner", planner),
+                                      ("--cav-share", cav_share), ("--seed", seed), ("--duration", duration),
+                                      ("--dt", dt), ("--latency", latency), ("--n-vehicles", n_vehicles),
+                                      ("--fallback", fallback), ("--prediction-models", prediction_models)) if v is not None]
+        given += ["--realtime"] * realtime + ["--simulator"] * (simulator != "native")
+        if given:
+            raise UsageError(f"--run replays a saved run as it is: leave out {', '.join(given)}")
+        if map_file is None:
+            raise UsageError("--run needs --map: the scenario map the run was made on")
+        show = saved_run(run_file, map_file, plan_log)
+    else:
+        if plan_log is not None:
+            raise UsageError("--plan-log goes with --run; a simulated run records its own plans")
+        file_values = load_spec_file(config) if config is not None else {}
+        if map_file is None and "maps" not in file_values:
+            raise UsageError("give --map (or --config with maps, or --run)")
+        spec = render_spec(
+            file_values,
+            maps=(str(map_file),) if map_file is not None else None,
+            planners=(planner,) if planner is not None else None,
+            cav_shares=(cav_share,) if cav_share is not None else None,
+            seeds=(seed,) if seed is not None else None,
+            duration=duration, dt=dt, latency=latency, n_vehicles=n_vehicles,
+            sim=_sim_table(file_values, realtime, simulator, prediction_models),
+            planner=_planner_table(file_values, realtime, fallback),
+        )
+        _check_planners(spec.planners)
+        show = sweep_run(spec, run_id)
+    n = render_run(show.run, show.scenario, output, plan_log=list(show.plan_log), speedup=speedup, fps=fps,
+                   run_id=show.run_id)
+    m = show.run.meta
+    typer.echo(f"{output}: {n} frames, {show.run.duration:.0f} s of {m.get('planner', '?')} at "
+               f"{100 * float(m.get('cav_share', 0)):.0f} % CAVs, seed {m.get('seed', '?')} (run {show.run_id})")

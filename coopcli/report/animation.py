@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.collections import PolyCollection
-from matplotlib.patches import Circle
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch
 
 from coopcli.errors import UsageError
 from coopcli.fileio import atomic_write
 from coopcli.map.scenario import ScenarioMap
-from coopcli.report.map_plot import _add_scale_bar, _bounds, _draw_lanes, _new_figure, _set_view
+from coopcli.report.map_plot import _add_scale_bar, _bounds, _draw_lanes, _legend_anchor, _new_figure, _set_view
 from coopcli.simulation.run import SimRun
 
 CAV_COLOR = "#1f5fbf"
@@ -48,6 +49,16 @@ def _ranks(record: dict | None, n: int) -> dict[int, int]:
     return {k: v for k, v in before.items() if k in bound and 0 <= k < n}
 
 
+def check_animation_path(path: Path, *, speedup: float = 2.0, fps: int = 10) -> None:
+    """An animation goes to a .gif, with a positive speed-up and frame rate (else a usage error)."""
+    if Path(path).suffix.lower() != ".gif":
+        raise UsageError("animations are written as .gif", path=str(path), where="--output")
+    if not (np.isfinite(speedup) and speedup > 0):
+        raise UsageError(f"must be positive, got {speedup}", where="--speedup")
+    if fps <= 0:
+        raise UsageError(f"must be positive, got {fps}", where="--fps")
+
+
 def render_run(
     run: SimRun,
     scenario: ScenarioMap,
@@ -57,16 +68,14 @@ def render_run(
     speedup: float = 2.0,
     fps: int = 10,
     dpi: int = 80,
+    run_id: str | None = None,
 ) -> int:
     """Write an animation of `run` to `path` (.gif); returns the number of frames.
 
-    speedup: simulated seconds per real second; fps: frames per real second.
+    speedup: simulated seconds per real second; fps: frames per real second; run_id: shown in the title.
     """
     path = Path(path)
-    if path.suffix.lower() != ".gif":
-        raise UsageError("animations are written as .gif", path=str(path))
-    if speedup <= 0 or fps <= 0:
-        raise UsageError("--speedup and --fps must be positive")
+    check_animation_path(path, speedup=speedup, fps=fps)
     dt = float(np.median(np.diff(run.t))) if len(run.t) > 1 else 0.1
     every = max(int(round(speedup / fps / dt)), 1)
     frames = np.arange(0, len(run.t), every)
@@ -83,8 +92,14 @@ def render_run(
     cars = PolyCollection([], edgecolors="black", linewidths=0.5, zorder=5)
     ax.add_collection(cars)
     title = ax.set_title("", fontsize=10, loc="left")
+    fig.legend(handles=[Patch(fc=CAV_COLOR, ec="black", lw=0.5, label="CAV"), Patch(fc=HDV_COLOR, ec="black", lw=0.5, label="HDV"),
+                        Patch(fc=ZONE_COLOR, alpha=0.25, ec="none", label="conflict zone"),
+                        Line2D([], [], ls="none", marker="$0$", color="black", label="rank of a CAV bound\nby the maneuver\n(0 goes first)")],
+               loc="upper left", bbox_to_anchor=_legend_anchor(fig), fontsize=8, frameon=False)
     meta = run.meta
     head = f"{meta.get('map', m.name)} · {meta.get('planner', '?')} · {100 * float(meta.get('cav_share', 0)):.0f} % CAVs · seed {meta.get('seed', '?')}"
+    if run_id:
+        head += f" · run {run_id}"
     labels: list = []
     log_t = np.array([r["t"] for r in plan_log]) if plan_log else np.zeros(0)
 
@@ -101,7 +116,7 @@ def render_run(
             if on[slot]:
                 labels.append(ax.text(run.x[k, slot], run.y[k, slot], str(rank), fontsize=7, color="white",
                                       ha="center", va="center", zorder=6, weight="bold"))
-        title.set_text(f"{head} · t = {run.t[k]:5.1f} s   (blue CAV, orange HDV, number: rank in the maneuver)")
+        title.set_text(f"{head}\nt = {run.t[k]:5.1f} s")
         return [cars, title, *labels]
 
     anim = FuncAnimation(fig, draw, frames=frames, blit=False)

@@ -1,4 +1,5 @@
-"""Files of a run: the plan log (JSON lines, one per planner cycle) and the tracks table (Parquet).
+"""Files of a run: the plan log (JSON lines, one per planner cycle), the tracks table (Parquet) and
+the whole run as saved by `coop simulate --save-tracks` (<run id>.npz, read back by `load_run`).
 
 Plan-log line: {"t": s, "run_ms": ms, "fallback": bool, "dropped": bool (realtime overrun),
 "priority": [[i, j], ...], "maneuvers": [{"cav": slot, "trip": id, "constraints": [[s, t_min, t_max]],
@@ -9,14 +10,21 @@ length, width, agent_class).
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from coopcli.errors import CoopError
 from coopcli.simulation.run import SimRun
+
+
+class RunFileError(CoopError):
+    """A saved run or plan log that cannot be read."""
 
 
 class PlanLog:
@@ -39,7 +47,68 @@ def write_plan_log(path: str | Path, records: Iterable[dict]) -> Path:
 
 
 def read_plan_log(path: str | Path) -> list[dict]:
-    return [json.loads(line) for line in Path(path).read_text(encoding="utf-8").splitlines() if line]
+    """The records of a plan log (JSON lines); a line that is not a JSON object names its line number."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RunFileError("plan log not found", path=str(path)) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise RunFileError(f"cannot read plan log: {e}", path=str(path)) from None
+    records = []
+    for k, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError as e:
+            raise RunFileError(f"not a plan-log record: {e.msg}", path=str(path), where=f"line {k}") from None
+        if not isinstance(rec, dict) or not isinstance(rec.get("t"), (int, float)):
+            raise RunFileError("not a plan-log record (a JSON object with a time 't')", path=str(path), where=f"line {k}")
+        records.append(rec)
+    return records
+
+
+_STEP_FIELDS = ("route", "trip", "s", "v", "a", "x", "y", "heading")  # (T, N) each
+_SLOT_FIELDS = ("slot_is_cav", "length", "width")  # (N,) each
+_COUNT_FIELDS = ("n_aborts", "tmin_violations", "n_deadlocks")  # saved as 0-d arrays
+
+
+def load_run(path: str | Path) -> SimRun:
+    """The `SimRun` saved by `coop simulate --save-tracks DIR` as DIR/<run id>.npz (its arrays, meta as a
+    JSON string). Fields newer than the file take their defaults; a missing array or one of the wrong
+    shape names the field."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise RunFileError("saved run not found", path=str(path)) from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise RunFileError(f"not a saved run (.npz from coop simulate --save-tracks): {e}", path=str(path)) from None
+    fields = {f.name: f for f in dataclasses.fields(SimRun)}
+    required = [n for n, f in fields.items() if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    missing = [n for n in required if n not in arrays]
+    if missing:
+        raise RunFileError(f"not a saved run: no {', '.join(missing)}", path=str(path))
+    try:
+        meta = json.loads(str(arrays.pop("meta"))) if "meta" in arrays else {}
+    except json.JSONDecodeError as e:
+        raise RunFileError(f"meta is not JSON: {e.msg}", path=str(path), where="meta") from None
+    t = arrays["t"]
+    shape = (len(t), len(arrays["length"]))
+    for name in _STEP_FIELDS:
+        if arrays[name].shape != shape:
+            raise RunFileError(f"shape {arrays[name].shape}, expected (steps, slots) = {shape}", path=str(path), where=name)
+    for name in _SLOT_FIELDS:
+        if arrays[name].shape != shape[1:]:
+            raise RunFileError(f"shape {arrays[name].shape}, expected (slots,) = {shape[1:]}", path=str(path), where=name)
+    values = {k: v for k, v in arrays.items() if k in fields}
+    values["coll_kind"] = values["coll_kind"].astype(object)  # CollisionKind values, as the simulator has them
+    for name in _COUNT_FIELDS:
+        if name in values:
+            values[name] = int(values[name])
+    return SimRun(**values, meta=meta)
 
 
 def recording_id(run: SimRun) -> str:
