@@ -170,7 +170,7 @@ def build_map_figure(
         _add_scale_bar(a, float(np.diff(a.get_xlim())[0]))
         if labels:
             dropped += _place_map_labels(a, m, colors, zones=with_details, gates=a is ax,
-                                         routes=label_routes and with_details).dropped
+                                         routes=label_routes).dropped
 
     kind = m.kind.value.replace("_", " ")
     ax.set_title(
