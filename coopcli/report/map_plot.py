@@ -60,6 +60,7 @@ ARROW_SPACING = 15.0  # [m] between driving-direction arrowheads on a lane
 ROUTE_LABEL_AHEAD = 4.0  # [m] route ids sit this far past the route's last target line
 SIGN_SETBACK = 2.0  # [m] right-of-way markers sit this far upstream of the stop line
 MARKER_RADIUS = 3.5  # [pt] of a right-of-way marker (labels keep off it)
+MARKER_MERGE = 0.5  # [m] markers of one kind closer than this are one (routes sharing a lane share it)
 MARGIN = 6.0  # [m] around the drawn content (at least)
 VIEW_MARGIN = 0.3  # [scene radius] shown around the scene border
 CORE_MARGIN = 4.0  # [m] around the zone ids and markers of the junction core
@@ -514,7 +515,8 @@ def right_of_way_marks(zone: ConflictZone) -> tuple[set[str], set[str]]:
 
 def _marker_points(m: ScenarioMap) -> tuple[np.ndarray, np.ndarray]:
     """(prioritized (P, 2), yielding (Q, 2)) [m]: one marker SIGN_SETBACK before the stop line of each
-    zone route that has priority over all / yields, one per place (routes sharing a lane share it)."""
+    zone route that has priority over all / yields, one per place (routes sharing a lane share it; where
+    a route has priority in one zone and yields in another at the same place, the yield sign)."""
     idx = m.route_index()
     prio_xy, yield_xy = [], []
     for z in m.conflict_zones:
@@ -526,10 +528,19 @@ def _marker_points(m: ScenarioMap) -> tuple[np.ndarray, np.ndarray]:
             p = position_at(r.centerline, r.s, max(zr.s_stop - SIGN_SETBACK, float(r.s[0])))
             (prio_xy if zr.route_id in prioritized else yield_xy).append(p)
 
-    def unique(xy: list) -> np.ndarray:
-        return np.unique(np.round(np.array(xy), 2), axis=0) if xy else np.zeros((0, 2))
+    yields = _merge_close(yield_xy, [])
+    return _merge_close(prio_xy, yields), yields
 
-    return unique(prio_xy), unique(yield_xy)
+
+def _merge_close(xy: list, taken: np.ndarray | list) -> np.ndarray:
+    """(K, 2): the points of `xy` in order, each left out when it lies within MARKER_MERGE of one kept
+    before it or of a point of `taken` (so a place where a route yields shows the yield sign only)."""
+    kept: list[np.ndarray] = list(np.asarray(taken, float).reshape(-1, 2))
+    n_taken = len(kept)
+    for p in xy:
+        if all(np.hypot(*(p - q)) >= MARKER_MERGE for q in kept):
+            kept.append(np.asarray(p, float))
+    return np.array(kept[n_taken:]).reshape(-1, 2)
 
 
 def _draw_right_of_way(ax: Axes, m: ScenarioMap) -> None:

@@ -186,7 +186,7 @@ from matplotlib.text import Text  # noqa: E402
 
 from coopcli.map.scenario_io import load_scenario  # noqa: E402
 from coopcli.report.label_layout import overlapping_pairs, text_box  # noqa: E402
-from coopcli.report.map_plot import Crop, junction_core  # noqa: E402
+from coopcli.report.map_plot import MARKER_RADIUS, Crop, junction_core  # noqa: E402
 from tests.conftest import REPO  # noqa: E402
 
 BENDPLATZ = REPO / "maps/real/ind/bendplatz.json"  # inD location 1: 15 zones within ~20 m
@@ -214,6 +214,14 @@ def test_no_two_labels_overlap(path: Path) -> None:
         pairs = overlapping_pairs(boxes)
         texts = [t.get_text() for t in _texts(ax)]
         assert not pairs, [(texts[i], texts[j]) for i, j in pairs]
+        # nor do two right-of-way markers (scatter collections) where they are drawn
+        from matplotlib.collections import PathCollection
+
+        pts = [ax.transData.transform(c.get_offsets()) for c in ax.collections if isinstance(c, PathCollection)]
+        if pts:
+            d = np.vstack(pts)
+            gap = np.hypot(*(d[:, None] - d[None, :]).transpose(2, 0, 1)) + np.eye(len(d)) * 1e9
+            assert gap.min() >= 2 * MARKER_RADIUS * fig.dpi / 72, path.stem
     # nothing was left out to get there: every zone, entry and exit id is on the picture
     shown = {t.get_text().split(" ·")[0] for ax in fig.axes for t in _texts(ax)}
     ids = {z.id for z in m.conflict_zones} | {g.id for g in (*m.entries, *m.exits)}
