@@ -200,7 +200,7 @@ def render_cmd(
     `coop simulate --save-tracks`, or the run of a sweep that the same options (or --config) select,
     simulated exactly as `coop simulate` runs it (same run id)."""
     from coopcli.errors import UsageError
-    from coopcli.experiments import load_spec_file
+    from coopcli.experiments import load_spec_file, validate_sweep
     from coopcli.report.animation import check_animation_path, render_run
     from coopcli.report.replay import render_spec, saved_run, sweep_run
 
@@ -233,7 +233,7 @@ def render_cmd(
             sim=_sim_table(file_values, realtime, simulator, prediction_models),
             planner=_planner_table(file_values, realtime, fallback),
         )
-        _check_planners(spec.planners)
+        validate_sweep(spec)
         show = sweep_run(spec, run_id)
     n = render_run(show.run, show.scenario, output, plan_log=list(show.plan_log), speedup=speedup, fps=fps,
                    run_id=show.run_id)

@@ -31,6 +31,7 @@ from coopcli.geometry.polyline import arc_length, offset, position_at
 from coopcli.map.network import FrameKind, Lane, MapFrame, RoadNetwork
 from coopcli.map.scenario import ConflictZone, ScenarioMap, ZoneKind
 from coopcli.report.label_layout import Label, Placement, place_labels, point_boxes
+from coopcli.text import plural
 
 FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
 # Fixed metadata so re-rendering a map gives the same SVG/PDF bytes.
@@ -175,7 +176,7 @@ def build_map_figure(
 
     kind = m.kind.value.replace("_", " ")
     ax.set_title(
-        f"{m.name}  ·  {kind}  ·  {counted(len(m.routes), 'route')}, {counted(len(m.conflict_zones), 'conflict zone')}",
+        f"{m.name}  ·  {kind}  ·  {plural(len(m.routes), 'route')}, {plural(len(m.conflict_zones), 'conflict zone')}",
         fontsize=12,
         loc="left",
         pad=8,
@@ -185,7 +186,7 @@ def build_map_figure(
         panels[1][0].set_title(f"junction core  ·  zoomed {zoom:.1f} ×", fontsize=11, loc="left", pad=8, color=CORE_EDGE)
     note = _frame_text(m.frame)
     if dropped:
-        note = f"{counted(dropped, 'label')} left out for lack of room: zoom in with --center X,Y --radius R  ·  " + note
+        note = f"{plural(dropped, 'label')} left out for lack of room: zoom in with --center X,Y --radius R  ·  " + note
     fig.text(0.99, 0.012, note, ha="right", va="bottom", fontsize=7, color="#555555")
     _map_legend(fig, m, colors, core is not None)
     return fig
@@ -247,7 +248,7 @@ def build_overview_figure(network: RoadNetwork, *, highlight: ScenarioMap | None
     place_labels(ax, ids, obstacles=_artist_box(ax, bar))
     name = network.name or "road network"
     fmt = f"{network.source_format}  ·  " if network.source_format else ""
-    ax.set_title(f"{name}  ·  {fmt}{counted(len(network.lanes), 'lane')}, {counted(len(network.junctions), 'junction')}",
+    ax.set_title(f"{name}  ·  {fmt}{plural(len(network.lanes), 'lane')}, {plural(len(network.junctions), 'junction')}",
                  fontsize=12, loc="left", pad=8)
     fig.text(0.99, 0.012, _frame_text(network.frame), ha="right", va="bottom", fontsize=7, color="#555555")
     fig.legend(handles=handles, loc="upper left", bbox_to_anchor=_legend_anchor(fig), fontsize=8, frameon=False)
@@ -340,11 +341,6 @@ def _artist_box(ax: Axes, artist) -> np.ndarray:
     """(1, 4) display box [px] of an artist drawn in `ax`."""
     b = artist.get_window_extent(ax.figure.canvas.get_renderer())
     return np.array([[b.x0, b.y0, b.x1, b.y1]])
-
-
-def counted(n: int, noun: str) -> str:
-    """'1 route', '3 routes'."""
-    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _frame_text(frame: MapFrame) -> str:

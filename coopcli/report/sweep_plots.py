@@ -18,7 +18,8 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from coopcli.report.map_plot import counted, save_figure
+from coopcli.report.map_plot import save_figure
+from coopcli.text import plural
 from coopcli.report.tables import METRICS, NO_VALUE, Metric, bootstrap_mean, ok_runs, planner_order
 
 FIG_SIZE = (11.0, 7.5)  # [in] 2 x 2 panels
@@ -102,7 +103,7 @@ def build_kind_figure(runs: pd.DataFrame, kind: str, *, metrics: tuple[Metric, .
         fig.legend([handles[p] for p in labels], labels, loc="upper right", bbox_to_anchor=(0.98, 0.995),
                    ncol=len(labels), fontsize=8, frameon=False, title="planner", title_fontsize=8,
                    alignment="right")
-    fig.suptitle(f"{kind.replace('_', ' ')}  ·  {counted(n_maps, 'map')} × {counted(n_seeds, 'seed')}; "
+    fig.suptitle(f"{kind.replace('_', ' ')}  ·  {plural(n_maps, 'map')} × {plural(n_seeds, 'seed')}; "
                  "mean and 95 % CI over scenarios", x=0.01, ha="left", fontsize=11)
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.08, top=0.88, hspace=0.38, wspace=0.22)
     return fig
