@@ -1,12 +1,18 @@
 """Scenario map <-> versioned JSON (schema in docs/scenario-map.md).
 
-Floats are written rounded to 0.1 mm so that re-importing a map gives byte-identical JSON.
+Floats are written rounded to 0.1 mm (1e-4 rad for headings) so that re-importing a map on one machine gives
+byte-identical JSON, and the written text does not depend on the machine's math library: a value that comes out
+as -1e-17 on one machine and +1e-17 on another is written as 0.0 on both (never -0.0), and a heading of -pi + 1e-16
+or pi - 1e-16 (which one is a matter of the sign of a zero inside atan2) is written as the same angle in
+(-3.1416, 3.1416]. Other machines still differ in the last digit of the rare value within one ulp of a rounding
+boundary: compare maps from different machines by value (`map_difference`), never byte for byte.
 Loading validates every field and raises `SchemaError` naming the file and the field.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -29,14 +35,30 @@ from coopcli.map.scenario import (
 
 SCHEMA_VERSION = 1
 _DECIMALS = 4
+_PI = round(math.pi, _DECIMALS)  # [rad] the largest written heading; a rounded heading of -_PI is written as +_PI
+MAP_ATOL = 2 * 10.0 ** -_DECIMALS  # [m, rad, ...] two rounding steps: a value on a rounding boundary may round either way
+# [m] zone outlines are simplified with 0.05 m (map/zones.py): a last-bit change may keep another vertex
+POLYGON_ATOL = 0.1
 
 
+# In all four: + 0.0 turns -0.0 (a tiny negative rounded to zero) into 0.0.
 def _arr(a: np.ndarray) -> list:
-    return np.round(np.asarray(a, dtype=float), _DECIMALS).tolist()
+    return (np.round(np.asarray(a, dtype=float), _DECIMALS) + 0.0).tolist()
 
 
 def _num(x: float) -> float:
-    return round(float(x), _DECIMALS)
+    return round(float(x), _DECIMALS) + 0.0
+
+
+def _angles(a: np.ndarray) -> list:
+    """Headings [rad] rounded and put in (-_PI, _PI] (both ends are one direction)."""
+    r = np.round(np.asarray(a, dtype=float), _DECIMALS) + 0.0
+    return np.where(r <= -_PI, _PI, r).tolist()
+
+
+def _angle(x: float) -> float:
+    r = _num(x)
+    return _PI if r <= -_PI else r
 
 
 def to_dict(m: ScenarioMap) -> dict[str, Any]:
@@ -83,7 +105,7 @@ def to_dict(m: ScenarioMap) -> dict[str, Any]:
                 "s_exit": _num(r.s_exit),
                 "centerline": _arr(r.centerline),
                 "s": _arr(r.s),
-                "heading": _arr(r.heading),
+                "heading": _angles(r.heading),
                 "curvature": _arr(r.curvature),
                 "speed_limit": _arr(r.speed_limit),
                 "width": _arr(r.width),
@@ -107,7 +129,41 @@ def to_dict(m: ScenarioMap) -> dict[str, Any]:
 
 
 def _gate(g: Gate) -> dict[str, Any]:
-    return {"id": g.id, "lane_id": g.lane_id, "position": _arr(g.position), "heading": _num(g.heading)}
+    return {"id": g.id, "lane_id": g.lane_id, "position": _arr(g.position), "heading": _angle(g.heading)}
+
+
+def map_difference(a: Any, b: Any, atol: float = MAP_ATOL, polygon_atol: float = POLYGON_ATOL, where: str = "$") -> str | None:
+    """The first difference of two scenario maps' JSON dicts (`to_dict` or parsed files) as "JSON path: what",
+    None when they agree: numbers within `atol` (headings modulo 2 pi), zone polygons within a Hausdorff
+    distance of `polygon_atol` [m] (their vertices may differ), everything else exactly."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if list(a) != list(b):
+            return f"{where}: keys {list(a)} vs {list(b)}"
+        for k in a:
+            d = map_difference(a[k], b[k], atol, polygon_atol, f"{where}.{k}")
+            if d is not None:
+                return d
+        return None
+    if where.endswith(".polygon") and isinstance(a, list) and isinstance(b, list) and len(a) > 2 and len(b) > 2:
+        import shapely
+
+        gap = shapely.Polygon(a).hausdorff_distance(shapely.Polygon(b))
+        return None if gap <= polygon_atol else f"{where}: outlines {gap:.3f} m apart"
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return f"{where}: length {len(a)} vs {len(b)}"
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = map_difference(x, y, atol, polygon_atol, f"{where}[{i}]")
+            if d is not None:
+                return d
+        return None
+    numbers = (int, float)
+    if isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool) and not isinstance(b, bool):
+        gap = abs(a - b)
+        if where.rsplit(".", 1)[-1].startswith("heading"):
+            gap = abs(math.remainder(a - b, 2 * math.pi))
+        return None if gap <= atol else f"{where}: {a} vs {b}"
+    return None if a == b and type(a) is type(b) else f"{where}: {a!r} vs {b!r}"
 
 
 def dumps(m: ScenarioMap) -> str:

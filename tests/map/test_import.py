@@ -16,7 +16,12 @@ Shipped maps (`maps/*.xodr`, from `coop generate-map`) have counts worked out by
 
 from __future__ import annotations
 
+import copy
+import hashlib
+import json
+import re
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +29,7 @@ import pytest
 
 from coopcli.map.importer import ImportOptions, import_map
 from coopcli.map.scenario import PrioritySource, ScenarioMap, SceneKind, ZoneKind
-from coopcli.map.scenario_io import dumps, load_scenario
+from coopcli.map.scenario_io import MAP_ATOL, dumps, load_scenario, map_difference
 from tests.conftest import REPO, SHARED_MAPS
 
 OD = SHARED_MAPS / "opendrive"
@@ -46,11 +51,15 @@ REAL_MAPS = [
     (SHARED_MAPS / "lanelet2/mapping_example.osm", ImportOptions(origin=(49.0, 8.4), junction="c1"), SceneKind.MAIN_ROAD),
 ]
 
+# the real maps shipped for the paper preset (copies of files in SHARED_MAPS, with their imported JSON)
+REAL_SHIPPED = sorted((REPO / "maps" / "real").glob("*/*.xodr"))
+
 _cache: dict[str, ScenarioMap] = {}
 
 
 def scene(path: Path, opts: ImportOptions) -> ScenarioMap:
-    key = f"{path}|{opts}"
+    """The imported scene, once per file content and options (maps/real holds copies of shared maps)."""
+    key = f"{hashlib.sha256(path.read_bytes()).hexdigest()}|{path.name}|{opts}"
     if key not in _cache:
         _cache[key] = import_map(path, opts)
     return _cache[key]
@@ -140,9 +149,77 @@ def test_shipped_map_counts(name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))
 def test_shipped_map_reimports_unchanged(name: str) -> None:
-    shipped = (REPO / "maps" / f"{name}.json").read_text()
+    # by value: the shipped file was written on another machine (its libm may differ in the last bit)
+    shipped = json.loads((REPO / "maps" / f"{name}.json").read_text())
     m = import_map(REPO / "maps" / f"{name}.xodr")
-    assert dumps(m) == shipped
+    assert map_difference(json.loads(dumps(m)), shipped) is None
+
+
+@pytest.mark.parametrize("path", REAL_SHIPPED, ids=[p.stem for p in REAL_SHIPPED])
+def test_shipped_real_map_reimports_unchanged(path: Path) -> None:
+    shipped = json.loads(path.with_suffix(".json").read_text())
+    assert map_difference(json.loads(dumps(scene(path, ImportOptions()))), shipped) is None
+
+
+def test_reimport_on_one_machine_is_byte_identical() -> None:
+    a, b = (dumps(import_map(REPO / "maps/roundabout-3.xodr")) for _ in range(2))
+    assert a == b
+
+
+def test_every_real_map_is_shipped() -> None:
+    assert [p.stem for p in REAL_SHIPPED] == ["bendplatz", "frankenburg", "heckstrasse", *[f"rdb{k}" for k in range(1, 8)]]
+
+
+@pytest.mark.parametrize("name", [*sorted(SHIPPED), *(f"real/{p.parent.name}/{p.stem}" for p in REAL_SHIPPED)])
+def test_shipped_maps_are_written_normalised(name: str) -> None:
+    # JSON -> map -> JSON gives the same bytes, and the files are what this writer writes
+    text = (REPO / "maps" / f"{name}.json").read_text()
+    assert dumps(load_scenario(REPO / "maps" / f"{name}.json")) == text
+    assert not re.search(r"-0\.0[],]|-3\.1416[],]", text)
+
+
+def test_written_json_does_not_depend_on_last_bits() -> None:
+    """Two machines whose math libraries differ in the last bit write the same text: signed zeros, headings
+    on either side of +-pi and values a few ulp apart all come out alike."""
+    m = load_scenario(REPO / "maps/roundabout-3.json")
+    r = m.routes[0]
+
+    def nudged(sign: float) -> ScenarioMap:
+        tiny = sign * 1e-12  # far below the 1e-4 rounding step; the file's values sit on the rounding grid
+        heading = r.heading.copy()
+        heading[:3] = [sign * (np.pi - 1e-15), sign * np.pi, -sign * np.pi]
+        route = replace(r, centerline=r.centerline + tiny, curvature=np.where(r.curvature == 0, tiny, r.curvature + tiny),
+                        heading=heading)
+        gate = replace(m.entries[0], heading=sign * np.pi, position=m.entries[0].position - tiny)
+        return replace(m, routes=(route, *m.routes[1:]), entries=(gate, *m.entries[1:]), center=m.center * 0 + tiny)
+
+    up, down = dumps(nudged(1.0)), dumps(nudged(-1.0))
+    assert up == down
+    assert not re.search(r"-0\.0[],]", down)
+    d = json.loads(down)
+    assert d["routes"][0]["heading"][:3] == [3.1416] * 3 and d["entries"][0]["heading"] == 3.1416
+
+
+def test_map_difference_names_the_first_field_beyond_the_tolerance() -> None:
+    a = json.loads((REPO / "maps/narrowing.json").read_text())
+    b = copy.deepcopy(a)
+    b["routes"][1]["s"][5] += 0.9 * MAP_ATOL
+    b["routes"][0]["heading"][0] += 2 * np.pi  # the same direction
+    b["center"][0] = -0.0
+    assert map_difference(a, b) is None
+    b["routes"][1]["s"][7] += 0.01
+    assert map_difference(a, b).startswith("$.routes[1].s[7]: ")
+    c = copy.deepcopy(a)
+    c["conflict_zones"][0]["priority"][0].reverse()
+    assert map_difference(a, c).startswith("$.conflict_zones[0].priority[0][0]: ")
+    c = copy.deepcopy(a)
+    c["conflict_zones"][0]["polygon"] = c["conflict_zones"][0]["polygon"][::-1]  # the same outline
+    assert map_difference(a, c) is None
+    c["conflict_zones"][0]["polygon"][0][1] += 0.5
+    assert map_difference(a, c).startswith("$.conflict_zones[0].polygon: outlines ")
+    c = copy.deepcopy(a)
+    c["lanes"].pop()
+    assert "length" in map_difference(a, c)
 
 
 def test_shipped_main_road_has_priority_on_the_main_arms() -> None:
@@ -163,12 +240,6 @@ def test_narrowing_gives_way_to_the_direction_with_the_priority_sign() -> None:
     assert pair.source == PrioritySource.SIGN
     hi = m.route(pair.high)
     assert np.cos(hi.heading[0]) > 0.9  # the eastbound approach carries sign 308
-
-
-def test_json_round_trip_is_identical(tmp_path: Path) -> None:
-    text = (REPO / "maps/roundabout-4.json").read_text()
-    m = load_scenario(REPO / "maps/roundabout-4.json")
-    assert dumps(m) == text
 
 
 def test_routes_reach_80_m_upstream_of_their_first_zone() -> None:
