@@ -12,8 +12,9 @@ import typer
 from coopcli.cli.main import app
 from coopcli.cli.options import check_output
 from coopcli.errors import CoopError, UsageError
+from coopcli.shipped import models_dir
 
-DEFAULT_MODELS = Path(__file__).resolve().parents[2] / "models"
+DEFAULT_MODELS = models_dir()  # the shipped models (coopcli.shipped)
 
 train_app = typer.Typer(help="Train the driver models (MLP_gap, MLP_acc) on extracted labels.", no_args_is_help=True)
 app.add_typer(train_app, name="train")

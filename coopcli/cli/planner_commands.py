@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -11,12 +11,13 @@ from coopcli.cli.learn_commands import _progress, train_app
 from coopcli.cli.main import app
 from coopcli.cli.options import check_output
 from coopcli.errors import UsageError
+from coopcli.shipped import shipped_maps
 
 
 @app.command("generate-urgency-data")
 def generate_urgency_data_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="data folder of Parquet parts (one per run); an existing one is resumed")],
-    maps: Annotated[str, typer.Option(help="glob of scenario maps, e.g. 'maps/*.json'")] = "maps/*.json",
+    maps: Annotated[Optional[str], typer.Option(help="glob of scenario maps, e.g. 'maps/*.json' (default: the shipped maps)")] = None,
     runs: Annotated[int, typer.Option(min=1, help="runs (paper: 2000)")] = 8,
     duration: Annotated[float, typer.Option(help="simulated time per run [s] (paper: 120)")] = 30.0,
     n_vehicles: Annotated[int, typer.Option(min=2, help="CAVs in the scene")] = 10,
@@ -32,7 +33,7 @@ def generate_urgency_data_cmd(
         cfg = UrgencyDataConfig(runs=runs, duration=duration, n_vehicles=n_vehicles, horizon=horizon, seed=seed)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    paths = [Path(p) for p in expand_map_globs([maps])]
+    paths = [Path(p) for p in expand_map_globs([maps])] if maps is not None else shipped_maps()
     with _progress() as prog:
         task = prog.add_task("urgency data", total=runs, info="")
         res = generate_urgency_data(paths, output, cfg, jobs=jobs,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from coopcli import shipped
 from coopcli.experiments.errors import SweepError
 from coopcli.experiments.spec import SweepSpec
 
@@ -21,7 +22,7 @@ PAPER_CAPTIONS = {"main_road": 135, "right_before_left": 43, "roundabout": 139, 
 PAPER_PLANNERS = ("none", "nc", "fifo", "heur", "opt")
 PAPER_CAV_SHARES = tuple(round(0.1 * i, 10) for i in range(11))
 PAPER_DURATION = 60.0  # [s] per scenario
-# the maps of each kind, relative to the maps/ folder (order = round-robin order)
+# the maps of each kind, relative to the shipped maps/ folder (order = round-robin order)
 PAPER_MAPS = {
     "main_road": ("real/ind/bendplatz.json", "real/ind/frankenburg.json", "real/ind/heckstrasse.json", "main-road.json"),
     "right_before_left": ("right-before-left.json",),
@@ -53,17 +54,9 @@ def paper_counts(scale: float = 1.0) -> dict[str, int]:
     return apportion(full, round(PAPER_TOTAL * scale), minimum=1)
 
 
-def default_maps_dir() -> Path:
-    """`maps/` of the current folder when it holds the preset's maps, else the one beside the package."""
-    here = Path("maps")
-    if (here / PAPER_MAPS["roundabout"][0]).is_file():
-        return here
-    return Path(__file__).resolve().parents[2] / "maps"
-
-
 def paper_scenarios(scale: float = 1.0, maps_dir: Path | None = None) -> dict[str, list[tuple[str, int]]]:
     """kind -> its (map path, seed) scenarios, round-robin over the kind's maps."""
-    root = Path(maps_dir) if maps_dir is not None else default_maps_dir()
+    root = Path(maps_dir) if maps_dir is not None else shipped.maps_dir()
     out = {}
     for kind, n in paper_counts(scale).items():
         maps = [root / m for m in PAPER_MAPS[kind]]

@@ -29,11 +29,11 @@ from coopcli.models.model_files import ModelFileError, read_mlp_files, write_mlp
 from coopcli.planning.problem import PlanningProblem
 from coopcli.prediction.scene_index import SceneIndex
 from coopcli.prediction.state import SceneState
+from coopcli.shipped import models_dir
 
 FEATURE_NAMES = ("d_stop", "v", "n_lead", "n_foll")
 D_STOP_CAP = 150.0  # [m] d_stop beyond this (or no zone ahead) is fed as the cap (scenes are ~100 m)
 KIND = "urgency"
-DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[2] / "models" / "urgency"
 
 UrgencyFn = Callable[[PlanningProblem], np.ndarray]
 
@@ -104,6 +104,11 @@ def _cached(model_dir: str) -> MLPUrgency:
     return load_urgency_model(Path(model_dir))[0]
 
 
+def default_model_dir() -> Path:
+    """The shipped MLP_urg: `models/urgency`."""
+    return models_dir() / KIND
+
+
 def default_urgency(model_dir: Path | None = None) -> MLPUrgency:
-    """The urgency model of `model_dir` (default: the shipped models/urgency), read once per process."""
-    return _cached(str(Path(model_dir or DEFAULT_MODEL_DIR).resolve()))
+    """The urgency model of `model_dir` (default: `default_model_dir()`), read once per process."""
+    return _cached(str(Path(model_dir or default_model_dir()).resolve()))

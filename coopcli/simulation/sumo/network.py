@@ -26,6 +26,7 @@ import numpy as np
 
 from coopcli.errors import CoopError
 from coopcli.map.scenario import ScenarioMap
+from coopcli.shipped import maps_dir
 from coopcli.simulation.sumo.env import binary, sumo_home
 
 SAMPLE_DS = 1.0  # [m] spacing of the route samples matched to SUMO lanes
@@ -85,7 +86,8 @@ def opendrive_file(m: ScenarioMap, map_path: Path | None = None) -> Path:
     candidates = [name] if name.is_absolute() else []
     if map_path is not None:
         candidates.append(Path(map_path).parent / name.name)
-    candidates += [Path(p) / name.name for p in ("maps", "maps/real/ind", "maps/real/opendd")]
+    shipped = maps_dir()
+    candidates += [d / name.name for d in (shipped, shipped / "real" / "ind", shipped / "real" / "opendd")]
     for c in candidates:
         if c.is_file() and (not src.get("sha256") or _sha256(c) == src["sha256"]):
             return c
