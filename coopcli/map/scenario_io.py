@@ -20,6 +20,7 @@ import numpy as np
 
 from coopcli.errors import SchemaError
 from coopcli.fileio import atomic_write_text
+from coopcli.geometry.polyline import wrap_angle
 from coopcli.map.network import FrameKind, Lane, MapFrame, Sign
 from coopcli.map.scenario import (
     ConflictZone,
@@ -41,18 +42,22 @@ MAP_ATOL = 2 * 10.0 ** -_DECIMALS  # [m, rad, ...] two rounding steps: a value o
 POLYGON_ATOL = 0.1
 
 
-# In all four: + 0.0 turns -0.0 (a tiny negative rounded to zero) into 0.0.
-def _arr(a: np.ndarray) -> list:
-    return (np.round(np.asarray(a, dtype=float), _DECIMALS) + 0.0).tolist()
+# In both: + 0.0 turns -0.0 (a tiny negative rounded to zero) into 0.0.
+def _rounded(a: np.ndarray) -> np.ndarray:
+    return np.round(np.asarray(a, dtype=float), _DECIMALS) + 0.0
 
 
 def _num(x: float) -> float:
     return round(float(x), _DECIMALS) + 0.0
 
 
+def _arr(a: np.ndarray) -> list:
+    return _rounded(a).tolist()
+
+
 def _angles(a: np.ndarray) -> list:
     """Headings [rad] rounded and put in (-_PI, _PI] (both ends are one direction)."""
-    r = np.round(np.asarray(a, dtype=float), _DECIMALS) + 0.0
+    r = _rounded(a)
     return np.where(r <= -_PI, _PI, r).tolist()
 
 
@@ -161,7 +166,7 @@ def map_difference(a: Any, b: Any, atol: float = MAP_ATOL, polygon_atol: float =
     if isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool) and not isinstance(b, bool):
         gap = abs(a - b)
         if where.rsplit(".", 1)[-1].startswith("heading"):
-            gap = abs(math.remainder(a - b, 2 * math.pi))
+            gap = abs(float(wrap_angle(a - b)))
         return None if gap <= atol else f"{where}: {a} vs {b}"
     return None if a == b and type(a) is type(b) else f"{where}: {a!r} vs {b!r}"
 
