@@ -29,10 +29,11 @@ REPO = Path(__file__).resolve().parents[1]
 DEFAULT_MAPS = REPO.parent / "shared/maps"
 
 # Scene options a map needs (by path relative to the maps folder); every other map imports without.
-SCENE_OPTIONS: dict[str, dict] = {
+# None: not timed (every junction of multi_intersections has traffic lights, which import-map refuses).
+SCENE_OPTIONS: dict[str, dict | None] = {
     "opendrive/carla/Town03.xodr": {"junction": "200"},
-    "opendrive/esmini/multi_intersections.xodr": {"junction": "146"},
-    "lanelet2/mapping_example.osm": {"junction": "c1", "origin": (49.0, 8.4)},
+    "opendrive/esmini/multi_intersections.xodr": None,
+    "lanelet2/mapping_example.osm": {"junction": "c6", "origin": (49.0, 8.4)},  # c1 has traffic lights
 }
 
 
@@ -47,7 +48,8 @@ def map_list(maps_dir: Path) -> list[tuple[str, Path, dict]]:
                 continue
             rel = p.relative_to(maps_dir).as_posix()
             name = rel.removeprefix("opendrive/").rsplit(".", 1)[0]
-            found.append((name, p, SCENE_OPTIONS.get(rel, {})))
+            if SCENE_OPTIONS.get(rel, {}) is not None:
+                found.append((name, p, SCENE_OPTIONS.get(rel, {})))
     for p in sorted((REPO / "maps").glob("*.xodr")):
         found.append((f"maps/{p.stem}", p, {}))
     return found

@@ -26,7 +26,7 @@ def import_map_cmd(
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
     """Import a map: routes, conflict zones and right of way of one scene, as JSON."""
-    from coopcli.map.importer import ImportOptions, import_map
+    from coopcli.map.importer import ImportOptions, import_map, repair_summary
     from coopcli.map.scenario_io import save_scenario
 
     check_output(output, force)
@@ -45,7 +45,7 @@ def import_map_cmd(
     n_pairs = sum(len(z.priority) for z in scenario.conflict_zones)
     typer.echo(
         f"{output}: {scenario.kind.value}, {len(scenario.entries)} entries, {len(scenario.routes)} routes, "
-        f"{len(scenario.conflict_zones)} conflict zones, {n_pairs} conflicting pairs"
+        f"{len(scenario.conflict_zones)} conflict zones, {n_pairs} conflicting pairs{repair_summary(scenario)}"
     )
 
 

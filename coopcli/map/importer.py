@@ -1,7 +1,8 @@
 """`import_map`: a map file (OpenDRIVE, Lanelet2 OSM, openDD sqlite/shapefile) -> ScenarioMap.
 
 The format is told by content, not by the file ending. Passes: read -> select scene ->
-routes -> conflict zones -> right of way -> scene kind.
+routes -> refuse a signalized scene -> conflict zones -> right of way -> scene kind. Faults the
+reader repaired or dropped are kept in `source["repairs"]` (`repair_summary` for the CLI).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 
 from coopcli.errors import MapContentError, MapFormatError, UsageError
 from coopcli.map.network import RoadNetwork
-from coopcli.map.right_of_way import PriorityFile, assign_right_of_way
+from coopcli.map.right_of_way import PriorityFile, assign_right_of_way, traffic_lights
 from coopcli.map.routes import build_routes
 from coopcli.map.scenario import ConflictZone, ScenarioMap, SceneKind, ZoneKind
 from coopcli.map.scene_select import select_scene
@@ -113,6 +114,14 @@ def build_scenario(net: RoadNetwork, opts: ImportOptions, name: str, source: dic
     rs = build_routes(net, choice)
     if not rs.routes:
         raise MapContentError(f"no drivable route crosses the scene ({choice.label})", path=source.get("file"))
+    lights = traffic_lights(rs.routes, net)
+    if lights:
+        shown = "; ".join(f"{k} (entries {', '.join(v)})" for k, v in list(lights.items())[:4])
+        more = f" and {len(lights) - 4} more" if len(lights) > 4 else ""
+        raise MapContentError(
+            f"the scene ({choice.label}) is signalized: traffic lights {shown}{more}; coop plans unsignalized "
+            "junctions only (right of way from rules and signs): choose another scene with --junction ID or --center X,Y"
+        )
     drafts = find_zones(rs.routes, net, choice.center, choice.radius)
     circulating = set().union(*(r.circulating for r in choice.rings)) if choice.rings else set()
     used = {k for r in rs.routes for k in r.lane_ids}
@@ -155,7 +164,7 @@ def build_scenario(net: RoadNetwork, opts: ImportOptions, name: str, source: dic
         entries=rs.entries,
         exits=rs.exits,
         major_entries=major,
-        source={**source, "scene": choice.label},
+        source={**source, "scene": choice.label, **({"repairs": [str(r) for r in net.repairs]} if net.repairs else {})},
     )
 
 
@@ -184,6 +193,16 @@ def import_map(path: Path, opts: ImportOptions = ImportOptions()) -> ScenarioMap
         if e.path:
             raise
         raise type(e)(e.message, path=str(path), where=e.where) from None  # name the map file
+
+
+def repair_summary(scenario: ScenarioMap, shown: int = 3) -> str:
+    """One clause naming the map repairs of an import ("" if none): the first `shown` of them."""
+    repairs = scenario.source.get("repairs", [])
+    if not repairs:
+        return ""
+    more = f"; and {len(repairs) - shown} more (source.repairs in the JSON)" if len(repairs) > shown else ""
+    faults = "1 map fault" if len(repairs) == 1 else f"{len(repairs)} map faults"
+    return f"; {faults} worked around: " + "; ".join(repairs[:shown]) + more
 
 
 def _sha256(path: Path) -> str:

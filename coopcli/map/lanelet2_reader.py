@@ -1,9 +1,10 @@
 """Read a Lanelet2 OSM map into a `RoadNetwork` with the official `lanelet2` package.
 
-Steps: load (projector from `origin`) -> check the origin fits -> traffic rules and routing graph
-(German rules, vehicle participant) -> one `Lane` per drivable lanelet direction -> right-of-way
-rules and signs from the regulatory elements -> plain values only (lanelet2 objects cannot be pickled
-and never leave this module).
+Steps: check and repair the file (`lanelet2_repair`; lanelet2 crashes on lanelets it loads with
+errors) -> in a child process (`isolated`): load (projector from `origin`) -> check the origin fits
+-> traffic rules and routing graph (German rules, vehicle participant) -> one `Lane` per drivable
+lanelet direction -> right-of-way rules, signs and traffic lights from the regulatory elements ->
+plain values only (lanelet2 objects cannot be pickled and never leave the child).
 
 Choices (and why):
 - Projection: `LocalCartesianProjector` around `origin` for `projection="local"` (metric, no scale
@@ -21,6 +22,8 @@ Choices (and why):
   `AllWayStop` gives STOP on all its lanelets. When several apply, the most restrictive wins
   (STOP > YIELD > PRIORITY). Signs found through map-oriented usages (TrafficSign, AllWayStop) are set
   on the drawn direction only.
+- Traffic lights: lanelets that refer to a `TrafficLight` element (drawn direction) are listed in
+  `RoadNetwork.traffic_lights`, so the importer can refuse a signalized scene.
 """
 
 from __future__ import annotations
@@ -29,13 +32,16 @@ import dataclasses
 import logging
 import math
 import re
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from coopcli.errors import MapContentError, MapFormatError
 from coopcli.geometry.polyline import arc_length, drop_duplicates, project
-from coopcli.map.network import FrameKind, Lane, MapFrame, PriorityRule, RoadNetwork, Sign
+from coopcli.map.isolated import ChildCrashed, call_isolated
+from coopcli.map.lanelet2_repair import repair_osm, residual_repairs
+from coopcli.map.network import FrameKind, Lane, MapFrame, MapRepair, PriorityRule, RoadNetwork, Sign
 
 log = logging.getLogger(__name__)
 
@@ -89,12 +95,12 @@ def read_lanelet2(
 
     origin: (lat, lon) [deg] of the projection; required. projection: "local" (local Cartesian
     around origin) or "utm" (UTM easting/northing of origin's zone). offset: (dx, dy) [m] added to
-    every coordinate.
+    every coordinate. Faults of the file are repaired or their elements dropped first
+    (`lanelet2_repair`) and listed in `RoadNetwork.repairs`; lanelet2 itself runs in a child
+    process, so a crash in it is an error, not the end of the caller.
     Raises MapContentError for a missing or unfitting origin or a map without drivable lanelets,
-    MapFormatError for a file lanelet2 cannot load.
+    MapFormatError for a file lanelet2 cannot load (or crashes on).
     """
-    import lanelet2  # local import: heavy C++ extension, only needed here
-
     path = Path(path)
     where = str(path)
     if origin is None:
@@ -110,9 +116,44 @@ def read_lanelet2(
         raise MapContentError(f"unknown projection {projection!r}: use 'local' or 'utm'", path=where)
     if not path.is_file():
         raise MapFormatError("file not found", path=where)
+    try:
+        checked = repair_osm(path.read_bytes())
+    except MapFormatError as e:
+        raise MapFormatError(e.message, path=where, where=e.where) from None
+    except OSError as e:
+        raise MapFormatError(f"cannot read file: {e.strerror or e}", path=where) from None
+    with tempfile.TemporaryDirectory(prefix="coop-lanelet2-") as tmp:
+        load_path = path
+        if checked.data is not None:
+            load_path = Path(tmp) / path.name
+            load_path.write_bytes(checked.data)
+        try:
+            net = call_isolated(_read_checked, load_path, where, (lat, lon), projection, tuple(map(float, offset)), checked.names)
+        except ChildCrashed as e:
+            done = f" after {len(checked.repairs)} repairs of the file" if checked.repairs else ""
+            raise MapFormatError(
+                f"lanelet2 crashed with {e} while reading this map{done}: the file has a fault coop does not "
+                "repair yet; please report it with the file",
+                path=where,
+            ) from None
+    repairs = checked.repairs + net.repairs
+    if repairs:
+        log.info("%s: %d repairs, first: %s", where, len(repairs), repairs[0])
+    return dataclasses.replace(net, name=path.stem, repairs=repairs)
 
+
+def _read_checked(
+    path: Path, where: str, origin: tuple[float, float], projection: str, offset: tuple[float, float], names: dict[int, str]
+) -> RoadNetwork:
+    """The lanelet2 part of `read_lanelet2`, on a checked file (run in a child process)."""
+    import lanelet2  # local import: heavy C++ extension, only needed here
+
+    lat, lon = origin
     projector = _projector(lanelet2, lat, lon, projection)
-    lmap = _load(lanelet2, path, projector)
+    lmap, errors = _load(lanelet2, path, projector, where)
+    repairs = residual_repairs(errors, names)
+    lmap, broken = _without_broken_lanelets(lanelet2, lmap)
+    repairs += [MapRepair(f"lanelet {i}", "dropped", "lanelet2 loaded it with an empty or one-point border") for i in broken]
 
     origin_xy = projector.forward(lanelet2.core.GPSPoint(lat, lon))
     _check_origin_fits(lmap, (origin_xy.x, origin_xy.y), (lat, lon), where)
@@ -128,7 +169,7 @@ def read_lanelet2(
             "(a plain OSM file without Lanelet2 relations?)",
             path=where,
         )
-    rules_out, signs = _regulatory(lanelet2, lmap, lanes)
+    rules_out, signs, lights = _regulatory(lanelet2, lmap, lanes)
     lanes = {
         k: (dataclasses.replace(lane, sign=signs[k]) if k in signs else lane) for k, lane in lanes.items()
     }
@@ -140,21 +181,17 @@ def read_lanelet2(
             origin_lat=lat,
             origin_lon=lon,
             utm_zone=_utm_zone(lat, lon),
-            offset=(float(offset[0]), float(offset[1])),
+            offset=offset,
         )
     else:
-        frame = MapFrame(
-            kind=FrameKind.LOCAL,
-            origin_lat=lat,
-            origin_lon=lon,
-            offset=(float(offset[0]), float(offset[1])),
-        )
+        frame = MapFrame(kind=FrameKind.LOCAL, origin_lat=lat, origin_lon=lon, offset=offset)
     return RoadNetwork(
         lanes=lanes,
         priority_rules=tuple(rules_out),
         frame=frame,
         source_format="lanelet2",
-        name=path.stem,
+        traffic_lights=lights,
+        repairs=tuple(repairs),
     )
 
 
@@ -166,8 +203,7 @@ def _projector(lanelet2, lat: float, lon: float, projection: str):
     return lanelet2.projection.LocalCartesianProjector(orig)
 
 
-def _load(lanelet2, path: Path, projector):
-    where = str(path)
+def _load(lanelet2, path: Path, projector, where: str):
     load_robust = getattr(lanelet2.io, "loadRobust", None)
     try:
         if load_robust is not None:
@@ -175,15 +211,24 @@ def _load(lanelet2, path: Path, projector):
         else:
             lmap, errors = lanelet2.io.load(str(path), projector), []
     except Exception as err:  # lanelet2 raises plain RuntimeError subclasses
-        raise MapFormatError(f"lanelet2 cannot load the file: {err}", path=where) from err
+        raise MapFormatError(f"lanelet2 cannot load the file: {' '.join(str(err).split())}", path=where) from err
     errors = [str(e) for e in errors]
     if errors and len(lmap.laneletLayer) == 0:
+        first = next((e for e in errors if "primitive" in e), errors[0])
         raise MapFormatError(
-            f"lanelet2 cannot load the file ({len(errors)} errors), first: {errors[0]}", path=where
+            f"lanelet2 cannot load the file ({len(errors)} errors), first: {' '.join(first.split())}", path=where
         )
-    if errors:
-        log.warning("%s: lanelet2 reported %d load errors, first: %s", where, len(errors), errors[0])
-    return lmap
+    return lmap, errors
+
+
+def _without_broken_lanelets(lanelet2, lmap):
+    """The map without lanelets whose borders lanelet2 left with fewer than 2 points (its routing
+    graph crashes on them; `repair_osm` should have dropped them already), and their ids."""
+    broken = [ll.id for ll in lmap.laneletLayer if len(ll.leftBound) < 2 or len(ll.rightBound) < 2]
+    if not broken:
+        return lmap, []
+    keep = [ll for ll in lmap.laneletLayer if ll.id not in set(broken)]
+    return lanelet2.core.createMapFromLanelets(keep), broken
 
 
 def _check_origin_fits(lmap, origin_xy: tuple[float, float], origin: tuple[float, float], where: str) -> None:
@@ -285,10 +330,12 @@ def _signs_of(linestrings) -> set[Sign]:
     return out
 
 
-def _regulatory(lanelet2, lmap, lanes: dict[str, Lane]) -> tuple[list[PriorityRule], dict[str, Sign]]:
+def _regulatory(lanelet2, lmap, lanes: dict[str, Lane]) -> tuple[list[PriorityRule], dict[str, Sign], dict[str, str]]:
+    """Right-of-way rules, signs per lane, and lane -> the `traffic_light` element that controls it."""
     core = lanelet2.core
     rules: list[PriorityRule] = []
     signs: dict[str, Sign] = {}
+    lights: dict[str, str] = {}
 
     def put(key: str, sign: Sign) -> None:
         if key in lanes and (key not in signs or _SIGN_RANK[sign] > _SIGN_RANK[signs[key]]):
@@ -316,7 +363,11 @@ def _regulatory(lanelet2, lmap, lanes: dict[str, Lane]) -> tuple[list[PriorityRu
             for ll in lmap.laneletLayer.findUsages(reg):
                 for sign in found:
                     put(str(ll.id), sign)
-    return rules, signs
+        elif isinstance(reg, core.TrafficLight):
+            for ll in lmap.laneletLayer.findUsages(reg):
+                if str(ll.id) in lanes:  # the drawn direction, as for signs
+                    lights[str(ll.id)] = f"traffic_light {reg.id}"
+    return rules, signs, lights
 
 
 def _utm_zone(lat: float, lon: float) -> int:

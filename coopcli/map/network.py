@@ -109,8 +109,26 @@ class MapFrame:
 
 
 @dataclass(frozen=True)
+class MapRepair:
+    """A fault of the map file the reader worked around: `element` (e.g. "lanelet 22") was
+    `action` ("dropped", "repaired", "load error") because of `reason`."""
+
+    element: str
+    action: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.element}: {self.action}: {self.reason}"
+
+
+@dataclass(frozen=True)
 class RoadNetwork:
-    """All lanes of a map file, with its junctions, explicit priority rules and frame."""
+    """All lanes of a map file, with its junctions, explicit priority rules and frame.
+
+    traffic_lights: lane id -> the traffic light (or signal controller) that controls traffic on
+    it, e.g. "signal 290" (OpenDRIVE) or "traffic_light 31" (Lanelet2). repairs: faults of the
+    file the reader dropped or repaired, in file order.
+    """
 
     lanes: dict[str, Lane]
     junctions: dict[str, Junction] = field(default_factory=dict)
@@ -118,6 +136,8 @@ class RoadNetwork:
     frame: MapFrame = MapFrame()
     source_format: str = ""
     name: str = ""
+    traffic_lights: dict[str, str] = field(default_factory=dict)
+    repairs: tuple[MapRepair, ...] = ()
 
     def __post_init__(self) -> None:
         for lane in self.lanes.values():

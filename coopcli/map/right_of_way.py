@@ -10,6 +10,9 @@ Decided in this order (the first rule that tells the pair apart wins):
 6. between equal roads, an oncoming left turn yields to straight and right-turning traffic;
 7. right before left, by the approach headings at the scene border;
 8. opposing (narrowing) without signs: the lower entry id goes first (documented tie-break).
+
+Traffic lights are not a rule here: a scene they control is refused by the importer
+(`traffic_lights`), never decided by the rules above (it would come out right before left).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ LEFT_TURN = np.deg2rad(45.0)  # [rad] heading change through the scene that coun
 ONCOMING = np.deg2rad(135.0)  # [rad] approach headings this far apart are oncoming
 RING_DISTANCE = 1.0  # [m] a route this close to a ring lane's centerline ...
 RING_HEADING = np.deg2rad(20.0)  # [rad] ... and heading along it, circulates
+SIGN_REACH = 30.0  # [m] signs and traffic lights on a route's lanes this far before the scene border apply to it
 
 
 @dataclass(frozen=True)
@@ -114,7 +118,7 @@ class _Decider:
         return False
 
     def _sign_rank(self, r: Route, s_stop: float) -> int:
-        lanes = _scene_lanes(r, r.s_entry - 30.0, s_stop + 1.0)
+        lanes = _scene_lanes(r, r.s_entry - SIGN_REACH, s_stop + 1.0)
         ranks = [_SIGN_RANK[self.net.lanes[k].sign] for k in lanes if k in self.net.lanes and self.net.lanes[k].sign]
         return min(ranks) if ranks else 1
 
@@ -139,6 +143,18 @@ class _Decider:
         if abs(cross) > 1e-6:
             return (-1 if cross > 0 else 1), PrioritySource.RIGHT_BEFORE_LEFT
         return (1 if a.id < b.id else -1), PrioritySource.RIGHT_BEFORE_LEFT
+
+
+def traffic_lights(routes: tuple[Route, ...], net: RoadNetwork) -> dict[str, list[str]]:
+    """Traffic lights that control the scene: light -> entries whose routes pass it between
+    SIGN_REACH before the scene border and the exit. Empty for an unsignalized scene."""
+    out: dict[str, list[str]] = {}
+    for r in routes:
+        for k in sorted(_scene_lanes(r, r.s_entry - SIGN_REACH, r.s_exit)):
+            light = net.traffic_lights.get(k)
+            if light is not None and r.entry_id not in out.setdefault(light, []):
+                out[light].append(r.entry_id)
+    return out
 
 
 def assign_right_of_way(

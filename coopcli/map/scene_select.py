@@ -44,9 +44,12 @@ class SceneChoice:
 
 
 def junction_sites(net: RoadNetwork, rings: list[Ring] | None = None) -> list[Site]:
-    """The network's junctions (OpenDRIVE) or, without any, clusters of lane branch points."""
+    """The network's junctions (OpenDRIVE) or, without any, clusters of lane branch points; kind
+    "roundabout part", "signalized junction" or "junction"."""
     rings = find_rings(net) if rings is None else rings
     circulating = set().union(*(r.circulating for r in rings)) if rings else set()
+    # where traffic lights stand: the ends of the lanes they control
+    lit = np.array([net.lanes[k].centerline[-1] for k in net.traffic_lights if k in net.lanes]).reshape(-1, 2)
     sites = []
     if net.junctions:
         for j in net.junctions.values():
@@ -55,7 +58,7 @@ def junction_sites(net: RoadNetwork, rings: list[Ring] | None = None) -> list[Si
                 continue
             pts = np.vstack([net.lanes[l].centerline for l in lanes])
             touches_ring = any(s in circulating or l in circulating for l in lanes for s in net.lanes[l].successors)
-            sites.append(Site(j.id, pts.mean(axis=0), "roundabout part" if touches_ring else "junction", frozenset(lanes)))
+            sites.append(Site(j.id, pts.mean(axis=0), _kind(net, lanes, touches_ring, lit), frozenset(lanes)))
         return sites
     preds = net.predecessors()
     points, owners = [], []
@@ -86,14 +89,31 @@ def junction_sites(net: RoadNetwork, rings: list[Ring] | None = None) -> list[Si
     for k, c in enumerate(order):
         lanes = frozenset().union(*(owners[i] for i in np.flatnonzero(label == c)))
         touches_ring = bool(lanes & circulating)
-        sites.append(Site(f"c{k + 1}", pts[label == c].mean(axis=0), "roundabout part" if touches_ring else "junction", lanes))
+        sites.append(Site(f"c{k + 1}", pts[label == c].mean(axis=0), _kind(net, lanes, touches_ring, lit), lanes))
     return sites
 
 
-def _site_choice(net: RoadNetwork, lanes: frozenset[str], label: str, rings: list[Ring]) -> SceneChoice:
+def _kind(net: RoadNetwork, lanes, touches_ring: bool, lit: np.ndarray) -> str:
+    """"roundabout part", "signalized junction" (a traffic light, `lit` (k, 2) [m], stands within
+    the scene the site would give) or "junction"."""
+    if touches_ring:
+        return "roundabout part"
+    if len(lit):
+        center, radius = _extent(net, lanes)
+        if np.any(np.linalg.norm(lit - center, axis=1) <= radius):
+            return "signalized junction"
+    return "junction"
+
+
+def _extent(net: RoadNetwork, lanes) -> tuple[np.ndarray, float]:
+    """Centre (2,) and radius [m] of the scene around a site's lanes (with approaches)."""
     pts = np.vstack([net.lanes[l].centerline for l in lanes])
     center = (pts.min(axis=0) + pts.max(axis=0)) / 2
-    radius = float(np.max(np.linalg.norm(pts - center, axis=1))) + APPROACH_MARGIN
+    return center, float(np.max(np.linalg.norm(pts - center, axis=1))) + APPROACH_MARGIN
+
+
+def _site_choice(net: RoadNetwork, lanes: frozenset[str], label: str, rings: list[Ring]) -> SceneChoice:
+    center, radius = _extent(net, lanes)
     inside = tuple(r for r in rings if np.linalg.norm(r.center - center) < radius)
     return SceneChoice(center, radius, lanes, label, inside)
 
@@ -115,6 +135,8 @@ def select_scene(
     radius: float | None = None,
 ) -> SceneChoice:
     """The scene of `net` by the rules in the module docstring, or as chosen."""
+    if not net.lanes:
+        raise MapContentError("the map has no drivable lanes: nothing to import")
     rings = find_rings(net)
     if center is not None:
         c = np.asarray(center, dtype=float)
@@ -149,7 +171,10 @@ def select_scene(
     if not sites and shared:
         return _site_choice(net, shared, "narrowing", rings)
     if not sites:
-        raise MapContentError("the map has no junction or branching lanes; choose a scene with --center X,Y --radius R")
+        raise MapContentError(
+            f"the map has no junction and no branching lanes ({len(net.lanes)} lanes that only continue each other); "
+            "choose a scene with --center X,Y --radius R"
+        )
     raise MapContentError(
         f"the map has {len(sites)} junctions; choose one with --junction ID or --center X,Y --radius R: {_site_list(sites)}"
     )

@@ -37,13 +37,12 @@ REAL_MAPS = [
     (OD / "round/neuweiler.xodr", ImportOptions(), SceneKind.ROUNDABOUT),
     *[(OD / f"opendd/rdb{k}.xodr", ImportOptions(), SceneKind.ROUNDABOUT) for k in range(1, 8)],
     (OD / "carla/Town03.xodr", ImportOptions(junction="200"), SceneKind.ROUNDABOUT),
-    (OD / "esmini/multi_intersections.xodr", ImportOptions(junction="146"), None),
     (OD / "esmini/fabriksgatan.xodr", ImportOptions(), None),
     (OD / "esmini/lane_offset_intersection.xodr", ImportOptions(), None),
     (OD / "esmini/multi_lane_3way_intersection.xodr", ImportOptions(), None),
     (OD / "esmini/simple_3way_intersection.xodr", ImportOptions(), None),
     (OD / "esmini/simple_4way_intersection.xodr", ImportOptions(), None),
-    (SHARED_MAPS / "lanelet2/mapping_example.osm", ImportOptions(origin=(49.0, 8.4), junction="c1"), SceneKind.MAIN_ROAD),
+    (SHARED_MAPS / "lanelet2/mapping_example.osm", ImportOptions(origin=(49.0, 8.4), junction="c6"), SceneKind.RIGHT_BEFORE_LEFT),
 ]
 
 _cache: dict[str, ScenarioMap] = {}

@@ -243,7 +243,7 @@ def test_map_without_lanelets_fails(tmp_path):
 def test_unloadable_file_fails_with_format_error(tmp_path):
     path = tmp_path / "broken.osm"
     path.write_text("<osm version='0.6'><node id='1' lat='49.0'")
-    with pytest.raises(MapFormatError, match="lanelet2 cannot load"):
+    with pytest.raises(MapFormatError, match="not well-formed XML"):
         read_lanelet2(path, origin=ORIGIN)
     with pytest.raises(MapFormatError, match="not found"):
         read_lanelet2(tmp_path / "missing.osm", origin=ORIGIN)

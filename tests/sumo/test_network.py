@@ -57,7 +57,7 @@ def test_lanelet2_scene_maps_through_the_plain_net():
 
     if not LANELET2.is_file():
         pytest.skip(f"{LANELET2} not present")
-    m = import_map(LANELET2, ImportOptions(origin=(49.0, 8.4), junction="c1"))
+    m = import_map(LANELET2, ImportOptions(origin=(49.0, 8.4), junction="c6"))  # c1 has traffic lights: refused
     net = scene_net(m)
     assert net.source == "plain" and max(rm.max_dev for rm in net.routes) <= TOLERANCE
 

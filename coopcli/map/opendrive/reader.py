@@ -1,9 +1,10 @@
 """Read an OpenDRIVE file into a `RoadNetwork`: runs the passes in order.
 
 xml (safe parse) -> geometry + lanes (per road) -> connectivity (successors, junctions,
-priorities) -> signals (signs) -> header geoReference (map frame). Lane ids are
+priorities) -> signals (signs, traffic lights) -> header geoReference (map frame). Lane ids are
 `"{road_id}/{section_index}/{lane_id}"`, with a `"~"` suffix for the reversed twin of a
-bidirectional lane. Every failure is a `MapFormatError` naming the file.
+bidirectional lane. Every failure is a `MapFormatError` naming the file (a file without roads: a
+`MapContentError`).
 """
 
 from __future__ import annotations
@@ -13,12 +14,12 @@ import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from coopcli.errors import MapFormatError
+from coopcli.errors import MapContentError, MapFormatError
 from coopcli.map.network import FrameKind, Junction, Lane, MapFrame, RoadNetwork
 
 from .connectivity import DirLane, directions, lane_successors, priority_rules
 from .lanes import RoadRecord, lane_geometry, parse_road, speed_limit
-from .signals import lane_signs
+from .signals import lane_signs, lane_traffic_lights
 from .xml import parse_xml
 
 log = logging.getLogger(__name__)
@@ -82,9 +83,12 @@ def _read(path: Path, offset: tuple[float, float]) -> RoadNetwork:
         if road.id in roads:
             raise MapFormatError(f"duplicate road id {road.id!r}", where=f"road #{i}")
         roads[road.id] = road
+    if not roads:
+        raise MapContentError("the file has no roads (no <road> records): nothing to import")
     junction_els: list[ET.Element] = root.findall("junction")
     successors, stats = lane_successors(roads, junction_els)
     signs = lane_signs(roads)
+    lights = lane_traffic_lights(roads, root)
 
     lanes: dict[str, Lane] = {}
     lanes_of_road: dict[str, list[str]] = {}
@@ -139,6 +143,7 @@ def _read(path: Path, offset: tuple[float, float]) -> RoadNetwork:
         frame=frame,
         source_format="opendrive",
         name=path.stem,
+        traffic_lights={ids[k]: v for k, v in lights.items() if k in ids and ids[k] in lanes},
     )
 
 
@@ -148,7 +153,7 @@ def read_opendrive(path: Path, *, offset: tuple[float, float] = (0.0, 0.0)) -> R
     offset = (float(offset[0]), float(offset[1]))
     try:
         return _read(path, offset)
-    except MapFormatError as exc:
+    except (MapFormatError, MapContentError) as exc:
         if exc.path is None:
-            raise MapFormatError(exc.message, path=str(path), where=exc.where) from exc
+            raise type(exc)(exc.message, path=str(path), where=exc.where) from exc
         raise

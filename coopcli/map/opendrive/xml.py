@@ -1,4 +1,4 @@
-"""Pass 1: parse an OpenDRIVE file safely into an element tree, and typed attribute access.
+"""Pass 1: parse an OpenDRIVE file (or a Lanelet2 OSM file) safely into an element tree, and typed attribute access.
 
 Parsing goes through `defusedxml` (entity expansion and external entities are refused), so a
 hostile file cannot blow up memory or read local files. Every failure becomes a
@@ -17,13 +17,14 @@ import defusedxml.ElementTree as DET
 from coopcli.errors import MapFormatError
 
 _MISSING = object()
+_ROOT_NAMES = {"OpenDRIVE": "an OpenDRIVE", "osm": "a Lanelet2 OSM"}
 
 
-def parse_xml(data: bytes) -> ET.Element:
-    """Parse `data` into the `<OpenDRIVE>` root element (namespaces stripped).
+def parse_xml(data: bytes, root_tag: str = "OpenDRIVE") -> ET.Element:
+    """Parse `data` into its root element, which must be `<{root_tag}>` (namespaces stripped).
 
     Raises MapFormatError for malformed or truncated XML (with line/column), entity
-    declarations (entity bombs) or external references, and a root other than `<OpenDRIVE>`.
+    declarations (entity bombs) or external references, and another root element.
     """
     try:
         root = DET.fromstring(data, forbid_dtd=False, forbid_entities=True, forbid_external=True)
@@ -46,8 +47,9 @@ def parse_xml(data: bytes) -> ET.Element:
     for el in root.iter():
         if isinstance(el.tag, str) and el.tag.startswith("{"):
             el.tag = el.tag.split("}", 1)[1]
-    if root.tag != "OpenDRIVE":
-        raise MapFormatError(f"not an OpenDRIVE file: root element is <{root.tag}>, expected <OpenDRIVE>")
+    if root.tag != root_tag:
+        kind = _ROOT_NAMES.get(root_tag, f"a <{root_tag}>")
+        raise MapFormatError(f"not {kind} file: root element is <{root.tag}>, expected <{root_tag}>")
     return root
 
 
