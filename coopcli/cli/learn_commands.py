@@ -32,20 +32,10 @@ class GapInputs(str, Enum):
     paper = "paper"
 
 
-def _read_tracks(paths: list[Path]):
-    import pandas as pd
+def _read_tracks(paths: list[Path], scenario=None):
+    from coopcli.labels.tracks import read_tracks_tables
 
-    from coopcli.labels.tracks import TracksError
-
-    frames = []
-    for p in paths:
-        if not p.is_file():
-            raise TracksError("no such file", path=str(p))
-        try:
-            frames.append(pd.read_parquet(p))
-        except Exception as e:  # pyarrow raises several types for a bad file
-            raise TracksError(f"cannot read Parquet tracks table: {e}", path=str(p)) from None
-    return pd.concat(frames, ignore_index=True)
+    return read_tracks_tables(paths, scenario)  # each file checked on its own, errors name it
 
 
 def _progress():
@@ -68,7 +58,7 @@ def extract_labels_cmd(
 
     check_output(output, force)
     scenario = load_scenario(map_file)
-    labels = extract_labels(_read_tracks(tracks), scenario)
+    labels = extract_labels(_read_tracks(tracks, scenario), scenario)
     write_labels(labels, output)
     c = next(iter(labels.counts.values()))
     typer.echo(f"{output}: {scenario.kind.value}, {c['recordings']} recordings, {c['events']} events, "
@@ -340,7 +330,7 @@ def evaluate_prediction_cmd(
     drivers = load_drivers(models_dir)
     if acc_models:
         drivers = _acc_drivers(acc_models, drivers)
-    data = _read_tracks(tracks)
+    data = _read_tracks(tracks, scenario)
     with _progress() as prog:
         task = prog.add_task("evaluate", total=None, info="")
 

@@ -120,6 +120,8 @@ def read_ind(tracks_csv: Path) -> Recording:
     meta_class = names.map(lambda n: CLASS_MAP.get(n, AgentClass.OTHER).value).to_numpy()
 
     tr = _read_csv(files["tracks"], TRACK_COLUMNS, TRACK_FLOATS)
+    if tr.empty:
+        raise DatasetFormatError("no track rows (only the header line): an empty recording", path=tracks_path)
     _same_recording(tr, files["tracks"], rec_number)
     tid = integer(tr, "trackId", tracks_path)
     frame = integer(tr, "frame", tracks_path)

@@ -62,6 +62,8 @@ def _read(path: Path, header: tuple[str, ...]) -> pd.DataFrame:
     missing = [c for c in header if c not in df.columns]
     if missing:
         raise DatasetFormatError(f"missing columns {missing}", path=str(path))
+    if df.empty and header is HEADER:  # a pedestrian file may be empty: a recording without pedestrians
+        raise DatasetFormatError("no track rows (only the header line): an empty recording", path=str(path))
     return df
 
 

@@ -93,6 +93,8 @@ def read_opendd(path: Path, table: str) -> Recording:
         raise DatasetFormatError(f"cannot read table ({e})", path=where) from None
     finally:
         con.close()
+    if df.empty:
+        raise DatasetFormatError("the measurement table has no rows: an empty recording", path=where)
     names = df["CLASS"].astype(str).str.strip().str.lower()
     classes = names.map(lambda n: CLASS_MAP.get(n, AgentClass.OTHER).value).to_numpy()
     ids = df["ROW_ID"].to_numpy()

@@ -195,12 +195,20 @@ def read_urgency_data(paths: Sequence[Path]) -> pd.DataFrame:
         files = sorted(p.glob("part-*.parquet")) if p.is_dir() else [p]
         if not files or not all(f.is_file() for f in files):
             raise UrgencyDataError("no urgency data parts (expected `coop generate-urgency-data` output)", path=str(p))
-        frames += [pd.read_parquet(f) for f in files]
-    df = pd.concat(frames, ignore_index=True)
-    missing = set(COLUMNS) - set(df.columns)
-    if missing:
-        raise UrgencyDataError(f"urgency data lacks columns {sorted(missing)}")
-    return df
+        parts = []
+        for f in files:
+            try:
+                part = pd.read_parquet(f)
+            except Exception as e:  # pyarrow raises several types for a bad file
+                raise UrgencyDataError(f"cannot read Parquet: {' '.join(str(e).split())}", path=str(f)) from None
+            missing = set(COLUMNS) - set(part.columns)
+            if missing:
+                raise UrgencyDataError(f"urgency data lacks columns {sorted(missing)}", path=str(f))
+            parts.append(part)
+        if sum(map(len, parts)) == 0:
+            raise UrgencyDataError(f"the urgency data has no rows ({len(parts)} empty parts)", path=str(p))
+        frames += parts
+    return pd.concat(frames, ignore_index=True)
 
 
 # --- fit

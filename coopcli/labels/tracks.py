@@ -17,6 +17,9 @@ accelerations without shifting them in time):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 
@@ -29,6 +32,55 @@ SMOOTH_WINDOW = 0.4  # [s] centred moving average of s and v
 
 class TracksError(CoopError):
     """A tracks table that cannot be labelled (missing columns, unknown routes, bad values)."""
+
+
+def read_tracks_tables(paths: Sequence[Path], scenario: ScenarioMap | None = None) -> pd.DataFrame:
+    """The associated tracks tables (Parquet, from `coop import-dataset`) in `paths`, concatenated.
+
+    Each file is checked on its own, so an error names it: readable, with the columns REQUIRED, at
+    least one row associated with a route (of `scenario`, when given), and no recording that another
+    of the files holds as well (their rows would collide as duplicate (recording, track, t) keys).
+    """
+    frames: list[pd.DataFrame] = []
+    owner: dict[str, Path] = {}
+    for p in map(Path, paths):
+        if not p.is_file():
+            raise TracksError("no such file", path=str(p))
+        try:
+            df = pd.read_parquet(p)
+        except Exception as e:  # pyarrow raises several types for a bad file
+            raise TracksError(f"cannot read Parquet tracks table: {' '.join(str(e).split())}", path=str(p)) from None
+        missing = [c for c in REQUIRED if c not in df.columns]
+        if missing:
+            raise TracksError(f"lacks column(s) {', '.join(missing)} (write it with `coop import-dataset ... --map MAP`)", path=str(p))
+        if df.empty:
+            raise TracksError("the tracks table has no rows (its import read no vehicle)", path=str(p))
+        routes = df["route_id"].dropna().astype(str)
+        if routes.empty:
+            raise TracksError("no vehicle in this table is associated with a route of the map (route_id all null)", path=str(p))
+        if scenario is not None:
+            unknown = sorted(set(routes) - set(scenario.route_index()))
+            if unknown:
+                raise TracksError(
+                    f"route id(s) {', '.join(unknown[:5])} are not routes of map {scenario.name}: the table was "
+                    "imported with another map (pass that one with --map)",
+                    path=str(p),
+                )
+        recordings = sorted(set(df["recording_id"].astype(str)))
+        clash = [r for r in recordings if r in owner]
+        if clash:
+            other = owner[clash[0]]
+            raise TracksError(
+                f"recording(s) {', '.join(clash[:5])} are in {other} too (the same recording imported twice, or two "
+                "datasets that number their recordings alike): give each recording once, or run one command per file "
+                f"(e.g. `coop extract-labels {p} --map MAP -o labels/{p.stem}`; `coop train` takes several labels folders)",
+                path=str(p),
+            )
+        owner.update(dict.fromkeys(recordings, p))
+        frames.append(df)
+    if not frames:
+        raise TracksError("no tracks table given")
+    return pd.concat(frames, ignore_index=True) if len(frames) > 1 else frames[0]
 
 
 def prepare_tracks(tracks: pd.DataFrame, scenario: ScenarioMap, smooth_window: float = SMOOTH_WINDOW) -> pd.DataFrame:

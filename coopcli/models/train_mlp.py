@@ -148,6 +148,30 @@ def load_tables(label_dirs: Sequence[Path], table: str, columns: Sequence[str] =
     return pd.concat(frames, ignore_index=True), fingerprint(files)
 
 
+def _where(label_dirs: Sequence[Path]) -> tuple[str | None, str]:
+    """(path for the error, text naming the folders in the message) of the labels folders."""
+    if len(label_dirs) == 1:
+        return str(label_dirs[0]), "the labels"
+    return None, "the labels folders " + ", ".join(map(str, label_dirs))
+
+
+def _check_samples(df: pd.DataFrame, label_dirs: Sequence[Path], what: str, table: str) -> None:
+    """TrainingError naming the folders unless `df` holds samples of at least 2 recordings."""
+    path, folders = _where(label_dirs)
+    if df.empty:
+        files = f"{table}.parquet has" if path else f"every {table}.parquet has"
+        raise TrainingError(f"no {what} in {folders} ({files} no usable rows: these recordings hold none)", path=path)
+    keys = sorted(set(df["rec_key"]))
+    if len(keys) < 2:
+        k, rec = keys[0].split(":", 1)
+        raise TrainingError(
+            f"the {what} all come from one recording ({rec} of {label_dirs[int(k)]}); a held-out split by recording "
+            "needs at least 2: import more recordings of the site (`coop import-dataset FOLDER` reads every recording "
+            "in it) or pass more labels folders (`coop train ... labels/a labels/b`)",
+            path=path,
+        )
+
+
 def split_by_recording(keys: np.ndarray, val_fraction: float, rng: np.random.Generator) -> np.ndarray:
     """Bool mask of the validation rows: whole recordings."""
     rec = np.array(sorted(set(keys)))
@@ -276,14 +300,15 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
 
     features = GAP_INPUT_SETS[cfg.gap_inputs]
     df, fp = load_tables(label_dirs, "gap", features)
-    if df.empty:
-        raise TrainingError("no gap-acceptance samples in the labels")
+    _check_samples(df, label_dirs, "gap-acceptance samples", "gap")
     rng = np.random.default_rng(cfg.seed)
     val = split_by_recording(df["rec_key"].to_numpy(), cfg.val_fraction, rng)
     x = df[list(features)].to_numpy(float)
     y = df["i_first"].to_numpy(bool).astype(float)
     if len(np.unique(y[~val])) < 2:
-        raise TrainingError("the training split has one class only (every vehicle yielded, or none did)")
+        path, folders = _where(label_dirs)
+        raise TrainingError(f"the training split of {folders} has one class only (every vehicle yielded, or none did): "
+                            "train on more recordings, or another --seed for the split", path=path)
     refit = cfg.refits("gap")
     total = 2 * cfg.epochs if refit else cfg.epochs
     kind = df["scene_kind"].to_numpy()[~val]
@@ -339,8 +364,7 @@ def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
 
     df, fp = load_tables(label_dirs, "acc")
     df = df[np.isfinite(df["a"].to_numpy(float))]
-    if df.empty:
-        raise TrainingError("no acceleration samples in the labels")
+    _check_samples(df, label_dirs, "acceleration samples", "acc")
     rng = np.random.default_rng(cfg.seed)
     val = split_by_recording(df["rec_key"].to_numpy(), cfg.val_fraction, rng)
     x = df[list(ACC_FEATURE_NAMES)].to_numpy(float)

@@ -72,6 +72,11 @@ IND_CASES = {
     "duplicate meta row": (_csv_edit("00_tracksMeta.csv", lambda d: pd.concat([d, d.iloc[:1]])), ["00_tracksMeta.csv", "listed twice"]),
     "non-numeric width": (_csv_edit("00_tracksMeta.csv", _set("width", 2, "wide")), ["00_tracksMeta.csv", "width", "'wide'", "line 4"]),
     "empty tracks file": (_write("00_tracks.csv", ""), ["00_tracks.csv", "empty file"]),
+    "header-only tracks file": (_csv_edit("00_tracks.csv", lambda d: d.iloc[:0]), ["00_tracks.csv", "no track rows"]),
+    "header-only tracks and meta": (
+        lambda f: (_csv_edit("00_tracks.csv", lambda d: d.iloc[:0])(f), _csv_edit("00_tracksMeta.csv", lambda d: d.iloc[:0])(f)),
+        ["00_tracks.csv", "no track rows"],
+    ),
     "ragged tracks file": (_write("00_tracks.csv", (IND_SAMPLE / "00_tracks.csv").read_text().splitlines()[0] + '\n0,1,2\n"unterminated\n'), ["00_tracks.csv"]),
 }
 
@@ -92,7 +97,7 @@ def test_ind_reader_rejects(ind_copy, case):
     one_line(e.value, *fragments)
 
 
-@pytest.mark.parametrize("case", ["non-numeric x", "NaN position", "meta without track", "recordingId differs in tracks", "frameRate column missing", "empty tracks file"])
+@pytest.mark.parametrize("case", ["non-numeric x", "NaN position", "meta without track", "recordingId differs in tracks", "frameRate column missing", "empty tracks file", "header-only tracks and meta"])
 def test_ind_cli_rejects(ind_copy, tmp_path, case):
     edit, fragments = IND_CASES[case]
     edit(ind_copy)
@@ -142,6 +147,7 @@ OPENDD_CASES = {
     "NULL position": (lambda p: _sql(p, "UPDATE rdb1_1 SET UTM_Y = NULL WHERE ID = 9"), ["rdb1_1", "UTM_Y", "empty or NaN", "row ID 9"]),
     "text OBJID": (lambda p: _sql(p, "UPDATE rdb1_1 SET OBJID = 'car' WHERE ID = 3"), ["rdb1_1", "OBJID", "row ID 3"]),
     "missing column": (lambda p: _sql(p, "ALTER TABLE rdb1_1 DROP COLUMN UTM_ANGLE"), ["rdb1_1", "missing columns", "UTM_ANGLE"]),
+    "no rows": (lambda p: _sql(p, "DELETE FROM rdb1_1"), ["rdb1_1", "has no rows"]),
 }
 
 
@@ -152,6 +158,15 @@ def test_opendd_reader_rejects(opendd_copy, case):
     with pytest.raises(DatasetFormatError) as e:
         read_opendd(opendd_copy, "rdb1_1")
     one_line(e.value, str(opendd_copy), *fragments)
+
+
+def test_opendd_cli_rejects_an_empty_measurement(opendd_copy, tmp_path):
+    OPENDD_CASES["no rows"][0](opendd_copy)
+    out = tmp_path / "o"
+    out.mkdir()
+    res = coop("import-dataset", opendd_copy, "--map", MAPS / "roundabout-4.json", "-o", out / "t.parquet", "--offset=-603000,-5802000", cwd=tmp_path)
+    assert_one_error_line(res, f"{opendd_copy}:rdb1_1", "has no rows")
+    assert_no_output(out)
 
 
 def test_opendd_cli_rejects_bad_value(opendd_copy, tmp_path):
@@ -219,6 +234,25 @@ def test_interaction_cli_rejects(interaction_copy, tmp_path):
     res = coop("import-dataset", interaction_copy, "--map", MAPS / "t-junction.json", "-o", out / "t.parquet", cwd=tmp_path)
     assert_one_error_line(res, "column x", "'left'", "line 6")
     assert_no_output(out)
+
+
+def test_interaction_header_only_is_an_error_naming_the_file(interaction_copy, tmp_path):
+    """It imported with exit 0 ("0/0 vehicles") and failed later without a file name."""
+    _csv_edit(interaction_copy.name, lambda d: d.iloc[:0])(interaction_copy.parent)
+    with pytest.raises(DatasetFormatError) as e:
+        read_interaction(interaction_copy)
+    one_line(e.value, "vehicle_tracks_000.csv", "no track rows")
+    out = tmp_path / "o"
+    out.mkdir()
+    res = coop("import-dataset", interaction_copy, "--map", MAPS / "t-junction.json", "-o", out / "t.parquet", cwd=tmp_path)
+    assert_one_error_line(res, str(interaction_copy), "no track rows")
+    assert_no_output(out)
+
+
+def test_interaction_without_pedestrians_is_fine(interaction_copy):
+    ped = interaction_copy.with_name("pedestrian_tracks_000.csv")
+    _csv_edit(ped.name, lambda d: d.iloc[:0])(ped.parent)
+    assert len(read_interaction(interaction_copy).tracks) > 0
 
 
 def test_pedestrian_file_bad_value(interaction_copy):
