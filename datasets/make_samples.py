@@ -3,7 +3,7 @@
     .venv/bin/python datasets/make_samples.py [--seed 5] [--synth]
 
 `--synth` also rewrites the `synth-*` samples of `coop synth-dataset` (the simulator's HDV model;
-one 1-minute recording each, seed 2; openDD with 5 vehicles in the scene to keep the file ~1 MB).
+two 24 s recordings each, seed 2; openDD with 5 vehicles in the scene to keep the file under 1 MB).
 They are left out by default: they come from the compiled simulator, whose floating-point results
 may differ in the last bits between machines, while the samples below are byte-for-byte
 reproducible (tests/datasets/test_dataset_cli.py).
@@ -13,7 +13,9 @@ speed limit and a 2 m/s^2 lateral-acceleration curve limit, looked ahead 30 m), 
 their path, and yield at the stop line of a conflict zone to a prioritized vehicle that is in the
 zone or, moving, reaches it within 4 s (right of way from the map). A few pedestrians walk straight across.
 Samples are recorded inside the drone's field of view (scene radius + 30 m) and written by coop's
-own writers in each layout (see datasets/README.md for the frames and offsets).
+own writers in each layout (see datasets/README.md for the frames and offsets). Each sample holds
+RECORDINGS recordings (the README's workflow trains with a split by recording), each drawn from its
+own random stream (seed, sample, recording).
 """
 
 from __future__ import annotations
@@ -44,6 +46,13 @@ A_LAT = 2.0  # [m/s^2] lateral acceleration that sets the curve speed
 LOOKAHEAD = 30.0  # [m] curve speed looked ahead
 YIELD_TIME = 4.0  # [s] a prioritized vehicle this close to the zone is yielded to
 FOV_MARGIN = 30.0  # [m] field of view = scene radius + this
+
+# Every sample holds RECORDINGS recordings, so the README's workflow runs on it (training splits by
+# recording; extract-labels takes one import with all of them). Lengths keep the files small.
+RECORDINGS = 3
+IND_SECONDS, IND_VEHICLES = 20.0, 10  # 25 Hz
+OPENDD_SECONDS, OPENDD_VEHICLES = 15.0, 8  # 29.97 Hz
+INTERACTION_SECONDS, INTERACTION_VEHICLES = 40.0, 12  # 10 Hz
 
 
 @dataclass
@@ -210,15 +219,16 @@ SYNTH_SAMPLES = (  # (folder, map, format, vehicles in the scene)
     ("synth-interaction-t-junction", "t-junction", "interaction", (3, 10)),
 )
 SYNTH_SEED = 2
+SYNTH_MINUTES, SYNTH_RECORDING_MINUTES = 0.8, 0.4  # two 24 s recordings per sample
 
 
 def synth_samples(out: Path) -> None:
-    """The `coop synth-dataset` samples (as `coop synth-dataset --minutes 1 --recording-minutes 1 --seed 2`)."""
+    """The `coop synth-dataset` samples (as `coop synth-dataset --minutes 0.8 --recording-minutes 0.4 --seed 2`)."""
     from coopcli.experiments.synth_dataset import SynthParams, write_synth_dataset
 
     for folder, name, fmt, (lo, hi) in SYNTH_SAMPLES:
         shutil.rmtree(out / folder, ignore_errors=True)
-        params = SynthParams(minutes=1.0, recording_minutes=1.0, min_vehicles=lo, max_vehicles=hi, seed=SYNTH_SEED)
+        params = SynthParams(minutes=SYNTH_MINUTES, recording_minutes=SYNTH_RECORDING_MINUTES, min_vehicles=lo, max_vehicles=hi, seed=SYNTH_SEED)
         for r in write_synth_dataset(load_scenario(MAPS / f"{name}.json"), fmt, out / folder, params):
             print(f"{folder}: demand {r.demand}, {r.vehicles} vehicles, longest stand {r.longest_stand:.0f} s, "
                   f"{'stall-free' if r.stall_free else 'NOT stall-free'} after {r.tries} tries")
@@ -230,20 +240,24 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=HERE)
     ap.add_argument("--synth", action="store_true", help="also rewrite the synth-* samples (coop synth-dataset)")
     args = ap.parse_args()
-    rng = np.random.default_rng(args.seed)
     out: Path = args.out
+
+    def rng(sample: int, k: int) -> np.random.Generator:
+        """One stream per (sample, recording): a sample's recordings do not shift the others'."""
+        return np.random.default_rng([args.seed, sample, k])
 
     ind_dir = out / "ind-main-road" / "data"
     shutil.rmtree(out / "ind-main-road", ignore_errors=True)
     m = load_scenario(MAPS / "main-road.json")
-    df = recording(m, rng, "00", rate=25.0, duration=40.0, n_vehicles=14, first_vehicle=0)
-    write_ind(df, ind_dir, 0, frame_rate=25.0, utm_origin=IND_UTM_ORIGIN, decimals=3)
+    for k in range(RECORDINGS):
+        df = recording(m, rng(0, k), f"{k:02d}", rate=25.0, duration=IND_SECONDS, n_vehicles=IND_VEHICLES, first_vehicle=0)
+        write_ind(df, ind_dir, k, frame_rate=25.0, utm_origin=IND_UTM_ORIGIN, decimals=2)
 
     shutil.rmtree(out / "opendd-roundabout-4", ignore_errors=True)
     m = load_scenario(MAPS / "roundabout-4.json")
     meas = {}
-    for k in (1, 2):
-        df = recording(m, rng, f"rdb1_{k}", rate=29.97, duration=30.0, n_vehicles=12)
+    for k in range(1, RECORDINGS + 1):
+        df = recording(m, rng(1, k), f"rdb1_{k}", rate=29.97, duration=OPENDD_SECONDS, n_vehicles=OPENDD_VEHICLES)
         df["x"] += OPENDD_OFFSET[0]
         df["y"] += OPENDD_OFFSET[1]
         meas[f"rdb1_{k}"] = df
@@ -251,8 +265,10 @@ def main() -> None:
 
     shutil.rmtree(out / "interaction-t-junction", ignore_errors=True)
     m = load_scenario(MAPS / "t-junction.json")
-    df = recording(m, rng, "T_JUNCTION/000", rate=10.0, duration=50.0, n_vehicles=16, first_ped=PEDESTRIAN_ID_BASE + 1)
-    write_interaction(df, out / "interaction-t-junction" / "recorded_trackfiles" / "T_JUNCTION" / "vehicle_tracks_000.csv", decimals=3)
+    for k in range(RECORDINGS):
+        df = recording(m, rng(2, k), f"T_JUNCTION/{k:03d}", rate=10.0, duration=INTERACTION_SECONDS, n_vehicles=INTERACTION_VEHICLES,
+                       first_ped=PEDESTRIAN_ID_BASE + 1)
+        write_interaction(df, out / "interaction-t-junction" / "recorded_trackfiles" / "T_JUNCTION" / f"vehicle_tracks_{k:03d}.csv", decimals=3)
     if args.synth:
         synth_samples(out)
     for p in sorted(out.rglob("*")):

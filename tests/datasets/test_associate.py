@@ -47,7 +47,7 @@ def test_samples_associate(path, map_name, offset):
         tracks, alignment = align(ref.read(), scenario, offset)
         assert alignment.on_map_share > 0.9
         out, summary = associate(tracks, scenario)
-        assert summary.vehicles >= 10 and summary.vrus >= 2
+        assert summary.vehicles >= 6 and summary.vrus >= 2
         assert summary.associated_share >= 0.9
         assoc = out[out["route_id"].notna()]
         assert assoc["lateral"].abs().max() < 1.0  # the samples weave 0.15 m about the centerline

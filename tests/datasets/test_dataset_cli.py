@@ -32,9 +32,9 @@ def assert_no_output(folder: Path) -> None:
 @pytest.mark.parametrize(
     ("sample", "map_name", "extra", "n_recordings"),
     [
-        (IND_SAMPLE.parent, "main-road", [], 1),
-        (OPENDD_SAMPLE, "roundabout-4", [f"--offset={-OPENDD_OFFSET[0]},{-OPENDD_OFFSET[1]}"], 2),
-        (INTERACTION_SAMPLE.parents[2], "t-junction", ["--format", "interaction"], 1),
+        (IND_SAMPLE.parent, "main-road", [], 3),
+        (OPENDD_SAMPLE, "roundabout-4", [f"--offset={-OPENDD_OFFSET[0]},{-OPENDD_OFFSET[1]}"], 3),
+        (INTERACTION_SAMPLE.parents[2], "t-junction", ["--format", "interaction"], 3),
     ],
 )
 def test_import_each_sample(tmp_path, sample, map_name, extra, n_recordings):

@@ -14,12 +14,14 @@ from tests.datasets.helpers import IND_SAMPLE, INTERACTION_SAMPLE, OPENDD_SAMPLE
 
 
 def test_samples_detected():
-    (ind,) = find_recordings(IND_SAMPLE.parent)
-    assert ind.format is DatasetFormat.IND and ind.recording_id == "00"
+    # every sample holds 3 recordings, so the README's workflow (training splits by recording) runs on it
+    refs = find_recordings(IND_SAMPLE.parent)
+    assert [r.format for r in refs] == [DatasetFormat.IND] * 3 and [r.recording_id for r in refs] == ["00", "01", "02"]
     refs = find_recordings(OPENDD_SAMPLE)
-    assert [r.format for r in refs] == [DatasetFormat.OPENDD] * 2 and [r.recording_id for r in refs] == ["rdb1_1", "rdb1_2"]
-    (inter,) = find_recordings(INTERACTION_SAMPLE.parents[2])
-    assert inter.format is DatasetFormat.INTERACTION and inter.recording_id == "T_JUNCTION/000"
+    assert [r.format for r in refs] == [DatasetFormat.OPENDD] * 3 and [r.recording_id for r in refs] == ["rdb1_1", "rdb1_2", "rdb1_3"]
+    refs = find_recordings(INTERACTION_SAMPLE.parents[2])
+    assert [r.format for r in refs] == [DatasetFormat.INTERACTION] * 3
+    assert [r.recording_id for r in refs] == ["T_JUNCTION/000", "T_JUNCTION/001", "T_JUNCTION/002"]
     # Any file of a levelX recording stands for the recording; the pedestrian file for its vehicle file.
     assert find_recordings(IND_SAMPLE / "00_recordingMeta.csv")[0].path == IND_SAMPLE / "00_tracks.csv"
     assert find_recordings(INTERACTION_SAMPLE.with_name("pedestrian_tracks_000.csv"))[0].path == INTERACTION_SAMPLE
