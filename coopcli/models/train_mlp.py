@@ -166,7 +166,7 @@ def _check_samples(df: pd.DataFrame, label_dirs: Sequence[Path], what: str, tabl
         k, rec = keys[0].split(":", 1)
         raise TrainingError(
             f"the {what} all come from one recording ({rec} of {label_dirs[int(k)]}); a held-out split by recording "
-            "needs at least 2: import more recordings of the site (`coop import-dataset FOLDER` reads every recording "
+            "needs at least 2 recordings: import more recordings of the site (`coop import-dataset FOLDER` reads every recording "
             "in it) or pass more labels folders (`coop train ... labels/a labels/b`)",
             path=path,
         )
