@@ -96,23 +96,25 @@ def repair_osm(data: bytes) -> CheckedOsm:
     root = parse_xml(data, root_tag="osm")
     repairs: list[MapRepair] = []
     changed = False
+    dropped: set[tuple[str, int | None]] = set()  # (tag, id) of what this pass removed
+    deleted: set[tuple[str, int | None]] = set()  # ... and of what the file marks deleted
 
     def drop(el: ET.Element, name: str, reason: str) -> None:
         nonlocal changed
         root.remove(el)
+        dropped.add((el.tag, _id(el)))
         repairs.append(MapRepair(name, "dropped", reason))
         changed = True
 
     names: dict[int, str] = {}  # every id in the file -> "lanelet 22", "way 14", ...
     seen: set[tuple[str, int]] = set()
-    deleted: set[int] = set()
     for el in list(root):
         if el.tag not in ("node", "way", "relation"):
             continue
         i = _id(el)
         if el.get("action") == "delete":  # not part of the map (lanelet2 skips it as well)
             root.remove(el)
-            deleted.add(i)
+            deleted.add((el.tag, i))
             changed = True
             continue
         name = _relation_name(el) if el.tag == "relation" else el.tag
@@ -162,8 +164,8 @@ def repair_osm(data: bytes) -> CheckedOsm:
                     continue
                 rel.remove(m)
                 changed = True
-                role, what = m.get("role", ""), f"{m.get('type')} {m.get('ref')}"
-                fate = "was dropped" if _id(m) in names else "is marked deleted" if _id(m) in deleted else "is not in the file"
+                role, what, key = m.get("role", ""), f"{m.get('type')} {m.get('ref')}", (m.get("type", ""), _id(m))
+                fate = "was dropped" if key in dropped else "is marked deleted" if key in deleted else "is not in the file"
                 if name.startswith("lanelet") and role in BORDER_ROLES:
                     gone[role] = f"{what}, which {fate}"  # judged with the other borders below
                 else:
