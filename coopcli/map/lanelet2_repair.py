@@ -10,9 +10,10 @@ in plain Python, and a cleaned copy is what lanelet2 sees:
 - a way loses its references to nodes that do not exist; a way left without nodes is dropped;
 - a relation loses its members that do not exist (nodes, ways, relations, in that order, until
   nothing changes: a dropped lanelet is a missing member of the rules that refer to it);
-- a lanelet needs exactly one left and one right border, each a way of >= 2 nodes. A border drawn
-  as several ways that join end to end (a way split in JOSM) is repaired into one new way; a border
-  that is missing, not a way, too short, or of several ways that do not join drops the lanelet.
+- a lanelet needs exactly one left and one right border, each a way of >= 2 nodes, not the same
+  line. A border drawn as several ways that join end to end (a way split in JOSM) is repaired into
+  one new way; a border that is missing, not a way, too short, or of several ways that do not join,
+  or borders that are one line, drop the lanelet.
 
 Every change is a `MapRepair`; ids are the file's own. Faults lanelet2 still reports after this
 are added by the reader (`residual_repairs`).
@@ -202,6 +203,7 @@ def _borders(rel: ET.Element, way_nodes: dict[int, list[int]], gone: dict[str, s
     """Why the lanelet `rel` cannot be loaded (None if it can), and the borders drawn as several
     ways that join end to end: [(role, way ids, joined node ids)]."""
     joins = []
+    lines: dict[str, list[int]] = {}
     for role in BORDER_ROLES:
         members = [m for m in rel.findall("member") if m.get("role") == role]
         if role in gone:
@@ -218,6 +220,9 @@ def _borders(rel: ET.Element, way_nodes: dict[int, list[int]], gone: dict[str, s
             return f"its {role} border (way {', '.join(map(str, refs))}) has fewer than 2 nodes", []
         if len(members) > 1:
             joins.append((role, refs, line))
+        lines[role] = line
+    if lines["left"] == lines["right"] or lines["left"] == lines["right"][::-1]:
+        return "its left and right borders are the same line (a lanelet of no width)", []
     return None, joins
 
 

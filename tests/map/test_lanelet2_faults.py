@@ -174,3 +174,12 @@ def test_nodes_without_position_and_deleted_elements_do_not_exist():
         "way 11: repaired: dropped a reference to a missing node (9)",
         "lanelet 20: dropped: its right border way 12, which is marked deleted",
     ]
+
+
+def test_a_lanelet_whose_borders_are_one_line_is_dropped():
+    body = NODES + "<way id='11'><nd ref='1'/><nd ref='2'/></way><way id='12'><nd ref='2'/><nd ref='1'/></way>" + (
+        f"<relation id='20'><member type='way' ref='11' role='left'/><member type='way' ref='12' role='right'/>{LANELET}</relation>"
+    )
+    assert [str(r) for r in repair_osm(_osm(body)).repairs] == [
+        "lanelet 20: dropped: its left and right borders are the same line (a lanelet of no width)"
+    ]
