@@ -38,8 +38,8 @@ def read_tracks_tables(paths: Sequence[Path], scenario: ScenarioMap | None = Non
     """The associated tracks tables (Parquet, from `coop import-dataset`) in `paths`, concatenated.
 
     Each file is checked on its own, so an error names it: readable, with the columns REQUIRED, at
-    least one row associated with a route (of `scenario`, when given), and no recording that another
-    of the files holds as well (their rows would collide as duplicate (recording, track, t) keys).
+    least one row associated with a route (of `scenario`, when given), no duplicate (recording,
+    track, t) key, and no recording that another of the files holds as well (their rows would collide).
     """
     frames: list[pd.DataFrame] = []
     owner: dict[str, Path] = {}
@@ -66,6 +66,14 @@ def read_tracks_tables(paths: Sequence[Path], scenario: ScenarioMap | None = Non
                     "imported with another map (pass that one with --map)",
                     path=str(p),
                 )
+        dup = df.duplicated(["recording_id", "track_id", "t"])
+        if dup.any():
+            row = df[dup].iloc[0]
+            raise TracksError(
+                f"{int(dup.sum())} duplicate (recording_id, track_id, t) rows, first: recording {row['recording_id']}, track "
+                f"{row['track_id']}, t = {float(row['t']):g} s (tables joined by hand?): write it again with `coop import-dataset`",
+                path=str(p),
+            )
         recordings = sorted(set(df["recording_id"].astype(str)))
         clash = [r for r in recordings if r in owner]
         if clash:

@@ -77,6 +77,14 @@ def test_one_recording_in_two_tables_names_both_files_and_the_fix(work, tmp_path
     assert not (tmp_path / "l").exists()
 
 
+def test_duplicate_rows_in_one_table_name_the_file(work, tmp_path):
+    doubled = tmp_path / "doubled.parquet"
+    one = pd.read_parquet(work / "one.parquet")
+    pd.concat([one, one.iloc[:3]], ignore_index=True).to_parquet(doubled)
+    res = coop("extract-labels", doubled, "--map", MAP, "-o", tmp_path / "l", cwd=REPO)
+    one_error_line(res, "doubled.parquet", "3 duplicate (recording_id, track_id, t) rows", "recording T_JUNCTION/000", "coop import-dataset")
+
+
 def test_tracks_of_another_map_name_the_file(work, tmp_path):
     res = coop("extract-labels", work / "tracks.parquet", "--map", MAPS / "main-road.json", "-o", tmp_path / "l", cwd=REPO)
     one_error_line(res, "tracks.parquet", "not routes of map main-road", "--map")
