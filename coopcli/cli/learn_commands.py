@@ -15,7 +15,8 @@ from coopcli.errors import CoopError, UsageError
 
 DEFAULT_MODELS = Path(__file__).resolve().parents[2] / "models"
 
-train_app = typer.Typer(help="Train the driver models (MLP_gap, MLP_acc) on extracted labels.", no_args_is_help=True)
+train_app = typer.Typer(help="Train the driver models (MLP_gap, MLP_acc) on extracted labels.", no_args_is_help=True,
+                      rich_markup_mode=None)
 app.add_typer(train_app, name="train")
 
 

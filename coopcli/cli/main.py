@@ -14,6 +14,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help is plain text: rich markup would eat units [s] and extras 'coopcli[sumo]'
 )
 
 # Commands register themselves on `app` when their module is imported.
