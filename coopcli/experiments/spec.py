@@ -190,7 +190,7 @@ def parse_ints(text: str, name: str = "value") -> tuple[int, ...]:
                 a, b = part.split("-", 1)
                 lo, hi = int(a), int(b)
                 if hi < lo:
-                    raise ValueError
+                    raise SweepError(f"{name}: the range {part} is reversed (write {hi}-{lo})")
                 out.extend(range(lo, hi + 1))
             else:
                 out.append(int(part))
