@@ -7,37 +7,34 @@ from typing import Annotated, Optional
 
 import typer
 
-from coopcli.cli.main import app
-from coopcli.cli.options import check_output, pair
+from coopcli.cli.choices import DatasetFormat
+from coopcli.cli.options import check_inputs, check_output, force_option, maps_option, one_map, output_option, pair
+from coopcli.cli.progress import progress
 
 
-@app.command("import-dataset")
 def import_dataset_cmd(
     path: Annotated[Path, typer.Argument(help="recording file or folder: inD/levelX data folder, openDD trajectories sqlite, INTERACTION vehicle_tracks_NNN.csv")],
-    map_file: Annotated[Path, typer.Option("--map", help="scenario map JSON (from import-map) to associate the tracks with")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Parquet file of associated tracks to write")],
-    dataset_format: Annotated[str, typer.Option("--format", help="auto | ind | opendd | interaction")] = "auto",
+    maps: Annotated[list[str], maps_option("scenario map JSON (from import-map) to associate the tracks with")],
+    output: Annotated[Path, output_option("Parquet file of associated tracks to write")],
+    dataset_format: Annotated[DatasetFormat, typer.Option("--format", help="recording layout (auto: told by the files)")] = DatasetFormat.auto,
     recordings: Annotated[Optional[str], typer.Option(help="selection of recordings, e.g. 07-17 or 07,09 or rdb1_3")] = None,
     offset: Annotated[Optional[str], typer.Option(help="DX,DY [m] added to every track position (after the known frame offsets)")] = None,
-    force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
+    force: Annotated[bool, force_option()] = False,
 ) -> None:
     """Import drone recordings: canonical tracks, aligned with a map, each vehicle on its route."""
-    from rich.console import Console
-    from rich.progress import Progress
-
+    shift = pair(offset, "--offset") or (0.0, 0.0)
+    map_file = one_map(maps)
+    check_inputs([path], "recording file or folder")
+    check_output(output, force)
     from coopcli.datasets.detect import find_recordings
     from coopcli.datasets.importer import RecordingReport, import_recordings
     from coopcli.fileio import atomic_write
     from coopcli.map.scenario_io import load_scenario
 
-    check_output(output, force)
-    shift = pair(offset, "--offset") or (0.0, 0.0)
     scenario = load_scenario(map_file)
-    refs = find_recordings(path, dataset_format, recordings)
+    refs = find_recordings(path, dataset_format.value, recordings)
     lines: list[str] = []
-
-    with Progress(console=Console(stderr=True), transient=True) as progress:
-        task = progress.add_task("recordings", total=len(refs))
+    with progress("import", total=len(refs), unit="recordings") as bar:
 
         def done(r: RecordingReport) -> None:
             s = r.summary
@@ -47,7 +44,7 @@ def import_dataset_cmd(
                 f"({s.vehicles_in_scene} in the scene), {share} associated, {s.vrus} VRUs kept aside"
                 + (f", {s.others} others kept aside" if s.others else "")
             )
-            progress.advance(task)
+            bar.advance()
 
         tracks, reports = import_recordings(refs, scenario, shift, on_recording=done)
     atomic_write(output, lambda tmp: tracks.to_parquet(tmp, index=False))

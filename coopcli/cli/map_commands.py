@@ -7,40 +7,38 @@ from typing import Annotated, Optional
 
 import typer
 
-from coopcli.cli.main import app
-from coopcli.cli.options import check_output, pair
+from coopcli.cli.choices import MapFormat, Projection, SceneKind
+from coopcli.cli.options import check_inputs, check_output, force_option, map_paths, maps_option, output_option, pair
+from coopcli.errors import UsageError
 
 
-@app.command("import-map")
 def import_map_cmd(
-    map_file: Annotated[Path, typer.Argument(help="OpenDRIVE .xodr, Lanelet2 .osm, openDD map_rdbN.sqlite or shapefile folder")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="scenario map JSON to write")],
-    origin: Annotated[Optional[str], typer.Option(help="LAT,LON projection origin (Lanelet2), e.g. 49.0,8.4")] = None,
-    projection: Annotated[str, typer.Option(help="Lanelet2 projection: local | utm")] = "local",
+    output: Annotated[Path, output_option("scenario map JSON to write")],
+    source: Annotated[Optional[Path], typer.Argument(help="OpenDRIVE .xodr, Lanelet2 .osm, openDD map_rdbN.sqlite or shapefile folder (or --map)", show_default=False)] = None,
+    map_option: Annotated[Optional[Path], typer.Option("--map", help="the map to import (same as the argument)", metavar="MAP")] = None,
+    origin: Annotated[Optional[str], typer.Option(help="LAT,LON [deg] projection origin (Lanelet2), e.g. 49.0,8.4")] = None,
+    projection: Annotated[Projection, typer.Option(help="Lanelet2 projection")] = Projection.local,
     offset: Annotated[Optional[str], typer.Option(help="DX,DY [m] added to every map coordinate")] = None,
     junction: Annotated[Optional[str], typer.Option(help="junction id to use as the scene")] = None,
     center: Annotated[Optional[str], typer.Option(help="X,Y [m]: scene centre (with --radius)")] = None,
-    radius: Annotated[Optional[float], typer.Option(help="scene radius [m] around --center (default 60)")] = None,
+    radius: Annotated[Optional[float], typer.Option(min=1.0, help="scene radius [m] around --center (default 60)")] = None,
     priority_file: Annotated[Optional[Path], typer.Option(help="TOML: major_entries / major_roads override right of way")] = None,
-    map_format: Annotated[str, typer.Option("--format", help="auto | opendrive | lanelet2 | opendd")] = "auto",
-    force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
+    map_format: Annotated[MapFormat, typer.Option("--format", help="map format (auto: told by content)")] = MapFormat.auto,
+    force: Annotated[bool, force_option()] = False,
 ) -> None:
     """Import a map: routes, conflict zones and right of way of one scene, as JSON."""
+    if (source is None) == (map_option is None):
+        raise UsageError("give the map to import once: as the argument MAP or with --map", where="coop import-map")
+    src = source or map_option
+    opts = dict(origin=pair(origin, "--origin"), offset=pair(offset, "--offset") or (0.0, 0.0),
+                center=pair(center, "--center"))
+    check_inputs([src] + ([priority_file] if priority_file else []))
+    check_output(output, force)
     from coopcli.map.importer import ImportOptions, import_map
     from coopcli.map.scenario_io import save_scenario
 
-    check_output(output, force)
-    opts = ImportOptions(
-        format=map_format,
-        origin=pair(origin, "--origin"),
-        projection=projection,
-        offset=pair(offset, "--offset") or (0.0, 0.0),
-        junction=junction,
-        center=pair(center, "--center"),
-        radius=radius,
-        priority_file=priority_file,
-    )
-    scenario = import_map(map_file, opts)
+    scenario = import_map(src, ImportOptions(format=map_format.value, projection=projection.value, junction=junction,
+                                             radius=radius, priority_file=priority_file, **opts))
     save_scenario(scenario, output)
     n_pairs = sum(len(z.priority) for z in scenario.conflict_zones)
     typer.echo(
@@ -49,37 +47,38 @@ def import_map_cmd(
     )
 
 
-@app.command("show-map")
 def show_map_cmd(
-    map_file: Annotated[Path, typer.Argument(help="scenario map JSON (from import-map)")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="picture to write (.png, .svg, .pdf)")],
-    dpi: Annotated[int, typer.Option(help="resolution of a PNG")] = 150,
-    label_routes: Annotated[bool, typer.Option(help="write route ids along the routes")] = False,
-    force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
+    output: Annotated[Path, output_option("picture to write (.png, .svg, .pdf); with several maps a folder for MAP-NAME.png each")],
+    maps_arg: Annotated[Optional[list[str]], typer.Argument(help="scenario map JSON (from import-map); same as --map", show_default=False, metavar="[MAP]...")] = None,
+    maps: Annotated[Optional[list[str]], maps_option()] = None,
+    dpi: Annotated[int, typer.Option(min=1, help="resolution of a PNG [dots per inch]")] = 150,
+    label_routes: Annotated[bool, typer.Option("--label-routes", help="write route ids along the routes")] = False,
+    force: Annotated[bool, force_option()] = False,
 ) -> None:
     """Draw a scenario map: lanes, routes, conflict zones, stop and target lines, right of way."""
+    paths = map_paths([*(maps_arg or []), *(maps or [])])
+    pictures = [output] if len(paths) == 1 else [output / f"{p.stem}.png" for p in paths]
+    for pic in pictures:
+        check_output(pic, force)
     from coopcli.map.scenario_io import load_scenario
     from coopcli.report.map_plot import render_map
 
-    check_output(output, force)
-    scenario = load_scenario(map_file)
-    render_map(scenario, output, dpi=dpi, label_routes=label_routes)
-    typer.echo(f"{output}: {scenario.name} ({scenario.kind.value})")
+    if len(paths) > 1:
+        output.mkdir(parents=True, exist_ok=True)
+    for path, pic in zip(paths, pictures):
+        scenario = load_scenario(path)
+        render_map(scenario, pic, dpi=dpi, label_routes=label_routes)
+        typer.echo(f"{pic}: {scenario.name} ({scenario.kind.value})")
 
 
-@app.command("generate-map")
 def generate_map_cmd(
-    kind: Annotated[str, typer.Argument(help="main-road | t-junction | right-before-left | roundabout-3 | roundabout-4 | roundabout-5 | narrowing")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="OpenDRIVE file to write")],
-    force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
+    kind: Annotated[SceneKind, typer.Argument(help="the parametric scene kind")],
+    output: Annotated[Path, output_option("OpenDRIVE file to write")],
+    force: Annotated[bool, force_option()] = False,
 ) -> None:
     """Write a parametric scene as OpenDRIVE (then `coop import-map` it)."""
+    check_output(output, force)
     from coopcli.map.generate import GeneratedKind, write_map
 
-    try:
-        gk = GeneratedKind(kind)
-    except ValueError:
-        raise typer.BadParameter(f"unknown kind '{kind}' (one of {', '.join(k.value for k in GeneratedKind)})", param_hint="KIND") from None
-    check_output(output, force)
-    write_map(gk, output, force=force)
-    typer.echo(f"{output}: {kind}")
+    write_map(GeneratedKind(kind.value), output, force=force)
+    typer.echo(f"{output}: {kind.value}")

@@ -1,4 +1,4 @@
-"""Simulation commands: simulate (a sweep into a resumable SQLite results store) and report."""
+"""Simulation commands: simulate (a sweep into a resumable SQLite results store), report and render."""
 
 from __future__ import annotations
 
@@ -7,83 +7,84 @@ from typing import Annotated, Optional
 
 import typer
 
-from coopcli.cli.main import app
-from coopcli.cli.options import check_output
+from coopcli.cli.choices import Backend, Fallback, PlannerName, Preset, Simulator
+from coopcli.cli.options import (DEFAULT_JOBS, check_inputs, check_output, force_option, jobs_option, map_paths, maps_option,
+                                 models_option, one_map, output_option, seed_option)
+from coopcli.cli.progress import progress
+from coopcli.errors import UsageError
 
-CSV_COLUMNS = ["map", "scene_kind", "planner", "cav_share", "seed", "status", "wait_time_s", "throughput_per_h",
-               "stopped_share", "critical_pet_share", "collisions_cav_cav", "collisions_other", "max_cycle_ms"]
 
-
-@app.command("simulate")
 def simulate_cmd(
-    output: Annotated[Path, typer.Option("-o", "--output", help="results store (SQLite) to write; an existing one is resumed")],
-    map_files: Annotated[Optional[list[Path]], typer.Option("--map", help="scenario map JSON (repeatable)")] = None,
-    maps: Annotated[Optional[str], typer.Option(help="glob of scenario maps, e.g. 'maps/*.json'")] = None,
-    planner: Annotated[Optional[str], typer.Option(help="one planner: none | nc | fifo | heur | opt")] = None,
+    output: Annotated[Path, output_option("results store (SQLite) to write; an existing one is resumed")],
+    maps: Annotated[Optional[list[str]], maps_option("scenario map JSON; repeatable, globs allowed ('maps/*.json')")] = None,
+    planner: Annotated[Optional[list[PlannerName]], typer.Option(help="a planner; repeatable")] = None,
     planners: Annotated[Optional[str], typer.Option(help="planners, comma-separated: none,nc,fifo,heur,opt")] = None,
-    cav_share: Annotated[Optional[float], typer.Option(help="one CAV share in [0, 1]")] = None,
+    cav_share: Annotated[Optional[float], typer.Option(min=0.0, max=1.0, help="one CAV share in [0, 1]")] = None,
     cav_shares: Annotated[Optional[str], typer.Option(help="CAV shares: A,B,C or START:STOP:STEP (STOP included)")] = None,
-    seeds: Annotated[Optional[str], typer.Option(help="seeds: N, A-B (both included) or A,B,C")] = None,
+    seeds: Annotated[Optional[str], typer.Option("--seeds", "--seed", help="seeds: N, A-B (both included) or A,B,C")] = None,
     duration: Annotated[Optional[float], typer.Option(help="simulated time per run [s] (default 60)")] = None,
     dt: Annotated[Optional[float], typer.Option(help="simulation step [s] (default 0.1)")] = None,
     latency: Annotated[Optional[float], typer.Option(help="V2X delay of planner messages [s] (default 0.1, SimConfig)")] = None,
     n_vehicles: Annotated[Optional[int], typer.Option(help="vehicles in the scene (default 10)")] = None,
     config: Annotated[Optional[Path], typer.Option(help="sweep TOML (see examples/sweep.toml); options given here override it")] = None,
-    preset: Annotated[Optional[str], typer.Option(help="a predefined sweep: paper (316 scenarios over 13 scenes x 5 planners x 11 CAV shares x 60 s); a config file and options override it")] = None,
+    preset: Annotated[Optional[Preset], typer.Option(help="a predefined sweep: paper (316 scenarios over 13 scenes x 5 planners x 11 CAV shares x 60 s); a config file and options override it")] = None,
     scale: Annotated[float, typer.Option(help="with --preset: run this fraction of its scenarios (at least 1 per scene kind), e.g. 0.1")] = 1.0,
-    jobs: Annotated[int, typer.Option(help="parallel runs (-1: all cores)")] = -1,
-    backend: Annotated[str, typer.Option(help="loky (this machine) | dask | ray")] = "loky",
+    jobs: Annotated[int, jobs_option()] = DEFAULT_JOBS,
+    backend: Annotated[Backend, typer.Option(help="loky (this machine) | dask | ray")] = Backend.loky,
     address: Annotated[Optional[str], typer.Option(help="dask scheduler / ray cluster address (with --backend dask|ray)")] = None,
-    realtime: Annotated[bool, typer.Option(help="real-time planning: a cycle over the 200 ms budget keeps the previous maneuver (enters the run id)")] = False,
-    fallback: Annotated[Optional[str], typer.Option(help="with --realtime: what an OPT overrun sends: keep (previous maneuver) | heur (HEUR's set)")] = None,
+    realtime: Annotated[bool, typer.Option("--realtime", help="real-time planning: a cycle over the 200 ms budget keeps the previous maneuver (enters the run id)")] = False,
+    fallback: Annotated[Optional[Fallback], typer.Option(help="with --realtime: what an OPT overrun sends: keep (previous maneuver) | heur (HEUR's set)")] = None,
     log_plans: Annotated[Optional[Path], typer.Option(help="write the planner's maneuvers to FILE (one file per run: FILE.<run id> for sweeps)")] = None,
     save_tracks: Annotated[Optional[Path], typer.Option(help="folder for each run: <run id>.npz (whole run, for coop render), .parquet (canonical tracks) and _ind/ (inD layout)")] = None,
-    progress: Annotated[bool, typer.Option(help="show a progress bar")] = True,
-    simulator: Annotated[str, typer.Option(help="native | sumo (HDVs by SUMO, CAVs and planner by coop; needs pip install 'coopcli[sumo]'); sumo enters the run id")] = "native",
-    prediction_models: Annotated[Optional[Path], typer.Option("--prediction-models", help="folder with gap/ and acc/ (MLP_gap, MLP_acc) for the planner's prediction instead of IDM + rule gap acceptance; its path and file hash enter the run id")] = None,
+    show_progress: Annotated[bool, typer.Option("--progress/--no-progress", help="show a progress bar (on a terminal)")] = True,
+    simulator: Annotated[Simulator, typer.Option(help="native | sumo (HDVs by SUMO, CAVs and planner by coop; needs pip install 'coopcli[sumo]'); sumo enters the run id")] = Simulator.native,
+    models: Annotated[Optional[Path], models_option("models folder with gap/ and acc/ (MLP_gap, MLP_acc) for the planner's prediction instead of IDM + rule gap acceptance; its path and file hash enter the run id")] = None,
 ) -> None:
     """Simulate maps x planners x CAV shares x seeds into a results store; a rerun does only what is missing."""
+    if planner and planners is not None:
+        raise UsageError("give --planner or --planners, not both", where="--planners")
+    if cav_share is not None and cav_shares is not None:
+        raise UsageError("give --cav-share or --cav-shares, not both", where="--cav-shares")
+    if preset is not None and maps:
+        raise UsageError("chooses the maps: leave out --map", where="--preset")
+    if preset is None and scale != 1.0:
+        raise UsageError("needs --preset", where="--scale")
+    if fallback is not None and not realtime:
+        raise UsageError("applies to --realtime runs only", where="--fallback")
+    map_list = [str(p) for p in map_paths(maps)] if maps else []
+    planner_list = _planners_option(planner, planners)
+    seed_list = _seeds_option(seeds, preset)
+    check_inputs([p for p in (config, models) if p is not None])
     from coopcli.experiments import SweepSpec, load_spec_file, parse_floats, run_sweep
     from coopcli.experiments.runner import require_simulator
-    from coopcli.experiments.spec import expand_map_globs
-    from coopcli.errors import UsageError
 
     require_simulator()
-    if planner is not None and planners is not None:
-        raise UsageError("give --planner or --planners, not both")
-    if cav_share is not None and cav_shares is not None:
-        raise UsageError("give --cav-share or --cav-shares, not both")
-    map_list = [str(m) for m in (map_files or [])] + ([maps] if maps else [])
     file_values = {}
     if preset is not None:
         from coopcli.experiments.preset import preset_values
 
-        if map_list:
-            raise UsageError("--preset chooses the maps: leave out --map/--maps")
-        file_values = preset_values(preset, scale)
-    elif scale != 1.0:
-        raise UsageError("--scale needs --preset")
+        file_values = preset_values(preset.value, scale)
     if config is not None:
         cfg_values = load_spec_file(config)
         if preset is not None and ("maps" in cfg_values or "seeds" in cfg_values):
-            raise UsageError("--preset chooses the scenarios: the config file must not set maps or seeds")
+            raise UsageError("--preset chooses the scenarios: the config file must not set maps or seeds", path=str(config))
         file_values = {**file_values, **cfg_values}
     spec = SweepSpec.from_sources(
         file_values,
-        maps=expand_map_globs(map_list) if map_list else None,
-        planners=(planner,) if planner else tuple(p.strip() for p in planners.split(",") if p.strip()) if planners else None,
+        maps=tuple(map_list) if map_list else None,
+        planners=planner_list,
         cav_shares=(cav_share,) if cav_share is not None else parse_floats(cav_shares, "--cav-shares") if cav_shares else None,
-        seeds=_seeds_option(seeds, preset),
+        seeds=seed_list,
         duration=duration, dt=dt, latency=latency, n_vehicles=n_vehicles,
-        sim=_sim_table(file_values, realtime, simulator, prediction_models),
-        planner=_planner_table(file_values, realtime, fallback),
+        sim=_sim_table(file_values, realtime, simulator.value, models),
+        planner=_planner_table(file_values, realtime, fallback.value if fallback else None),
     )
     _check_planners(spec.planners)
     exec_options = {}
     if log_plans is not None:
         exec_options["log_plans"] = str(log_plans)
-    summary = run_sweep(spec, output, jobs=jobs, backend=backend, address=address, exec_options=exec_options,
-                        save_tracks_dir=save_tracks, progress=progress)
+    summary = _run_with_progress(run_sweep, spec, output, show_progress, jobs=jobs, backend=backend.value, address=address,
+                                 exec_options=exec_options, save_tracks_dir=save_tracks)
     typer.echo(
         f"{output}: {summary.total} runs ({summary.skipped} already done, {summary.ok} ok, {summary.error} failed) "
         f"in {summary.elapsed_s:.1f} s"
@@ -92,10 +93,49 @@ def simulate_cmd(
         typer.echo(f"{summary.error} run(s) failed: see the error column of {output}; rerun to retry them", err=True)
 
 
+def _run_with_progress(run_sweep, spec, output: Path, show_progress: bool, **options):
+    """`run_sweep` with the progress bar of the CLI; Ctrl-C says how many runs are saved (exit 130)."""
+    from coopcli.experiments.sweep_status import runs_done
+
+    total, done = runs_done(spec, output)
+    failed = 0
+    with progress("simulate", total=total, unit="runs", bar=show_progress) as bar:
+        bar.update(done, info=f"{done} already done" if done else "")
+
+        def one(row) -> None:
+            nonlocal failed
+            failed += row["status"] != "ok"
+            bar.advance(info=", ".join(x for x in (f"{done} already done" if done else "",
+                                                   f"{failed} failed" if failed else "") if x))
+
+        try:
+            return run_sweep(spec, output, progress=False, on_result=one, **options)
+        except KeyboardInterrupt:
+            _, saved = runs_done(spec, output)
+            typer.echo(f"coop: interrupted: {output}: {saved} of {total} runs saved; rerun the same command to resume "
+                       "(it does only the missing runs)", err=True)
+            raise typer.Exit(130) from None
+
+
+def _planners_option(planner: list[PlannerName] | None, planners: str | None) -> tuple[str, ...] | None:
+    """Planner names of --planner (repeatable) or --planners A,B,C; None when neither is given."""
+    if planner:
+        return tuple(dict.fromkeys(p.value for p in planner))
+    if planners is None:
+        return None
+    names = tuple(p.strip() for p in planners.split(",") if p.strip())
+    known = [p.value for p in PlannerName]
+    unknown = [p for p in names if p not in known]
+    if unknown or not names:
+        raise UsageError(f"unknown planner(s) {', '.join(unknown) or '(none given)'} (one of {', '.join(known)})",
+                         where="--planners")
+    return names
+
+
 def _sim_table(file_values: dict, realtime: bool, simulator: str, prediction_models: Path | None = None) -> dict | None:
-    """The [simulation] table with --realtime, --simulator and --prediction-models applied (native and
-    the default prediction are left out, so the run ids of other sweeps stay as they were); None when
-    no option changes it."""
+    """The [simulation] table with --realtime, --simulator and --models applied (native and the
+    default prediction are left out, so the run ids of other sweeps stay as they were); None when no
+    option changes it."""
     from coopcli.experiments.runner import PREDICTION_MODELS, check_simulator, prediction_models_setting
 
     check_simulator(simulator)
@@ -108,135 +148,92 @@ def _sim_table(file_values: dict, realtime: bool, simulator: str, prediction_mod
 def _planner_table(file_values: dict, realtime: bool, fallback: str | None) -> dict | None:
     """The [planner] table with --realtime (OPT cuts candidates to the budget) and --fallback applied;
     None when neither option changes it (so run ids of other sweeps stay as they were)."""
-    from coopcli.errors import UsageError
-
-    if fallback is not None and fallback not in ("keep", "heur"):
-        raise UsageError(f"--fallback must be keep or heur, got '{fallback}'")
-    if fallback is not None and not realtime:
-        raise UsageError("--fallback applies to --realtime runs only")
     extra = ({"realtime": True} if realtime else {}) | ({"fallback": fallback} if fallback else {})
     return {**file_values.get("planner", {}), **extra} if extra else None
 
 
-def _seeds_option(seeds: str | None, preset: str | None):
-    from coopcli.errors import UsageError
-    from coopcli.experiments import parse_ints
+def _seeds_option(seeds: str | None, preset: Preset | None):
+    from coopcli.experiments.spec import parse_ints
 
     if seeds and preset:
-        raise UsageError("--preset chooses the scenarios (map, seed): leave out --seeds")
+        raise UsageError("--preset chooses the scenarios (map, seed): leave --seeds out", where="--seeds")
     return parse_ints(seeds, "--seeds") if seeds else None
 
 
 def _check_planners(names: tuple[str, ...]) -> None:
-    from coopcli.errors import UsageError
-
-    try:
-        from coopcli.planning.planners import PLANNERS
-    except ImportError:
-        return
-    unknown = [p for p in names if p not in PLANNERS]
+    """Planners of a config file are checked here (the options are checked by their enum)."""
+    known = [p.value for p in PlannerName]
+    unknown = [p for p in names if p not in known]
     if unknown:
-        raise UsageError(f"unknown planner(s) {', '.join(unknown)} (one of {', '.join(PLANNERS)})")
+        raise UsageError(f"unknown planner(s) {', '.join(unknown)} (one of {', '.join(known)})", where="planners")
 
 
-@app.command("report")
 def report_cmd(
     results: Annotated[Path, typer.Argument(help="results store from `coop simulate`")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="folder for report.md, report.html, figures, tables")],
+    output: Annotated[Path, output_option("folder for report.md, report.html, figures, tables")],
     csv: Annotated[Optional[Path], typer.Option(help="also write one row per run as CSV")] = None,
-    n_boot: Annotated[int, typer.Option(help="bootstrap resamples for the confidence intervals")] = 2000,
-    force: Annotated[bool, typer.Option(help="overwrite an existing report / CSV")] = False,
+    n_boot: Annotated[int, typer.Option(min=1, help="bootstrap resamples for the confidence intervals")] = 2000,
+    force: Annotated[bool, force_option("overwrite an existing report / CSV")] = False,
 ) -> None:
     """Tables (ratios to `none` with paired bootstrap CIs), figures and a Markdown/HTML report of a sweep."""
-    from coopcli.errors import UsageError
-    from coopcli.experiments import ResultsStore
-    from coopcli.fileio import atomic_write_text
-    from coopcli.report.report import write_report
-
+    check_inputs([results], "results store")
     check_output(output / "report.md", force)
     if csv is not None:
         check_output(csv, force)
+    from coopcli.experiments import ResultsStore
+    from coopcli.report.sweep_report import claims_lines, write_runs_csv, write_sweep_report
+
     with ResultsStore(results, create=False) as store:
         runs = store.to_frame()
     if runs.empty:
         raise UsageError("the results store holds no runs", path=str(results))
-    from coopcli.report.tables import simulator_of
-
-    runs["simulator"] = simulator_of(runs)
-    several = runs["simulator"].nunique() > 1
-    # native and SUMO runs of one scenario are different scenarios for the pooled tables
-    pooled = runs.assign(map=runs["map"] + runs["simulator"].map(lambda s: "" if s == "native" else f"@{s}")) if several else runs
-    written = write_report(pooled, output, source=str(results), n_boot=n_boot)
-    if several:
-        _write_simulator_table(runs, output, n_boot)
+    with progress("report", total=1, unit="reports") as bar:
+        written = write_sweep_report(runs, output, source=str(results), n_boot=n_boot)
+        bar.update(1)
     if csv is not None:
-        cols = CSV_COLUMNS + [c for c in runs.columns if c not in CSV_COLUMNS and c != "meta"]
-        atomic_write_text(csv, runs[cols].to_csv(index=False))
+        write_runs_csv(runs, csv)
     ok = int((runs["status"] == "ok").sum())
-    _echo_claims(written["table-claims.csv"])
+    for line in claims_lines(written["table-claims.csv"]):
+        typer.echo(line)
     typer.echo(f"{output / 'report.md'}: {len(runs)} runs ({ok} ok)" + (f"; {csv}" if csv else ""))
 
 
-def _write_simulator_table(runs, output: Path, n_boot: int) -> None:
-    """table-simulators.csv and a section of report.md: native and SUMO side by side."""
-    from coopcli.fileio import atomic_write_text
-    from coopcli.report.tables import markdown_table, simulator_safety_table, simulator_table
-
-    side = simulator_table(runs, n_boot=n_boot)
-    safety = simulator_safety_table(runs)
-    atomic_write_text(output / "table-simulators-safety.csv", safety.to_csv(index=False))
-    atomic_write_text(output / "table-simulators.csv", side.to_csv(index=False))
-    md = output / "report.md"
-    text = (md.read_text() if md.is_file() else "") + (
-        "\n\n## Native vs SUMO simulator\n\nnone: absolute values; other planners: ratio to none on the same "
-        "scenarios of the same simulator [95 % paired bootstrap CI]; 'agree': both CIs on the same side of 1 "
-        "(or both containing 1). The tables above count a map's SUMO runs as the scenarios '<map>@sumo'.\n\n"
-        + markdown_table(side) + "\n\nCollisions (sums) and critical PET (pooled over runs) per simulator:\n\n"
-        + markdown_table(safety) + "\n")
-    atomic_write_text(md, text)
-
-
-def _echo_claims(path: Path) -> None:
-    """The claims check as a plain-text table 'claim | holds? | evidence' on stdout."""
-    import pandas as pd
-
-    claims = pd.read_csv(path)
-    typer.echo("claim | holds? | evidence")
-    for _, r in claims.iterrows():
-        typer.echo(f"{r['claim']} | {r['holds']} | {r['evidence']}")
-
-
-@app.command("render")
 def render_cmd(
-    map_file: Annotated[Path, typer.Option("--map", help="scenario map JSON")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="animation to write (.gif)")],
-    planner: Annotated[str, typer.Option(help="planner: none | nc | fifo | heur | opt")] = "fifo",
-    cav_share: Annotated[float, typer.Option(help="share of CAVs in [0, 1]")] = 0.5,
-    seed: Annotated[int, typer.Option(help="scenario seed")] = 0,
-    duration: Annotated[float, typer.Option(help="simulated time [s]")] = 30.0,
-    speedup: Annotated[float, typer.Option(help="simulated seconds per second of animation")] = 2.0,
-    fps: Annotated[int, typer.Option(help="frames per second of animation")] = 10,
-    force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
+    maps: Annotated[list[str], maps_option("scenario map JSON")],
+    output: Annotated[Path, output_option("animation to write (.gif)")],
+    planner: Annotated[PlannerName, typer.Option(help="the planner")] = PlannerName.fifo,
+    cav_share: Annotated[float, typer.Option(min=0.0, max=1.0, help="share of CAVs in [0, 1]")] = 0.5,
+    seed: Annotated[int, seed_option("scenario seed")] = 0,
+    duration: Annotated[float, typer.Option(min=0.0, help="simulated time [s]")] = 30.0,
+    speedup: Annotated[float, typer.Option(min=0.0, help="simulated seconds per second of animation")] = 2.0,
+    fps: Annotated[int, typer.Option(min=1, help="frames per second of animation")] = 10,
+    force: Annotated[bool, force_option()] = False,
 ) -> None:
     """Simulate one run and animate it: CAVs blue, HDVs orange, constrained CAVs by their rank."""
+    if output.suffix.lower() != ".gif":
+        raise UsageError("animations are written as .gif", where="--output")
+    map_file = one_map(maps)
+    check_output(output, force)
     from dataclasses import replace
 
     from coopcli.map.scenario_io import load_scenario
-    from coopcli.planning.planners import PLANNERS
     from coopcli.report.animation import render_run
     from coopcli.simulation.config import SimConfig
     from coopcli.simulation.io import PlanLog
     from coopcli.simulation.simulate import simulate_run
 
-    check_output(output, force)
-    if output.suffix.lower() != ".gif":
-        raise typer.BadParameter("animations are written as .gif", param_hint="--output")
-    if planner not in PLANNERS:
-        raise typer.BadParameter(f"unknown planner '{planner}' (one of {', '.join(PLANNERS)})", param_hint="--planner")
-    if not 0.0 <= cav_share <= 1.0:
-        raise typer.BadParameter("must be in [0, 1]", param_hint="--cav-share")
     scenario = load_scenario(map_file)
     log = PlanLog()
-    run = simulate_run(scenario, planner, cav_share, seed, replace(SimConfig(), duration=duration), on_cycle=log.append)
-    n = render_run(run, scenario, output, plan_log=log.records, speedup=speedup, fps=fps)
-    typer.echo(f"{output}: {n} frames, {run.duration:.0f} s of {planner} at {100 * cav_share:.0f} % CAVs")
+    with progress("render: simulate", total=int(round(duration)), unit="s") as bar:
+
+        def on_cycle(record: dict) -> None:
+            log.append(record)
+            bar.update(int(record["t"]))
+
+        run = simulate_run(scenario, planner.value, cav_share, seed, replace(SimConfig(), duration=duration),
+                           on_cycle=on_cycle)
+        bar.update(int(round(duration)))
+        bar.stage("render: animate", 0, 1, unit="animations")
+        n = render_run(run, scenario, output, plan_log=log.records, speedup=speedup, fps=fps)
+        bar.update(1, info=f"{n} frames")
+    typer.echo(f"{output}: {n} frames, {run.duration:.0f} s of {planner.value} at {100 * cav_share:.0f} % CAVs")

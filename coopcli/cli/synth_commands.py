@@ -2,28 +2,21 @@
 
 from __future__ import annotations
 
-from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from coopcli.cli.main import app
-from coopcli.cli.options import check_output
+from coopcli.cli.choices import SynthFormat
+from coopcli.cli.options import check_output, force_option, maps_option, one_map, output_option, seed_option
+from coopcli.cli.progress import progress
 from coopcli.errors import UsageError
 
 
-class SynthFormat(str, Enum):
-    ind = "ind"
-    opendd = "opendd"
-    interaction = "interaction"
-
-
-@app.command("synth-dataset")
 def synth_dataset_cmd(
-    map_file: Annotated[Path, typer.Option("--map", help="scenario map JSON to drive")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="folder to write the recordings to")],
-    fmt: Annotated[SynthFormat, typer.Option("--format", help="layout: ind | opendd | interaction")] = SynthFormat.ind,
+    maps: Annotated[list[str], maps_option("scenario map JSON to drive")],
+    output: Annotated[Path, output_option("folder to write the recordings to")],
+    fmt: Annotated[SynthFormat, typer.Option("--format", help="recording layout")] = SynthFormat.ind,
     minutes: Annotated[float, typer.Option(help="total recorded traffic [min]")] = 10.0,
     recording_minutes: Annotated[float, typer.Option(help="length of each recording [min]")] = 2.0,
     vehicles: Annotated[str, typer.Option(help="vehicles in the scene at once, MIN-MAX (drawn per recording) or N (sets the demand)")] = "3-10",
@@ -32,36 +25,42 @@ def synth_dataset_cmd(
     border_margin: Annotated[float, typer.Option(help="field of view >= scene radius + this [m]")] = 10.0,
     approach_view: Annotated[float, typer.Option(help="field of view >= farthest first stop line + this [m]")] = 60.0,
     pedestrians: Annotated[int, typer.Option(min=0, help="pedestrians per recording")] = 2,
-    seed: Annotated[int, typer.Option(help="seed of the traffic and the noise")] = 0,
+    seed: Annotated[int, seed_option("seed of the traffic and the noise")] = 0,
     gap_distance_weight: Annotated[float, typer.Option(help="drivers judge an approaching vehicle this much by distance, the rest by time (0-1; docs/datasets.md)")] = 0.5,
     impatience: Annotated[float, typer.Option(help="critical gap lost per second standing at the line [s/s] (0: none)")] = 0.05,
-    force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
+    force: Annotated[bool, force_option()] = False,
 ) -> None:
     """Simulated human-driven traffic (NOT real data) written as inD, openDD or INTERACTION recordings."""
-    from coopcli.experiments.synth_dataset import OPENDD_OFFSET, SynthParams, write_synth_dataset
-    from coopcli.map.scenario_io import load_scenario
-
-    check_output(output, force)
     lo, sep, hi = vehicles.partition("-")
     try:
         n_min, n_max = int(lo), int(hi if sep else lo)
     except ValueError:
-        raise UsageError(f"--vehicles takes N or MIN-MAX (integers), got {vehicles!r}") from None
+        raise UsageError(f"takes N or MIN-MAX (integers), got {vehicles!r}", where="--vehicles") from None
+    map_file = one_map(maps)
+    check_output(output, force)
+    from coopcli.experiments.synth_dataset import OPENDD_OFFSET, SynthParams, write_synth_dataset
+    from coopcli.map.scenario_io import load_scenario
+
     try:
         params = SynthParams(minutes=minutes, recording_minutes=recording_minutes, min_vehicles=n_min, max_vehicles=n_max,
                              pos_noise=pos_noise, heading_noise_deg=heading_noise, border_margin=border_margin, approach_view=approach_view,
                              pedestrians=pedestrians, seed=seed, gap_distance_weight=gap_distance_weight,
                              impatience=impatience)
     except ValueError as e:
-        raise UsageError(str(e)) from None
+        raise UsageError(str(e), where="coop synth-dataset") from None
     scenario = load_scenario(map_file)
+    lines: list[str] = []
+    with progress("synth-dataset", total=params.n_recordings, unit="recordings") as bar:
 
-    def on_recording(r) -> None:
-        stall = "" if r.stall_free else f" (no stall-free try in {r.tries}: kept the shortest stand)"
-        typer.echo(f"recording {r.index:02d}: seed {r.seed}, demand {r.demand} in the scene, {r.vehicles} vehicles, "
-                   f"{r.trips_per_hour:.0f} veh/h, longest stand {r.longest_stand:.0f} s{stall}")
+        def on_recording(r) -> None:
+            stall = "" if r.stall_free else f" (no stall-free try in {r.tries}: kept the shortest stand)"
+            lines.append(f"recording {r.index:02d}: seed {r.seed}, demand {r.demand} in the scene, {r.vehicles} vehicles, "
+                         f"{r.trips_per_hour:.0f} veh/h, longest stand {r.longest_stand:.0f} s{stall}")
+            bar.advance()
 
-    recs = write_synth_dataset(scenario, fmt.value, output, params, on_recording)
+        recs = write_synth_dataset(scenario, fmt.value, output, params, on_recording)
+    for line in lines:
+        typer.echo(line)
     hint = f" --offset={-OPENDD_OFFSET[0]:.0f},{-OPENDD_OFFSET[1]:.0f}" if fmt is SynthFormat.opendd else ""
     typer.echo(f"{output}: {len(recs)} synthetic {fmt.value} recordings of {scenario.name}; import with "
                f"`coop import-dataset {output} --map {map_file}{hint} -o tracks.parquet`")

@@ -12,7 +12,7 @@ import pytest
 @pytest.mark.slow
 def test_demo_writes_maps_a_sweep_report_and_an_animation(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    done = subprocess.run([sys.executable, "-m", "coopcli.cli.main", "demo", "--out", str(out)], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-m", "coopcli.cli.main", "demo", "-o", str(out)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     for name in ("main-road.json", "roundabout-4.png", "results.sqlite", "report/report.md", "roundabout-4-fifo.gif"):
         assert (out / name).exists(), name

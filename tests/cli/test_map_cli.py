@@ -208,9 +208,7 @@ def test_malformed_center_is_a_usage_error(tmp_path, out_dir, value):
     src = write(tmp_path, "one_road.xodr", road_doc())
     out = out_dir / "scene.json"
     res = coop("import-map", src, "-o", out, "--center", value, cwd=tmp_path)
-    assert res.returncode == 2, (res.stdout, res.stderr)
-    assert "Traceback" not in res.stderr, res.stderr
-    assert "--center" in res.stderr and "Invalid value" in res.stderr, res.stderr  # click's usage error
+    assert_one_error_line(res, "--center", "two numbers as A,B")
     assert list(out_dir.iterdir()) == []
 
 

@@ -80,7 +80,7 @@ def test_missing_file(tmp_path):
 def test_unknown_format(tmp_path):
     out = tmp_path / "out" / "t.parquet"
     res = coop("import-dataset", IND_SAMPLE, "--map", MAPS / "main-road.json", "-o", out, "--format", "highD", cwd=tmp_path)
-    assert_one_error_line(res, "unknown format")
+    assert_one_error_line(res, "--format", "highD")
     assert not out.parent.exists() or not list(out.parent.iterdir())
 
 

@@ -49,8 +49,7 @@ def test_curve_and_accuracy(recording):
 
 
 def test_train_takes_a_folder_of_label_folders(tmp_path):
-    from coopcli.cli.main import app  # noqa: F401  (registers the commands)
-    from coopcli.cli.learn_commands import label_folders
+    from coopcli.labels.files import label_folders
 
     for name in ("b", "a/x"):
         (tmp_path / "lab" / name).mkdir(parents=True)
@@ -76,7 +75,7 @@ def test_cli_extract_evaluate_end_to_end(recording, tmp_path):
     assert r.returncode == 2 and "--force" in r.stderr
     if not (MODELS / "gap" / "model.json").exists():
         pytest.skip("no shipped models")
-    # the spelling: --tracks (repeatable) and --models (the positional TRACKS and --model still work)
+    # --tracks (repeatable; positional TRACKS work as well) and --models
     r = _coop("evaluate-prediction", "--tracks", path, "--map", MAPS / "main-road.json", "--models", MODELS,
               "--horizon", "4", "-o", tmp_path / "ev2")
     assert r.returncode == 0, r.stderr

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 import coopcli.experiments.runner as runner
 from coopcli.cli.main import app
-from coopcli.cli.sim_commands import CSV_COLUMNS
+from coopcli.report.sweep_report import CSV_COLUMNS
 from tests.experiments.fake_runs import fake_run
 
 REPO = Path(__file__).resolve().parents[2]
@@ -37,7 +37,7 @@ def count_runs(store: Path) -> dict:
 
 def test_simulate_and_report_with_fake_simulator(tmp_path, fake_simulator):
     store = tmp_path / "r.sqlite"
-    args = ["simulate", "--maps", str(REPO / "maps" / "t-*.json"), "--map", str(REPO / "maps" / "narrowing.json"),
+    args = ["simulate", "--map", str(REPO / "maps" / "t-*.json"), "--map", str(REPO / "maps" / "narrowing.json"),
             "--planners", "none,fifo", "--cav-shares", "0:1:0.5", "--seeds", "0-1", "--duration", "10",
             "--jobs", "1", "--no-progress", "-o", str(store)]
     r = invoke(*args)
@@ -72,7 +72,7 @@ def test_simulate_config_file_with_overrides(tmp_path, fake_simulator):
 def test_simulate_bad_options(tmp_path, fake_simulator):
     r = invoke("simulate", "--map", str(TJ), "--planner", "fifo", "--planners", "none", "-o", str(tmp_path / "r.sqlite"))
     assert r.exit_code != 0
-    r = invoke("simulate", "--maps", str(tmp_path / "nothing-*.json"), "-o", str(tmp_path / "r.sqlite"))
+    r = invoke("simulate", "--map", str(tmp_path / "nothing-*.json"), "-o", str(tmp_path / "r.sqlite"))
     assert r.exit_code != 0 and "no map matches" in str(r.exception)
 
 

@@ -1,4 +1,4 @@
-"""`coop simulate --prediction-models DIR`: the planner predicts with DIR's MLP_acc + MLP_gap."""
+"""`coop simulate --models DIR`: the planner predicts with DIR's MLP_acc + MLP_gap."""
 
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def test_changed_weights_are_refused(models):
 def test_cli_refuses_a_folder_without_models(tmp_path):
     (tmp_path / "gap").mkdir()
     r = CliRunner().invoke(app, ["simulate", "--map", str(TJ), "--planner", "fifo", "--cav-share", "0.5", "--seeds", "0",
-                                 "--no-progress", "--prediction-models", str(tmp_path), "-o", str(tmp_path / "r.sqlite")])
+                                 "--no-progress", "--models", str(tmp_path), "-o", str(tmp_path / "r.sqlite")])
     assert r.exit_code != 0
     assert "cannot read prediction model" in r.output + str(r.exception)  # the CLI's entry point prints it
     assert not (tmp_path / "r.sqlite").exists()

@@ -102,7 +102,7 @@ def test_rows_with_one_feasible_order_favour_it():
 def test_cli_generate_and_train(tmp_path):
     cli = CliRunner()
     out = tmp_path / "urg.parquet"
-    r = cli.invoke(app, ["generate-urgency-data", "--maps", str(REPO / "maps" / "t-*.json"), "--runs", "3",
+    r = cli.invoke(app, ["generate-urgency-data", "--map", str(REPO / "maps" / "t-*.json"), "--runs", "3",
                          "--duration", "3", "-o", str(out)])
     assert r.exit_code == 0, r.output
     assert "3 runs" in r.output

@@ -84,7 +84,7 @@ def test_cli_train_ppo_then_gail_writes_the_model_format(tmp_path):
     gap = pd.DataFrame(rng.uniform(0, 20, (4, 4)), columns=list(GAP_FEATURE_NAMES))
     gap.assign(i_first=True, recording_id="r0", scene_kind="intersection").to_parquet(lab / "gap.parquet")
     runner = CliRunner()
-    common = ["--steps", "200", "--maps", str(MAPS / "t-junction.json"), "--scenes-per-map", "1", "--checkpoint-every", "1"]
+    common = ["--steps", "200", "--map", str(MAPS / "t-junction.json"), "--scenes-per-map", "1", "--checkpoint-every", "1"]
     r = runner.invoke(app, ["train", "acc", str(lab), "-o", str(tmp_path / "ppo"), "--method", "ppo", *common])
     assert r.exit_code == 0, r.output
     assert load_model(tmp_path / "ppo").meta["method"] == "ppo"
