@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/coop demo --out demo-output --force
+	$(BIN)/coop demo -o demo-output --force
 
 test: $(STAMP)
 	$(BIN)/lint-imports
