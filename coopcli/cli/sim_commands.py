@@ -22,10 +22,10 @@ def simulate_cmd(
     cav_share: Annotated[Optional[float], typer.Option(min=0.0, max=1.0, help="one CAV share in [0, 1]")] = None,
     cav_shares: Annotated[Optional[str], typer.Option(help="CAV shares: A,B,C or START:STOP:STEP (STOP included)")] = None,
     seeds: Annotated[Optional[str], typer.Option("--seeds", "--seed", help="seeds: N, A-B (both included) or A,B,C")] = None,
-    duration: Annotated[Optional[float], typer.Option(help="simulated time per run [s] (default 60)")] = None,
-    dt: Annotated[Optional[float], typer.Option(help="simulation step [s] (default 0.1)")] = None,
-    latency: Annotated[Optional[float], typer.Option(help="V2X delay of planner messages [s] (default 0.1, SimConfig)")] = None,
-    n_vehicles: Annotated[Optional[int], typer.Option(help="vehicles in the scene (default 10)")] = None,
+    duration: Annotated[Optional[float], typer.Option(min=0.0, help="simulated time per run [s] (default 60)")] = None,
+    dt: Annotated[Optional[float], typer.Option(min=0.0, help="simulation step [s] (default 0.1)")] = None,
+    latency: Annotated[Optional[float], typer.Option(min=0.0, help="V2X delay of planner messages [s] (default 0.1, SimConfig)")] = None,
+    n_vehicles: Annotated[Optional[int], typer.Option(min=1, help="vehicles in the scene (default 10)")] = None,
     config: Annotated[Optional[Path], typer.Option(help="sweep TOML (see examples/sweep.toml); options given here override it")] = None,
     preset: Annotated[Optional[Preset], typer.Option(help="a predefined sweep: paper (316 scenarios over 13 scenes x 5 planners x 11 CAV shares x 60 s); a config file and options override it")] = None,
     scale: Annotated[float, typer.Option(help="with --preset: run this fraction of its scenarios (at least 1 per scene kind), e.g. 0.1")] = 1.0,
@@ -79,7 +79,7 @@ def simulate_cmd(
         sim=_sim_table(file_values, realtime, simulator.value, models),
         planner=_planner_table(file_values, realtime, fallback.value if fallback else None),
     )
-    _check_planners(spec.planners)
+    _check_planners(spec.planners, config if planner_list is None else None)
     exec_options = {}
     if log_plans is not None:
         exec_options["log_plans"] = str(log_plans)
@@ -160,12 +160,13 @@ def _seeds_option(seeds: str | None, preset: Preset | None):
     return parse_ints(seeds, "--seeds") if seeds else None
 
 
-def _check_planners(names: tuple[str, ...]) -> None:
+def _check_planners(names: tuple[str, ...], config: Path | None) -> None:
     """Planners of a config file are checked here (the options are checked by their enum)."""
     known = [p.value for p in PlannerName]
     unknown = [p for p in names if p not in known]
     if unknown:
-        raise UsageError(f"unknown planner(s) {', '.join(unknown)} (one of {', '.join(known)})", where="planners")
+        raise UsageError(f"unknown planner(s) {', '.join(unknown)} (one of {', '.join(known)})",
+                         path=str(config) if config else None, where="planners")
 
 
 def report_cmd(

@@ -184,6 +184,10 @@ def test_simulate_names_the_missing_map_and_config(capsys, tmp_path) -> None:
     one_line(code, err, "gone.json", "not found")
     code, _, err = run_main(capsys, "simulate", "--map", TJ, "--config", tmp_path / "gone.toml", "-o", tmp_path / "r.sqlite")
     one_line(code, err, "gone.toml", "not found")
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text('planners = ["none", "bogus"]\n')
+    code, _, err = run_main(capsys, "simulate", "--map", TJ, "--config", cfg, "-o", tmp_path / "r.sqlite")
+    one_line(code, err, "sweep.toml", "bogus")
     assert not (tmp_path / "r.sqlite").exists()
 
 
