@@ -49,7 +49,7 @@ def import_map_cmd(
 
 def show_map_cmd(
     output: Annotated[Path, output_option("picture to write (.png, .svg, .pdf); with several maps a folder for MAP-NAME.png each")],
-    maps_arg: Annotated[Optional[list[str]], typer.Argument(help="scenario map JSON (from import-map); same as --map", show_default=False, metavar="[MAP]...")] = None,
+    maps_arg: Annotated[Optional[list[str]], typer.Argument(help="scenario map JSON (from import-map); same as --map", show_default=False, metavar="MAP")] = None,
     maps: Annotated[Optional[list[str]], maps_option()] = None,
     dpi: Annotated[int, typer.Option(min=1, help="resolution of a PNG [dots per inch]")] = 150,
     label_routes: Annotated[bool, typer.Option("--label-routes", help="write route ids along the routes")] = False,

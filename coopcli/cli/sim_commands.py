@@ -17,7 +17,7 @@ from coopcli.errors import UsageError
 def simulate_cmd(
     output: Annotated[Path, output_option("results store (SQLite) to write; an existing one is resumed")],
     maps: Annotated[Optional[list[str]], maps_option("scenario map JSON; repeatable, globs allowed ('maps/*.json')")] = None,
-    planner: Annotated[Optional[list[PlannerName]], typer.Option(help="a planner; repeatable")] = None,
+    planner: Annotated[Optional[list[PlannerName]], typer.Option(help="a planner; repeatable", metavar="[none|nc|fifo|heur|opt]")] = None,
     planners: Annotated[Optional[str], typer.Option(help="planners, comma-separated: none,nc,fifo,heur,opt")] = None,
     cav_share: Annotated[Optional[float], typer.Option(min=0.0, max=1.0, help="one CAV share in [0, 1]")] = None,
     cav_shares: Annotated[Optional[str], typer.Option(help="CAV shares: A,B,C or START:STOP:STEP (STOP included)")] = None,
