@@ -27,6 +27,11 @@ def run_app(app: Any, args: list[str]) -> int:
     except CoopError as e:
         return fail(str(e))
     except Exception as e:  # click's errors: classified here so that click is imported only by typer
+        import typer
+
+        if isinstance(e, typer.Abort):
+            fail("aborted")
+            return 1
         line = click_error_line(e)
         if line is None:
             raise
