@@ -24,7 +24,7 @@ $(STAMP): pyproject.toml $(CONSTRAINTS)
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/coop demo --out demo-output --force
+	$(BIN)/coop demo -o demo-output --force
 
 test: $(STAMP)
 	$(BIN)/lint-imports

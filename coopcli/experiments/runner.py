@@ -202,7 +202,7 @@ def _models_sha256(model_dir: Path) -> str:
 
 
 def prediction_models_setting(model_dir: str | Path) -> dict[str, str]:
-    """The sim option of `coop simulate --prediction-models DIR` (DIR holds gap/ and acc/): the
+    """The sim option of `coop simulate --models DIR` (DIR holds gap/ and acc/): the
     absolute folder and the SHA-256 of its model files. Both enter the run id, so other weights
     make other runs; the models are loaded once here, so a bad folder fails the sweep up front."""
     d = Path(model_dir).resolve()
@@ -214,7 +214,7 @@ def prediction_models_setting(model_dir: str | Path) -> dict[str, str]:
 def prediction_driver(setting: Any):
     """The planner's prediction driver (MLP_acc + MLP_gap) of a `prediction_models_setting`."""
     if not (isinstance(setting, dict) and set(setting) == {"path", "sha256"}):
-        raise SweepError("prediction_models must come from `coop simulate --prediction-models DIR`")
+        raise SweepError("prediction_models must come from `coop simulate --models DIR`")
     return _load_prediction_driver(str(setting["path"]), str(setting["sha256"]))
 
 
@@ -227,7 +227,7 @@ def _load_prediction_driver(path: str, sha256: str):
         raise SweepError("the prediction models changed since the sweep was set up", path=path)
     gap, acc = load_model(Path(path) / "gap"), load_model(Path(path) / "acc")
     if gap.kind != "gap" or acc.kind != "acc":
-        raise SweepError("--prediction-models: gap/ must hold an MLP_gap and acc/ an MLP_acc", path=path)
+        raise SweepError("--models: gap/ must hold an MLP_gap and acc/ an MLP_acc", path=path)
     return Driver(acc.model, gap.model)
 
 

@@ -1,7 +1,7 @@
 """The settings of a run: what a sweep shares besides map, planner, CAV share and seed.
 
 A run's settings are its simulator options (`SweepSpec.sim_options()`: duration, dt, latency,
-n_vehicles, the [simulation] and [planner] tables, --realtime, --prediction-models), stored in the
+n_vehicles, the [simulation] and [planner] tables, --realtime, --models), stored in the
 row's meta as `sim_options`. Runs of different settings are different experiments: the report
 never pools them (`coop report` writes one report per settings). The simulator (native | sumo) is
 left out: native and SUMO runs of one setting are compared side by side by design (docs/sumo.md).

@@ -62,7 +62,7 @@ class SweepSpec:
         object.__setattr__(self, "cav_shares", tuple(dict.fromkeys(round(float(c), SHARE_DIGITS) for c in self.cav_shares)))
         object.__setattr__(self, "seeds", tuple(dict.fromkeys(int(s) for s in self.seeds)))
         if not self.maps:
-            raise SweepError("no maps: give --map/--maps or `maps` in the config file")
+            raise SweepError("no maps: give --map or `maps` in the config file")
         if not self.planners:
             raise SweepError("no planners")
         if not self.cav_shares or any(not 0.0 <= c <= 1.0 for c in self.cav_shares):
@@ -108,7 +108,7 @@ class SweepSpec:
         if unknown:
             raise SweepError(f"unknown sweep setting(s): {', '.join(unknown)} (known: {', '.join(sorted(known))})")
         if "maps" not in values:
-            raise SweepError("no maps: give --map/--maps or `maps` in the config file")
+            raise SweepError("no maps: give --map or `maps` in the config file")
         return cls(**values)
 
     def with_maps(self, maps: tuple[str, ...]) -> SweepSpec:
@@ -190,7 +190,7 @@ def parse_ints(text: str, name: str = "value") -> tuple[int, ...]:
                 a, b = part.split("-", 1)
                 lo, hi = int(a), int(b)
                 if hi < lo:
-                    raise ValueError
+                    raise SweepError(f"{name}: the range {part} is reversed (write {hi}-{lo})")
                 out.extend(range(lo, hi + 1))
             else:
                 out.append(int(part))

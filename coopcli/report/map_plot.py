@@ -30,6 +30,7 @@ from coopcli.fileio import atomic_write
 from coopcli.geometry.polyline import arc_length, offset, position_at
 from coopcli.map.network import FrameKind, Lane, MapFrame, RoadNetwork
 from coopcli.map.scenario import ConflictZone, ScenarioMap, ZoneKind
+from coopcli.report.resolution import DPI, check_dpi
 from coopcli.report.label_layout import Label, Placement, place_labels, point_boxes
 from coopcli.text import plural
 
@@ -37,8 +38,6 @@ FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
 # Fixed metadata so re-rendering a map gives the same SVG/PDF bytes.
 _METADATA = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
 
-DPI = 150  # [dots per inch] of a PNG
-DPI_RANGE = (20, 1200)  # [dots per inch] accepted
 # Figure layout [in]: a square map box, optionally the core box beside it, the legend on the right.
 BOX = 6.8  # side of a map box
 LEFT, BOTTOM, GAP, LEGEND_WIDTH, FIG_HEIGHT = 0.75, 0.68, 0.75, 2.45, 8.0
@@ -123,12 +122,6 @@ def render_map_overview(
     check_dpi(dpi)
     fig = build_overview_figure(network, highlight=highlight, dpi=dpi)
     save_figure(fig, Path(path), dpi=dpi, fmt=fmt)
-
-
-def check_dpi(dpi: int) -> None:
-    """A resolution outside DPI_RANGE is a usage error (matplotlib would raise deep inside)."""
-    if not DPI_RANGE[0] <= dpi <= DPI_RANGE[1]:
-        raise UsageError(f"must be in [{DPI_RANGE[0]}, {DPI_RANGE[1]}] dots per inch, got {dpi}", where="--dpi")
 
 
 def build_map_figure(

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 import coopcli.experiments.runner as runner
 from coopcli.cli.main import app
-from coopcli.cli.sim_commands import CSV_COLUMNS
+from coopcli.report.sweep_report import CSV_COLUMNS
 from tests.experiments.fake_runs import fake_run
 
 REPO = Path(__file__).resolve().parents[2]
@@ -52,7 +52,7 @@ def count_runs(store: Path) -> dict:
 
 def test_simulate_and_report_with_fake_simulator(tmp_path, fake_simulator):
     store = tmp_path / "r.sqlite"
-    args = ["simulate", "--maps", str(REPO / "maps" / "t-*.json"), "--map", str(REPO / "maps" / "narrowing.json"),
+    args = ["simulate", "--map", str(REPO / "maps" / "t-*.json"), "--map", str(REPO / "maps" / "narrowing.json"),
             "--planners", "none,fifo", "--cav-shares", "0:1:0.5", "--seeds", "0-1", "--duration", "10",
             "--jobs", "1", "--no-progress", "-o", str(store)]
     r = invoke(*args)
@@ -87,7 +87,7 @@ def test_simulate_config_file_with_overrides(tmp_path, fake_simulator):
 def test_simulate_bad_options(tmp_path, fake_simulator):
     r = invoke("simulate", "--map", str(TJ), "--planner", "fifo", "--planners", "none", "-o", str(tmp_path / "r.sqlite"))
     assert r.exit_code != 0
-    r = invoke("simulate", "--maps", str(tmp_path / "nothing-*.json"), "-o", str(tmp_path / "r.sqlite"))
+    r = invoke("simulate", "--map", str(tmp_path / "nothing-*.json"), "-o", str(tmp_path / "r.sqlite"))
     assert r.exit_code != 0 and "no map matches" in str(r.exception)
 
 
@@ -122,7 +122,7 @@ def test_simulate_checks_every_input_before_the_first_run(tmp_path, case):
     (tmp_path / "empty" / "gap").mkdir(parents=True)
     args = {"not-a-scenario-map": ["--map", bad], "not-json": ["--map", TJ, "--map", bad],
             "unknown-planner": ["--map", TJ, "--planners", "none,fiffo"],
-            "models-folder": ["--map", TJ, "--prediction-models", tmp_path / "empty"],
+            "models-folder": ["--map", TJ, "--models", tmp_path / "empty"],
             "jobs-0": ["--map", TJ, "--jobs", "0"]}[case]
     store = tmp_path / "r.sqlite"
     r = coop("simulate", *args, "--duration", "5", "--seeds", "0", "--no-progress", "-o", store)
@@ -147,14 +147,14 @@ def test_simulate_exits_1_with_the_count_and_the_first_error_when_runs_fail(tmp_
     r = invoke(*args)
     assert r.exit_code == 1, r.output
     assert "12 runs (0 already done, 8 ok, 4 failed)" in r.stdout
-    lines = r.stderr.splitlines()
+    lines = coop_lines(r.stderr)  # besides the progress summary line
     assert len(lines) == 1 and lines[0].startswith(f"coop: error: {store}: 4 of 12 runs failed"), r.stderr
     assert "rerun retries them" in lines[0]
     assert lines[0].endswith("first: t-junction/none/cav_share=0/seed=1: ValueError: simulated failure for seed 1 second line")
     assert count_runs(store) == {"ok": 8, "error": 4}
     monkeypatch.setattr(runner, "simulate_with_options", fake_run)  # fixed: the rerun does the 4, exit 0
     r = invoke(*args)
-    assert r.exit_code == 0 and "8 already done, 4 ok, 0 failed" in r.stdout and not r.stderr
+    assert r.exit_code == 0 and "8 already done, 4 ok, 0 failed" in r.stdout and not coop_lines(r.stderr)
     assert count_runs(store) == {"ok": 12}
 
 
@@ -185,16 +185,21 @@ def test_simulate_and_report_refuse_a_file_that_is_not_a_coop_store(tmp_path, ki
 # ----------------------------------------------------------------------------- settings are never pooled
 
 
+def coop_lines(stderr: str) -> list[str]:
+    """The coop: error / warning lines of stderr (the progress helper's closing summary goes there too)."""
+    return [line for line in stderr.splitlines() if line.startswith("coop:")]
+
+
 def test_rerun_with_other_settings_says_so_and_the_report_keeps_them_apart(tmp_path, fake_simulator):
     store = tmp_path / "r.sqlite"
     base = ["simulate", "--map", str(TJ), "--planners", "none,fifo", "--cav-shares", "0,1", "--seeds", "0-1",
             "--jobs", "1", "--no-progress", "-o", str(store)]
     r = invoke(*base, "--duration", "5")
-    assert r.exit_code == 0 and not r.stderr, r.output
+    assert r.exit_code == 0 and not coop_lines(r.stderr), r.output
     r = invoke(*base, "--duration", "10")
     assert r.exit_code == 0, r.output
     assert "8 runs (0 already done, 8 ok, 0 failed)" in r.stdout  # other settings: other runs
-    (warning,) = r.stderr.splitlines()
+    (warning,) = coop_lines(r.stderr)
     assert warning.startswith(f"coop: warning: {store}: the store also holds runs of other settings")
     assert "8 runs with duration=5; this sweep: duration=10" in warning and "never pooled" in warning
     r = invoke(*base, "--duration", "10")  # the same settings again: nothing new to say
