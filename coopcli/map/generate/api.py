@@ -12,6 +12,7 @@ from .intersection import build_intersection
 from .narrowing import build_narrowing
 from .params import GeneratedKind, GenerateParams
 from .roundabout import build_roundabout
+from .roundabout_junction import build_roundabout_junction
 from .scene import Scene
 from .xodr import to_xodr
 
@@ -30,6 +31,10 @@ def build_scene(kind: GeneratedKind, params: GenerateParams | None = None) -> Sc
         return build_intersection(name, params, t_junction=False, priority=False)
     if kind in _ROUNDABOUT_ARMS:
         return build_roundabout(name, _ROUNDABOUT_ARMS[kind], params)
+    if kind is GeneratedKind.ROUNDABOUT_TWO_LANE:
+        return build_roundabout(name, 4, params, lanes=2)
+    if kind is GeneratedKind.ROUNDABOUT_JUNCTION:
+        return build_roundabout_junction(name, params)
     if kind is GeneratedKind.NARROWING:
         return build_narrowing(name, params)
     raise ValueError(f"unknown generated kind {kind!r}")

@@ -34,6 +34,7 @@ def connecting_road(
     outgoing: tuple[str, str, int],
     widths: tuple[float, float],
     params: GenerateParams,
+    role: str = "",
 ) -> Road:
     """A one-lane (lane -1) junction road; incoming/outgoing: (road id, its contact point, its lane)."""
     length = sum(seg.length for seg in geometry)
@@ -43,7 +44,7 @@ def connecting_road(
     return Road(
         road_id, name, geometry, (LaneSection(0.0, (lane,), centre_mark="none"),),
         predecessor=RoadLink("road", incoming[0], incoming[1]), successor=RoadLink("road", outgoing[0], outgoing[1]),
-        junction=junction_id, speed_kmh=params.speed_limit_kmh,
+        junction=junction_id, speed_kmh=params.speed_limit_kmh, role=role,
     )  # fmt: skip
 
 

@@ -16,6 +16,8 @@ class GeneratedKind(enum.Enum):
     ROUNDABOUT_3 = "roundabout-3"
     ROUNDABOUT_4 = "roundabout-4"
     ROUNDABOUT_5 = "roundabout-5"
+    ROUNDABOUT_TWO_LANE = "roundabout-two-lane"  # 4 arms, two ring lanes (entries onto and exits from both)
+    ROUNDABOUT_JUNCTION = "roundabout-junction"  # 4-arm roundabout whose east arm leads to a nearby T-junction
     NARROWING = "narrowing"  # two-lane road with a single shared (bidirectional) lane in the middle
 
 
@@ -34,6 +36,9 @@ class GenerateParams:
     ring_lane_width: float = 4.0  # [m] ring lane; inner radius = radius - width/2, outer = radius + width/2
     roundabout_entry_distance: float = 26.0  # [m] scene centre to where the arm roads end (entry junctions)
     roundabout_junction_half_angle: float = math.radians(25.0)  # [rad] ring arc each side of an arm in its junction
+    two_lane_inner_radius: float = 14.0  # [m] two-lane roundabout: scene centre to the ring's inner edge
+    two_lane_entry_distance: float = 40.0  # [m] two-lane roundabout: scene centre to where the arm roads end
+    nearby_junction_distance: float = 150.0  # [m] roundabout-junction: roundabout centre to the T-junction's centre
     narrowing_road_length: float = 200.0  # [m] total length of the narrowing scene, centred on the origin
     narrowing_length: float = 30.0  # [m] the single shared lane in the middle
     narrowing_lane_width: float = 3.5  # [m] width of the shared (bidirectional) lane
@@ -46,6 +51,7 @@ class GenerateParams:
             "lane_width", "arm_length", "speed_limit_kmh", "junction_half_size", "roundabout_radius",
             "ring_lane_width", "roundabout_entry_distance", "roundabout_junction_half_angle",
             "narrowing_road_length", "narrowing_length", "narrowing_lane_width", "taper_length",
+            "two_lane_inner_radius", "two_lane_entry_distance", "nearby_junction_distance",
         )  # fmt: skip
         for name in positive:
             value = getattr(self, name)
@@ -74,6 +80,17 @@ class GenerateParams:
             raise ValueError(
                 "roundabout entry/exit curve does not fit: increase roundabout_entry_distance or"
                 " roundabout_junction_half_angle, or decrease the lane widths"
+            )
+        outer = self.two_lane_inner_radius + self.ring_lane_width
+        if self.two_lane_entry_distance <= outer / math.cos(self.roundabout_junction_half_angle) + self.lane_width:
+            raise ValueError("two_lane_entry_distance must leave room for the entry curve onto the outer ring lane")
+        if self.two_lane_entry_distance >= self.arm_length:
+            raise ValueError("two_lane_entry_distance must be below arm_length")
+        link = self.nearby_junction_distance - self.arm_length - self.roundabout_entry_distance
+        if link <= 0.0:
+            raise ValueError(
+                "nearby_junction_distance must exceed arm_length + roundabout_entry_distance (the link road between"
+                " the roundabout and the T-junction needs a length)"
             )
         if self.narrowing_road_length <= self.narrowing_length + 2.0 * self.taper_length:
             raise ValueError("narrowing_road_length must exceed narrowing_length + 2 * taper_length")

@@ -79,6 +79,7 @@ class Road:
     signals: tuple[Signal, ...] = ()
     lane_offsets: tuple[Poly3, ...] = ()
     speed_kmh: float = 50.0
+    role: str = ""  # roundabouts: "ring", "entry", "exit" (not written to OpenDRIVE; the Lanelet2 rules use it)
 
     @property
     def length(self) -> float:
