@@ -120,6 +120,14 @@ def _bounds(scene: Scene, margin: float) -> tuple[float, float, float, float]:
     return max(ys) + margin, min(ys) - margin, max(xs) + margin, min(xs) - margin
 
 
+def geo_reference(params: GenerateParams) -> str:
+    """PROJ string of the scene's frame: transverse Mercator around the origin (the map centre)."""
+    return (
+        f"+proj=tmerc +lat_0={num(params.origin_lat)} +lon_0={num(params.origin_lon)} +k=1 +x_0=0 +y_0=0"
+        " +ellps=WGS84 +datum=WGS84 +units=m +no_defs"
+    )
+
+
 def to_xodr(scene: Scene, params: GenerateParams) -> str:
     """The OpenDRIVE 1.7 document of `scene` as text (UTF-8 XML declaration, 2-space indent)."""
     root = ET.Element("OpenDRIVE")
@@ -127,10 +135,7 @@ def to_xodr(scene: Scene, params: GenerateParams) -> str:
     header = _sub(root, "header", revMajor="1", revMinor="7", name=scene.name, version="1.0",
                   north=num(north), south=num(south), east=num(east), west=num(west), vendor="coopcli")  # fmt: skip
     geo = _sub(header, "geoReference")
-    geo.text = (
-        f"+proj=tmerc +lat_0={num(params.origin_lat)} +lon_0={num(params.origin_lon)} +k=1 +x_0=0 +y_0=0"
-        " +ellps=WGS84 +datum=WGS84 +units=m +no_defs"
-    )
+    geo.text = geo_reference(params)
     for road in scene.roads:
         _road(root, road)
     for junction in scene.junctions:
