@@ -3,8 +3,9 @@
 A ring is a directed lane cycle that is
 - short: total length between MIN_RING_LENGTH and MAX_RING_LENGTH (a city block can be short too),
 - round: it turns one way only and has no long straight parts (a city block has four straight
-  sides joined by sharp corners), measured as the share of its length with curvature below a
-  quarter of the mean curvature 2*pi/L,
+  sides joined by sharp corners), measured as the share of its length where the turning over a
+  window of TURN_WINDOW is below a quarter of the mean curvature 2*pi/L (windows, not samples:
+  rings drawn as short straight lanelets turn only where the lanelets meet),
 - open to traffic: at least two lanes lead into it and two leave it.
 """
 
@@ -16,13 +17,15 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from coopcli.geometry.polyline import arc_length, drop_duplicates, headings, wrap_angle
+from coopcli.geometry.polyline import arc_length, drop_duplicates, wrap_angle
 from coopcli.map.network import RoadNetwork
 
 MIN_RING_LENGTH = 30.0  # [m] smaller cycles are mapping artefacts (U-turn loops)
 MAX_RING_LENGTH = 300.0  # [m] about 95 m diameter, larger than urban single- and two-lane roundabouts
 MAX_STRAIGHT_SHARE = 0.35  # share of the ring length that may be (nearly) straight
 MAX_OPPOSITE_TURN = np.deg2rad(20.0)  # [rad] total turning against the ring's direction allowed
+LOOP_STEP = 1.0  # [m] the cycle is judged on its centreline resampled at this step
+TURN_WINDOW = 10.0  # [m] (at most an eighth of the ring) the turning is measured over windows this long
 
 
 @dataclass(frozen=True)
@@ -82,19 +85,27 @@ def find_rings(net: RoadNetwork) -> list[Ring]:
     return _one_per_group(rings)
 
 
-def _ring_of(net: RoadNetwork, lane_ids: list[str]) -> Ring | None:
-    # turning within each lane and between consecutive lanes, not across gaps some maps have
-    dh_parts, ds_parts = [], []
-    # pieces under 1 m carry no reliable heading (and some maps misplace them): judge the rest
+def _loop(net: RoadNetwork, lane_ids: list[str]) -> np.ndarray:
+    """The cycle as one closed polyline (m, 2) [m] resampled every LOOP_STEP (the last point is not the
+    first again). Pieces under 1 m carry no reliable heading (and some maps misplace them): left out."""
     shape_ids = [k for k in lane_ids if net.lanes[k].length >= 1.0] or lane_ids
-    for k, nxt in zip(shape_ids, shape_ids[1:] + shape_ids[:1]):
-        c = drop_duplicates(net.lanes[k].centerline, tol=1e-3)
-        h = headings(c)
-        h_next = headings(drop_duplicates(net.lanes[nxt].centerline, tol=1e-3))[0]
-        dh_parts.append(np.append(wrap_angle(np.diff(h)), wrap_angle(h_next - h[-1])))
-        ds_parts.append(np.append(np.diff(arc_length(c)), 0.0))
-    dh, ds = np.concatenate(dh_parts), np.maximum(np.concatenate(ds_parts), 1e-9)
-    pts = np.vstack([net.lanes[k].centerline for k in lane_ids])
+    pts = drop_duplicates(np.vstack([net.lanes[k].centerline for k in shape_ids]), tol=1e-3)
+    closed = np.vstack([pts, pts[:1]])
+    s = arc_length(closed)
+    n = max(int(np.ceil(s[-1] / LOOP_STEP)), 8)
+    q = np.linspace(0.0, s[-1], n + 1)[:-1]
+    return np.column_stack([np.interp(q, s, closed[:, 0]), np.interp(q, s, closed[:, 1])])
+
+
+def _ring_of(net: RoadNetwork, lane_ids: list[str]) -> Ring | None:
+    # Shape from the closed loop, resampled: rings drawn as many short straight lanelets (two-node
+    # bounds, as in hand-drawn Lanelet2 maps) turn only at the joints, so the turning is judged over
+    # windows of TURN_WINDOW, not per sample.
+    loop = _loop(net, lane_ids)
+    seg = np.roll(loop, -1, axis=0) - loop
+    ds = np.maximum(np.linalg.norm(seg, axis=1), 1e-9)
+    h = np.arctan2(seg[:, 1], seg[:, 0])
+    dh = wrap_angle(h - np.roll(h, 1))  # turning at each point, from the segment before to the one after
     length = float(np.sum(ds))
     if length < MIN_RING_LENGTH:
         return None
@@ -104,14 +115,20 @@ def _ring_of(net: RoadNetwork, lane_ids: list[str]) -> Ring | None:
     direction = np.sign(total_turn)
     if -direction * np.sum(np.clip(direction * dh, None, 0.0)) > MAX_OPPOSITE_TURN:
         return None
+    # turn[i]: turning within the window of TURN_WINDOW starting at point i (circular)
+    k = max(int(round(min(TURN_WINDOW, length / 8.0) / (length / len(loop)))), 1)
+    c = np.concatenate([[0.0], np.cumsum(np.concatenate([dh, dh[:k]]))])
+    turn = c[k : k + len(dh)] - c[: len(dh)]
+    window = k * length / len(loop)
     mean_curv = 2 * np.pi / length
-    straight = (np.abs(dh) / ds < 0.25 * mean_curv) & (ds > 1e-6)
+    straight = np.abs(turn) / window < 0.25 * mean_curv
     if np.sum(ds[straight]) / length > MAX_STRAIGHT_SHARE:
         return None
     entering = {p for p, lane in net.lanes.items() if p not in lane_ids and set(lane.successors) & set(lane_ids)}
     leaving = {s for k in lane_ids for s in net.lanes[k].successors if s not in lane_ids}
     if len(entering) < 2 or len(leaving) < 2:
         return None
+    pts = np.vstack([net.lanes[k].centerline for k in lane_ids])
     center = pts.mean(axis=0)
     radius = float(np.mean(np.linalg.norm(pts - center, axis=1)))
     return Ring(tuple(lane_ids), frozenset(lane_ids), center, radius, length, clockwise=bool(direction < 0))
