@@ -12,6 +12,18 @@ Rules (thresholds are module constants, reasons in docs/datasets.md):
   route: mean |lateral| + HEADING_WEIGHT * mean |heading error|. The best candidate (first in map
   order on a tie) is taken if mean |lateral| <= LATERAL_TOLERANCE and mean |heading error|
   <= HEADING_TOLERANCE; else the vehicle is unassociated.
+- Lane changes (second pass, for the in-scene vehicles the first pass left without a route): every
+  route is a candidate, scored as a lane-change-tolerant corridor: a choice sample's offset is
+  its distance to the route or, when nearer and heading the same way (BESIDE_HEADING), to a lane
+  of the map running beside the route (`RouteCorridor`: other lanes of a multi-lane road or ring,
+  up to two lanes over, also lanes no route uses). Accepted with the same tolerances on the mean
+  corridor offset and heading error; among acceptable routes the lowest corridor score plus
+  OWN_WEIGHT * mean |lateral| to the route itself (the lane driven most) wins. This also places
+  vehicles that appear or vanish inside the scene on another lane than their entry's.
+- Unassociated vehicles in the scene get a reason: `standing` (moved less than STANDING_DISTANCE
+  within the scene: parked or waiting all the time; not counted as passing through), `u_turn`
+  (turned by more than U_TURN within the scene, which no route of the map does), `wrong_way` (the
+  best route's mean heading error above 90 deg), else `off_route`.
 - s and lateral come from projecting every sample of an associated track onto its route.
 
 Speed: nothing loops over tracks. Projection uses `RouteGrid` (exact, same answer as
@@ -29,7 +41,7 @@ import numpy as np
 import pandas as pd
 
 from coopcli.datasets.canonical import VEHICLE_CLASSES, VRU_CLASSES, string_column, wrap
-from coopcli.datasets.route_index import BAND, RouteGrid
+from coopcli.datasets.route_index import BAND, BESIDE_HEADING, RouteCorridor, RouteGrid
 from coopcli.map.scenario import Route, ScenarioMap
 
 LATERAL_TOLERANCE = 2.0  # [m] mean |lateral offset| of an associated track (about half a lane)
@@ -38,12 +50,18 @@ HEADING_WEIGHT = 2.0  # [m/rad] weight of the heading error against the lateral 
 ENTRY_DISTANCE = 10.0  # [m] a first scene sample this close to an entry gate entered through it
 ENTRY_HEADING = np.pi / 2  # [rad] and heading at most this far from the gate's
 CHOICE_SAMPLES = 100  # scene samples per track used to choose the route
+OWN_WEIGHT = 0.25  # [-] second pass: weight of the mean |lateral| to the route itself (tie-break between parallel routes)
+STANDING_DISTANCE = 5.0  # [m] a vehicle whose scene samples all lie this close to its first one stood (parked)
+U_TURN = np.deg2rad(150.0)  # [rad] net heading change within the scene that makes a U-turn
+REASONS = ("standing", "u_turn", "wrong_way", "off_route")  # why an in-scene vehicle has no route
 
 
 @dataclass(frozen=True)
 class AssociationSummary:
     """Counts of one association: tracks; vehicles (car/truck/bus/motorcycle) and how many of
-    them entered the scene and got a route; VRUs (bicycle/pedestrian) and others kept aside."""
+    them entered the scene and got a route; VRUs (bicycle/pedestrian) and others kept aside;
+    unassociated: (reason, count) for the in-scene vehicles without a route (REASONS order, only
+    reasons that occur)."""
 
     tracks: int
     vehicles: int
@@ -51,16 +69,28 @@ class AssociationSummary:
     associated: int
     vrus: int
     others: int
+    unassociated: tuple[tuple[str, int], ...] = ()
+
+    @property
+    def standing(self) -> int:
+        """In-scene vehicles without a route that stood all the time (parked): not passing through."""
+        return dict(self.unassociated).get("standing", 0)
+
+    @property
+    def passing(self) -> int:
+        """Vehicles that passed through the scene: in the scene and not standing without a route."""
+        return self.vehicles_in_scene - self.standing
 
     @property
     def associated_share(self) -> float:
-        """Share of vehicles that entered the scene and got a route (NaN without such vehicles)."""
-        return self.associated / self.vehicles_in_scene if self.vehicles_in_scene else float("nan")
+        """Share of the vehicles passing through the scene that got a route (NaN without such vehicles)."""
+        return self.associated / self.passing if self.passing else float("nan")
 
 
 ACCEPTABLE_SCORE = LATERAL_TOLERANCE + HEADING_WEIGHT * HEADING_TOLERANCE  # [m] worst score of an accepted route
 _GRID_CACHE: dict[int, tuple[Route, RouteGrid]] = {}
 _GRID_CACHE_SIZE = 256
+_CORRIDOR_CACHE: dict[tuple[int, int], tuple[Route, ScenarioMap, RouteCorridor]] = {}
 
 
 def route_grid(route: Route) -> RouteGrid:
@@ -75,15 +105,30 @@ def route_grid(route: Route) -> RouteGrid:
     return grid
 
 
+def route_corridor(route: Route, scenario: ScenarioMap) -> RouteCorridor:
+    """The (cached) lanes of `scenario` beside `route`."""
+    key = (id(route), id(scenario))
+    hit = _CORRIDOR_CACHE.get(key)
+    if hit is not None and hit[0] is route and hit[1] is scenario:
+        return hit[2]
+    corridor = RouteCorridor.build(route, scenario.lanes, route_grid(route))
+    if len(_CORRIDOR_CACHE) >= _GRID_CACHE_SIZE:
+        _CORRIDOR_CACHE.pop(next(iter(_CORRIDOR_CACHE)))
+    _CORRIDOR_CACHE[key] = (route, scenario, corridor)
+    return corridor
+
+
 @dataclass(frozen=True)
 class RouteChoice:
     """Per track (t,): route index into scenario.routes (-1: none), and the best candidate's mean
     |lateral| [m] and mean |heading error| [rad] (NaN when the track never enters the scene, or
-    when every candidate was ruled out without projecting all its samples)."""
+    when every candidate was ruled out without projecting all its samples); reason (object): ""
+    with a route, "outside" when never in the scene, else one of REASONS."""
 
     route: np.ndarray
     lateral: np.ndarray
     heading_error: np.ndarray
+    reason: np.ndarray
 
 
 def _track_bounds(tracks: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -120,7 +165,8 @@ def choose_routes(scenario: ScenarioMap, xy: np.ndarray, heading: np.ndarray, st
     candidate's lateral and heading error are always given (slower; `match_route` uses it)."""
     routes = scenario.routes
     n_t = len(start)
-    out = RouteChoice(np.full(n_t, -1, dtype=np.int64), np.full(n_t, np.nan), np.full(n_t, np.nan))
+    out = RouteChoice(np.full(n_t, -1, dtype=np.int64), np.full(n_t, np.nan), np.full(n_t, np.nan),
+                      np.full(n_t, "outside", dtype=object))
     if n_t == 0 or not routes:
         return out
     cx, cy = float(scenario.center[0]), float(scenario.center[1])
@@ -198,6 +244,66 @@ def choose_routes(scenario: ScenarioMap, xy: np.ndarray, heading: np.ndarray, st
     out.lateral[has], out.heading_error[has] = b_lat[has], b_dh[has]
     accept = has & (b_lat <= LATERAL_TOLERANCE) & (b_dh <= HEADING_TOLERANCE)
     out.route[accept] = best[accept]
+    redo = entered & ~accept
+    if redo.any():
+        c_route, c_lat, c_dh = _corridor_choice(scenario, xy, heading, p_track, p_rows, redo)
+        placed = c_route >= 0
+        out.route[placed] = c_route[placed]
+        out.lateral[placed], out.heading_error[placed] = c_lat[placed], c_dh[placed]
+    out.reason[entered] = ""
+    left = np.flatnonzero(entered & (out.route < 0))
+    if len(left):
+        out.reason[left] = _reasons(xy, heading, in_rows, first_pos, count, p_track, p_rows, left, out.heading_error)
+    return out
+
+
+def _corridor_choice(scenario: ScenarioMap, xy: np.ndarray, heading: np.ndarray, p_track: np.ndarray,
+                     p_rows: np.ndarray, redo: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Second pass (module docstring) for the tracks `redo` (t,) bool: (route (t,) or -1, mean
+    corridor offset [m], mean heading error [rad]) per track."""
+    routes = scenario.routes
+    n_t = len(redo)
+    use = redo[p_track]
+    pt, q, hq = p_track[use], xy[p_rows[use]], heading[p_rows[use]]
+    tracks = np.flatnonzero(redo)
+    # corr/dh/own[i, r]: track i's mean corridor offset, heading error, |lateral| on route r
+    corr = np.full((n_t, len(routes)), np.inf)
+    dhm, own = corr.copy(), corr.copy()
+    for r_i, route in enumerate(routes):
+        s, lat = route_grid(route).project(q)[:2]
+        dh = np.abs(wrap(hq - np.interp(s, route.s, np.unwrap(route.heading))))
+        d_b, h_b = route_corridor(route, scenario).nearest(q)
+        dh_b = np.abs(wrap(hq - np.nan_to_num(h_b)))
+        beside = (d_b < np.abs(lat)) & (dh_b <= BESIDE_HEADING)
+        corr[tracks, r_i] = _group_mean(pt, np.where(beside, d_b, np.abs(lat)), tracks)
+        dhm[tracks, r_i] = _group_mean(pt, np.where(beside, dh_b, dh), tracks)
+        own[tracks, r_i] = _group_mean(pt, np.abs(lat), tracks)
+    ok = (corr <= LATERAL_TOLERANCE) & (dhm <= HEADING_TOLERANCE)
+    score = np.where(ok, corr + HEADING_WEIGHT * dhm + OWN_WEIGHT * own, np.inf)
+    best = np.argmin(score, axis=1)
+    k = np.arange(n_t)
+    found = np.isfinite(score[k, best])
+    return np.where(found, best, -1), np.where(found, corr[k, best], np.nan), np.where(found, dhm[k, best], np.nan)
+
+
+def _reasons(xy: np.ndarray, heading: np.ndarray, in_rows: np.ndarray, first_pos: np.ndarray, count: np.ndarray,
+             p_track: np.ndarray, p_rows: np.ndarray, tracks: np.ndarray, heading_error: np.ndarray) -> np.ndarray:
+    """Why each of `tracks` (in the scene, without a route) has none: one of REASONS."""
+    n_t = len(count)
+    # standing: every scene sample within STANDING_DISTANCE of the first (max over the in-scene rows)
+    owner = np.repeat(np.arange(n_t), count)
+    d = np.linalg.norm(xy[in_rows] - xy[in_rows[np.repeat(first_pos, count)]], axis=1)
+    reach = np.zeros(n_t)
+    np.maximum.at(reach, owner, d)
+    # net heading change over the choice samples (time order, dense enough for wrapped steps)
+    same = np.r_[False, p_track[1:] == p_track[:-1]]
+    step = np.where(same, wrap(np.diff(heading[p_rows], prepend=0.0)), 0.0)
+    turn = np.abs(np.bincount(p_track, weights=step, minlength=n_t))
+    out = np.full(len(tracks), "off_route", dtype=object)
+    he = heading_error[tracks]
+    out[np.nan_to_num(he) > np.pi / 2] = "wrong_way"
+    out[turn[tracks] > U_TURN] = "u_turn"
+    out[reach[tracks] < STANDING_DISTANCE] = "standing"
     return out
 
 
@@ -248,6 +354,7 @@ def associate(tracks: pd.DataFrame, scenario: ScenarioMap) -> tuple[pd.DataFrame
     out["route_id"] = string_column(route_code, [r.id for r in scenario.routes])
     out["s"] = s_all
     out["lateral"] = lat_all
+    reasons = [str(r) for r in choice.reason if r in REASONS]
     summary = AssociationSummary(
         tracks=len(start),
         vehicles=int(is_vehicle.sum()),
@@ -255,5 +362,6 @@ def associate(tracks: pd.DataFrame, scenario: ScenarioMap) -> tuple[pd.DataFrame
         associated=int((choice.route >= 0).sum()),
         vrus=int(is_vru.sum()),
         others=int((~is_vehicle & ~is_vru).sum()),
+        unassociated=tuple((r, reasons.count(r)) for r in REASONS if r in reasons),
     )
     return out, summary

@@ -225,3 +225,57 @@ def _vertices_within(tree: cKDTree, centre: np.ndarray, radius: np.ndarray, n: i
     if not owners:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     return np.concatenate(owners).astype(np.int64), np.concatenate(verts)
+
+
+CORRIDOR_STEP = 0.5  # [m] sampling of the lanes beside a route
+BESIDE_LANES = (0.4, 2.6)  # [lane widths] a lane point this far to the side of a route lies beside it (up to two lanes over)
+BESIDE_HEADING = np.deg2rad(30.0)  # [rad] ... when its lane heads this close to the route's heading there
+
+
+@dataclass(frozen=True)
+class RouteCorridor:
+    """The lanes running beside a route in its direction (other lanes of a multi-lane road or ring),
+    as points: a vehicle on them drives the route's corridor after a lane change.
+
+    points (m, 2) [m], heading (m,) [rad] of the lanes there, s (m,) [m] of the route beside them;
+    tree: KD-tree of points (None when no lane runs beside)."""
+
+    points: np.ndarray
+    heading: np.ndarray
+    s: np.ndarray
+    tree: cKDTree | None
+
+    @classmethod
+    def build(cls, route: Route, lanes, grid: RouteGrid) -> RouteCorridor:
+        """From the map's lanes (`Lane` values, any order) that are not on the route."""
+        from coopcli.geometry.polyline import headings, resample
+
+        own = set(route.lane_ids)
+        pts, hs, ss = [], [], []
+        h_route = np.unwrap(route.heading)
+        for lane in lanes:
+            if lane.id in own or len(lane.centerline) < 2:
+                continue
+            xy, _, _ = resample(lane.centerline, CORRIDOR_STEP)
+            h = headings(xy)
+            s, lat, _ = grid.project(xy)
+            w = np.interp(s, route.s, route.width)
+            dh = np.abs((h - np.interp(s, route.s, h_route) + np.pi) % (2 * np.pi) - np.pi)
+            keep = (np.abs(lat) >= BESIDE_LANES[0] * w) & (np.abs(lat) <= BESIDE_LANES[1] * w) & (dh <= BESIDE_HEADING) \
+                & (s > route.s[0]) & (s < route.s[-1])
+            if keep.any():
+                pts.append(xy[keep])
+                hs.append(h[keep])
+                ss.append(s[keep])
+        if not pts:
+            return cls(np.zeros((0, 2)), np.zeros(0), np.zeros(0), None)
+        points = np.vstack(pts)
+        return cls(points, np.concatenate(hs), np.concatenate(ss), cKDTree(points))
+
+    def nearest(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(distance (k,) [m], lane heading (k,) [rad]) of the nearest point beside the route to each
+        query (k, 2); inf and NaN without lanes beside."""
+        if self.tree is None:
+            return np.full(len(xy), np.inf), np.full(len(xy), np.nan)
+        d, i = self.tree.query(xy, k=1)
+        return d, self.heading[i]

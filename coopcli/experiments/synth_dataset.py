@@ -44,6 +44,14 @@ weights. No rule below depends on the map: every map gets the same demand and th
   stand).
 * Recordings: `minutes` are split into recordings of `recording_minutes` = 2 min, each its own run
   (simulator seed `seed * 100000 + 100 * k + try`), so validation by recording works.
+* Lane changes: where a route has a parallel route between the same entry and exit (other lanes of
+  a multi-lane road or ring: the two-lane roundabout's inner and outer ring lanes), a driver moves
+  over to it with probability `lane_change_share` = 0.5 per trip: its recorded position shifts from
+  its route onto the parallel one over `LANE_CHANGE_LENGTH` = 20 m of travel (a smooth step of the
+  offset, ~2.5 s at 30 km/h), starting at a uniformly drawn place where the two run parallel (one
+  lane width apart, same heading, for at least the change's length), and stays there. It is a
+  change of the recorded path only: the simulator step (`simulate_run`) drives the trip on its
+  route, so conflicts and gaps stay those of that route.
 * Sensor: linear interpolation to the layout's frame rate (inD 25 Hz, openDD 29.97 Hz, INTERACTION
   10 Hz), then Gaussian noise, independent per sample, seeded: position 0.2 m per axis, heading
   2 deg, speed 0.1 m/s (drone detections are accurate to ~0.1-0.3 m).
@@ -95,6 +103,9 @@ STALL_SHARE = 0.95
 STALL_WINDOW = 30.0  # [s]
 MAX_TRIES = 10
 REINSERT_OUTSIDE = 20.0  # [m] reinsertion this far behind the approach view
+LANE_CHANGE_LENGTH = 20.0  # [m] travel over which a lane change moves the vehicle onto the parallel route
+PARALLEL_OFFSET = (0.6, 1.5)  # [lane widths] a parallel route runs this far beside the route ...
+PARALLEL_HEADING = np.deg2rad(15.0)  # [rad] ... heading this close to it
 
 
 def view_radius(scenario: ScenarioMap, params: SynthParams) -> float:
@@ -125,6 +136,7 @@ class SynthParams:
     seed: int = 0
     gap_distance_weight: float = 0.5  # [-] HDVParams.gap_distance_weight of the recorded drivers
     impatience: float = 0.05  # [s/s] HDVParams.impatience of the recorded drivers
+    lane_change_share: float = 0.5  # [-] share of trips with a parallel route that change onto it
 
     def __post_init__(self) -> None:
         if not (self.minutes > 0 and self.recording_minutes > 0):
@@ -136,6 +148,8 @@ class SynthParams:
         if min(self.pos_noise, self.heading_noise_deg, self.speed_noise, self.border_margin, self.approach_view) < 0 \
                 or self.pedestrians < 0:
             raise ValueError("noise, border_margin, approach_view and pedestrians must be >= 0")
+        if not 0.0 <= self.lane_change_share <= 1.0:
+            raise ValueError(f"lane_change_share must be in [0, 1], got {self.lane_change_share}")
         self.hdv()  # HDVParams checks gap_distance_weight and impatience
 
     def hdv(self) -> HDVParams:
@@ -160,6 +174,84 @@ class SynthRecording:
     longest_stand: float  # [s] longest standing time of one vehicle within one trip
     tries: int
     stall_free: bool
+
+
+@dataclass(frozen=True)
+class _Parallel:
+    """Route b beside route a: offset (n_a, 2) [m] from a's samples to their nearest points on b,
+    and the arc lengths [m] of a where a change onto b may start."""
+
+    b: int
+    offset: np.ndarray
+    starts: tuple[tuple[float, float], ...]  # (first, last) start of each parallel stretch
+
+
+def parallel_routes(scenario: ScenarioMap) -> dict[int, list[_Parallel]]:
+    """For each route index, the routes between the same entry and exit that run beside it (see
+    the module docstring) and where a lane change onto them can start."""
+    from coopcli.geometry.polyline import project, position_at
+
+    out: dict[int, list[_Parallel]] = {}
+    routes = scenario.routes
+    for i, a in enumerate(routes):
+        for j, b in enumerate(routes):
+            if i == j or (a.entry_id, a.exit_id) != (b.entry_id, b.exit_id):
+                continue
+            s_b, lat = project(b.centerline, b.s, a.centerline)
+            near = position_at(b.centerline, b.s, s_b)
+            dh = np.abs(wrap(np.interp(s_b, b.s, np.unwrap(b.heading)) - a.heading))
+            beside = (np.abs(lat) >= PARALLEL_OFFSET[0] * a.width) & (np.abs(lat) <= PARALLEL_OFFSET[1] * a.width) \
+                & (dh <= PARALLEL_HEADING) & (a.s >= a.s_entry) & (a.s <= a.s_exit)
+            starts = []
+            edges = np.flatnonzero(np.diff(np.r_[0, beside.astype(int), 0]))
+            for lo, hi in zip(edges[::2], edges[1::2]):
+                first, last = float(a.s[lo]), float(a.s[hi - 1]) - LANE_CHANGE_LENGTH
+                if last >= first:
+                    starts.append((first, last))
+            if starts:
+                out.setdefault(i, []).append(_Parallel(j, near - a.centerline, tuple(starts)))
+    return out
+
+
+def _lane_changes(tr: pd.DataFrame, run, scenario: ScenarioMap, share: float, rng: np.random.Generator) -> pd.DataFrame:
+    """`tr` (tracks_table(run): rows sorted by trip and time) with the recorded path of the trips that
+    change lanes moved onto their parallel route (module docstring)."""
+    parallel = parallel_routes(scenario)
+    if not parallel or share <= 0.0:
+        return tr
+    step, slot = np.nonzero(run.trip >= 0)
+    order = np.lexsort((run.t[step], run.trip[step, slot]))  # tracks_table's row order
+    s_all = run.s[step, slot][order]
+    trip = tr["track_id"].to_numpy()
+    if not np.array_equal(trip, run.trip[step, slot][order]):
+        raise ValueError("tracks table rows are not in trip and time order")
+    x, y, h = tr["x"].to_numpy().copy(), tr["y"].to_numpy().copy(), tr["heading"].to_numpy().copy()
+    for k in np.unique(trip):
+        r_a = int(run.trip_route[k])
+        options = parallel.get(r_a)
+        if not options or rng.uniform() >= share:
+            continue
+        par = options[int(rng.integers(len(options)))]
+        lo, hi = par.starts[int(rng.integers(len(par.starts)))]
+        s0 = rng.uniform(lo, hi)
+        a = scenario.routes[r_a]
+        rows = np.flatnonzero(trip == k)
+        s = s_all[rows]
+        u = np.clip((s - s0) / LANE_CHANGE_LENGTH, 0.0, 1.0)
+        alpha = u * u * (3.0 - 2.0 * u)  # smooth step: no jump in position or heading
+        dalpha = np.where((u > 0) & (u < 1), 6.0 * u * (1.0 - u) / LANE_CHANGE_LENGTH, 0.0)  # [1/m]
+        off = np.column_stack([np.interp(s, a.s, par.offset[:, 0]), np.interp(s, a.s, par.offset[:, 1])])
+        doff = np.column_stack([np.interp(s, a.s, np.gradient(par.offset[:, 0], a.s)),
+                                np.interp(s, a.s, np.gradient(par.offset[:, 1], a.s))])  # fmt: skip
+        x[rows] += alpha * off[:, 0]
+        y[rows] += alpha * off[:, 1]
+        # tangent of the moved path: the route's plus d(alpha * offset)/ds
+        tx = np.cos(h[rows]) + dalpha * off[:, 0] + alpha * doff[:, 0]
+        ty = np.sin(h[rows]) + dalpha * off[:, 1] + alpha * doff[:, 1]
+        h[rows] = np.arctan2(ty, tx)
+    out = tr.copy()
+    out["x"], out["y"], out["heading"] = x, y, h
+    return out
 
 
 def _resample(tr: pd.DataFrame, rate: float) -> pd.DataFrame:
@@ -254,7 +346,8 @@ def synth_recording(scenario: ScenarioMap, index: int, fmt: str, params: SynthPa
     run, seed, demand, stand, tries, stall_free = _traffic(scenario, index, params)
     rng = np.random.default_rng([params.seed, index, 7])
     rate = FRAME_RATES[fmt]
-    tr = _resample(tracks_table(run), rate)
+    moved = _lane_changes(tracks_table(run), run, scenario, params.lane_change_share, np.random.default_rng([params.seed, index, 13]))
+    tr = _resample(moved, rate)
     n = len(tr)
     tr["x"] += rng.normal(0.0, params.pos_noise, n)
     tr["y"] += rng.normal(0.0, params.pos_noise, n)
