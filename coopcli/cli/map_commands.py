@@ -23,6 +23,7 @@ def import_map_cmd(
     radius: Annotated[Optional[float], typer.Option(help="scene radius [m] around --center (default 60)")] = None,
     priority_file: Annotated[Optional[Path], typer.Option(help="TOML: major_entries / major_roads override right of way")] = None,
     map_format: Annotated[str, typer.Option("--format", help="auto | opendrive | lanelet2 | opendd")] = "auto",
+    tracks: Annotated[Optional[Path], typer.Option(help="recording (any dataset layout) or tracks Parquet: the scene is where its vehicles pass")] = None,
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
     """Import a map: routes, conflict zones and right of way of one scene, as JSON."""
@@ -40,7 +41,12 @@ def import_map_cmd(
         radius=radius,
         priority_file=priority_file,
     )
-    scenario = import_map(map_file, opts)
+    if tracks is not None:
+        from coopcli.datasets.scene_tracks import read_track_sample
+
+        scenario = import_map(map_file, opts, tracks=lambda frame: read_track_sample(tracks, frame))
+    else:
+        scenario = import_map(map_file, opts)
     save_scenario(scenario, output)
     n_pairs = sum(len(z.priority) for z in scenario.conflict_zones)
     typer.echo(
@@ -78,17 +84,22 @@ def show_map_cmd(
 
 @app.command("generate-map")
 def generate_map_cmd(
-    kind: Annotated[str, typer.Argument(help="main-road | t-junction | right-before-left | roundabout-3 | roundabout-4 | roundabout-5 | narrowing")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="OpenDRIVE file to write")],
+    kind: Annotated[str, typer.Argument(help="main-road | t-junction | right-before-left | roundabout-3 | roundabout-4 | roundabout-5 | roundabout-two-lane | roundabout-junction | narrowing")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="map file to write (.xodr or, with --format lanelet2, .osm)")],
+    map_format: Annotated[str, typer.Option("--format", help="opendrive | lanelet2")] = "opendrive",
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
-    """Write a parametric scene as OpenDRIVE (then `coop import-map` it)."""
-    from coopcli.map.generate import GeneratedKind, write_map
+    """Write a parametric scene as OpenDRIVE or Lanelet2 (then `coop import-map` it)."""
+    from coopcli.map.generate import FORMATS, GeneratedKind, GenerateParams, write_map
 
     try:
         gk = GeneratedKind(kind)
     except ValueError:
         raise typer.BadParameter(f"unknown kind '{kind}' (one of {', '.join(k.value for k in GeneratedKind)})", param_hint="KIND") from None
+    if map_format not in FORMATS:
+        raise typer.BadParameter(f"unknown format '{map_format}' (one of {', '.join(FORMATS)})", param_hint="--format")
     check_output(output, force)
-    write_map(gk, output, force=force)
-    typer.echo(f"{output}: {kind}")
+    write_map(gk, output, force=force, fmt=map_format)
+    p = GenerateParams()
+    origin = f" (import with --origin {p.origin_lat},{p.origin_lon})" if map_format == "lanelet2" else ""
+    typer.echo(f"{output}: {kind}, {map_format}{origin}")

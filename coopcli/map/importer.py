@@ -8,6 +8,7 @@ reader repaired or dropped are kept in `source["repairs"]` (`repair_summary` for
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 import sqlite3
 import tomllib
 from dataclasses import dataclass
@@ -16,11 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from coopcli.errors import MapContentError, MapFormatError, UsageError
-from coopcli.map.network import RoadNetwork
+from coopcli.map.network import MapFrame, RoadNetwork
 from coopcli.map.right_of_way import PriorityFile, assign_right_of_way, traffic_lights
-from coopcli.map.routes import build_routes
+from coopcli.map.routes import build_routes, lanes_beside
 from coopcli.map.scenario import ConflictZone, ScenarioMap, SceneKind, ZoneKind
-from coopcli.map.scene_select import select_scene
+from coopcli.map.scene_select import TrackSample, select_scene
 from coopcli.map.zones import find_zones, zone_routes
 
 FORMATS = ("auto", "opendrive", "lanelet2", "opendd")
@@ -108,9 +109,11 @@ def read_priority_file(path: Path) -> PriorityFile:
     return PriorityFile(tuple(map(str, d.get("major_entries", []))), tuple(map(str, d.get("major_roads", []))))
 
 
-def build_scenario(net: RoadNetwork, opts: ImportOptions, name: str, source: dict) -> ScenarioMap:
-    """Select the scene in `net` and work out routes, conflict zones, right of way and kind."""
-    choice = select_scene(net, junction=opts.junction, center=opts.center, radius=opts.radius)
+def build_scenario(net: RoadNetwork, opts: ImportOptions, name: str, source: dict,
+                   tracks: TrackSample | None = None) -> ScenarioMap:  # fmt: skip
+    """Select the scene in `net` (by the recorded `tracks` when given and no scene is chosen in
+    `opts`) and work out routes, conflict zones, right of way and kind."""
+    choice = select_scene(net, junction=opts.junction, center=opts.center, radius=opts.radius, tracks=tracks)
     rs = build_routes(net, choice)
     if not rs.routes:
         raise MapContentError(f"no drivable route crosses the scene ({choice.label})", path=source.get("file"))
@@ -151,7 +154,9 @@ def build_scenario(net: RoadNetwork, opts: ImportOptions, name: str, source: dic
         kind = SceneKind.MAIN_ROAD
     else:
         kind = SceneKind.RIGHT_BEFORE_LEFT
-    lanes = tuple(net.lanes[k] for k in sorted(used))
+    # and the lanes beside route lanes that no route uses (a ring's inner lane reached by lane changes
+    # only): association places vehicles on them in their route's corridor
+    lanes = tuple(net.lanes[k] for k in sorted(used | lanes_beside(net, used, choice.center, choice.radius)))
     return ScenarioMap(
         name=name,
         kind=kind,
@@ -168,10 +173,13 @@ def build_scenario(net: RoadNetwork, opts: ImportOptions, name: str, source: dic
     )
 
 
-def import_map(path: Path, opts: ImportOptions = ImportOptions()) -> ScenarioMap:
-    """Read a map file and build its scenario map."""
+def import_map(path: Path, opts: ImportOptions = ImportOptions(),
+               tracks: Callable[[MapFrame], TrackSample] | None = None) -> ScenarioMap:  # fmt: skip
+    """Read a map file and build its scenario map; `tracks(frame)` gives recorded vehicle positions in
+    the map's frame to choose the scene by (`coopcli.datasets.scene_tracks.read_track_sample`)."""
     path = Path(path)
     net = read_network(path, opts)
+    sample = tracks(net.frame) if tracks is not None else None
     digest = _sha256(path)
     source = {
         "file": path.name,
@@ -185,10 +193,11 @@ def import_map(path: Path, opts: ImportOptions = ImportOptions()) -> ScenarioMap
             "projection": opts.projection,
             "offset": list(opts.offset),
             "priority_file": str(opts.priority_file) if opts.priority_file else None,
+            **({"tracks": sample.source} if sample is not None else {}),
         },
     }
     try:
-        return build_scenario(net, opts, net.name or path.stem, source)
+        return build_scenario(net, opts, net.name or path.stem, source, sample)
     except (MapContentError, UsageError) as e:
         if e.path:
             raise

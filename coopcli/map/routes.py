@@ -185,6 +185,47 @@ def drivable(xy: np.ndarray, s: np.ndarray) -> bool:
     return True
 
 
+BESIDE_STEP = 1.0  # [m] lanes are compared at points this far apart
+BESIDE_WIDTHS = (0.4, 2.6)  # [lane widths] a lane this far to the side of a route lane lies beside it (up to two lanes over)
+BESIDE_HEADING = np.deg2rad(30.0)  # [rad] ... when both head this close
+
+
+def lanes_beside(net: RoadNetwork, used: set[str], center: np.ndarray, radius: float) -> set[str]:
+    """Lanes not in `used` that run, somewhere inside the scene circle, beside a lane of `used` in its
+    direction (other lanes of a multi-lane road or ring that only lane changes reach)."""
+    from scipy.spatial import cKDTree
+
+    def sampled(lane: Lane) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        xy, _, (w,) = resample(lane.centerline, BESIDE_STEP, lane.width)
+        return xy, headings(xy), w
+
+    ref = [sampled(net.lanes[k]) for k in sorted(used) if k in net.lanes]
+    if not ref:
+        return set()
+    pts = np.vstack([r[0] for r in ref])
+    hs = np.concatenate([r[1] for r in ref])
+    ws = np.concatenate([r[2] for r in ref])
+    tree = cKDTree(pts)
+    reach = BESIDE_WIDTHS[1] * float(ws.max())
+    out = set()
+    for k, lane in net.lanes.items():
+        if k in used or not np.any(_inside(lane.centerline, center, radius)):
+            continue
+        xy, h, _ = sampled(lane)
+        ins = _inside(xy, center, radius)
+        for i, near in zip(np.flatnonzero(ins), tree.query_ball_point(xy[ins], reach)):
+            if not near:
+                continue
+            near = np.asarray(near)
+            d = np.linalg.norm(pts[near] - xy[i], axis=1)
+            ok = (d >= BESIDE_WIDTHS[0] * ws[near]) & (d <= BESIDE_WIDTHS[1] * ws[near]) \
+                & (np.abs(wrap_angle(hs[near] - h[i])) <= BESIDE_HEADING)
+            if ok.any():
+                out.add(k)
+                break
+    return out
+
+
 def build_routes(net: RoadNetwork, scene: SceneChoice) -> RouteSet:
     """Every drivable route of the scene, extended up- and downstream, with its entry and exit gates."""
     c, r = scene.center, scene.radius
