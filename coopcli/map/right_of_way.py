@@ -2,7 +2,9 @@
 
 Decided in this order (the first rule that tells the pair apart wins):
 1. the priority file (`--priority-file`): routes from its major entries before the others;
-2. the map's own rules: OpenDRIVE junction `<priority>`, Lanelet2 `right_of_way` elements;
+2. the map's own rules: OpenDRIVE junction `<priority>`, Lanelet2 `right_of_way` elements, where
+   both routes use the rule's lanes near the zone (from RULE_REACH before the stop line to the
+   target line: a roundabout entry's yield element does not decide the exits further on);
 3. signs on the route's lanes up to the zone: priority (301/306/308) > none > yield/stop (205/206/208);
 4. roundabouts: circulating traffic first (the route already on a ring lane at the zone);
 5. main road: when rules 1-3 told entries apart, entries are ranked (major: more wins than
@@ -29,6 +31,7 @@ from coopcli.map.zones import ZoneDraft
 _SIGN_RANK = {Sign.PRIORITY: 2, None: 1, Sign.YIELD: 0, Sign.STOP: 0}
 LEFT_TURN = np.deg2rad(45.0)  # [rad] heading change through the scene that counts as a left turn
 ONCOMING = np.deg2rad(135.0)  # [rad] approach headings this far apart are oncoming
+RULE_REACH = 10.0  # [m] a map rule applies to a zone when its lanes lie on the routes from this far before the stop line to the target line
 RING_DISTANCE = 1.0  # [m] a route this close to a ring lane's centerline ...
 RING_HEADING = np.deg2rad(20.0)  # [rad] ... and heading along it, circulates
 SIGN_REACH = 30.0  # [m] signs and traffic lights on a route's lanes this far before the scene border apply to it
@@ -66,6 +69,7 @@ def _entry_heading(r: Route) -> float:
 class _Decider:
     def __init__(self, net: RoadNetwork, routes: dict[str, Route], circulating: set[str], pfile: PriorityFile | None):
         self.net, self.routes, self.circ = net, routes, circulating
+        self.preds = net.predecessors() if circulating else {}
         self.ring_lines = []
         for k in sorted(circulating):
             line = net.lanes[k].centerline
@@ -86,8 +90,8 @@ class _Decider:
             ma, mb = a.entry_id in self.major, b.entry_id in self.major
             if ma != mb:
                 return (1 if ma else -1), PrioritySource.PRIORITY_FILE
-        la = set(_lanes_up_to(a, lines[a.id][1]))
-        lb = set(_lanes_up_to(b, lines[b.id][1]))
+        la = _scene_lanes(a, lines[a.id][0] - RULE_REACH, lines[a.id][1])
+        lb = _scene_lanes(b, lines[b.id][0] - RULE_REACH, lines[b.id][1])
         votes = 0
         for rule in self.net.priority_rules:
             high, low = set(rule.high), set(rule.low)
@@ -108,13 +112,30 @@ class _Decider:
         or driving on top of a ring lane (maps whose junction connectors run along the ring)."""
         k = min(int(np.searchsorted(r.s, s_stop + 0.5)), len(r.s) - 1)
         i = int(r.lane_index[k])
-        if r.lane_ids[i] in self.circ or (i > 0 and r.lane_ids[i - 1] in self.circ):
+        if r.lane_ids[i] in self.circ or self._leaves_ring(r.lane_ids[i]):
             return True
         for line, s_line, h_line in self.ring_lines:
             s_p, lat = project(line, s_line, r.centerline[k : k + 1])
             h = np.interp(s_p, s_line, h_line)
             if abs(lat[0]) < RING_DISTANCE and abs(float(wrap_angle(r.heading[k] - h[0]))) < RING_HEADING:
                 return True
+        return False
+
+    def _leaves_ring(self, lane_id: str) -> bool:
+        """On the lane chain that leaves a ring lane: back from `lane_id` through pieces that only
+        continue one another (one predecessor with one successor) to a ring lane. The same answer
+        for an exit drawn as one lane (OpenDRIVE connecting road) or as many short lanelets."""
+        seen = set()
+        while lane_id not in seen:
+            seen.add(lane_id)
+            preds = self.preds.get(lane_id, ())
+            if len(preds) != 1:
+                return False
+            if preds[0] in self.circ:
+                return True
+            if len(self.net.lanes[preds[0]].successors) != 1:
+                return False
+            lane_id = preds[0]
         return False
 
     def _sign_rank(self, r: Route, s_stop: float) -> int:

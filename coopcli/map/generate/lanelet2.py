@@ -13,8 +13,8 @@ describe the same lanes. Drawing:
 - right of way as `right_of_way` regulatory elements: one per OpenDRIVE `<priority>` record, and at a
   roundabout one per entry junction (its entry lanelets yield to its ring lanelets); the yielding
   lanelets refer to their element;
-- signs as `traffic_sign` regulatory elements (de206 stop, de205 yield, de306 priority road) on the
-  last lanelet of the lane they apply to, referring to a `traffic_sign` line beside its end.
+- signs as `traffic_sign` regulatory elements (de206 stop, de205 yield, de306 priority road) that
+  every lanelet of the lane they apply to refers to, with a `traffic_sign` line beside its end.
 Nodes carry lat/lon from the scene's local transverse Mercator frame (`<geoReference>` of the
 OpenDRIVE file): import with `--origin origin_lat,origin_lon`.
 """
@@ -27,14 +27,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopcli.geometry.polyline import arc_length, normals
+from coopcli.geometry.polyline import arc_length, normals, resample
 from coopcli.map.network import RoadNetwork, Sign
 
 from .params import GenerateParams
 from .scene import Scene
 from .xodr import geo_reference
 
-PIECE_LENGTH = 20.0  # [m] longest lanelet drawn (straight roads)
+PIECE_LENGTH = 5.0  # [m] longest lanelet drawn (straight roads too: hand-drawn maps cut lanes short)
+CUT_STEP = 0.5  # [m] lanelet ends are placed on the lane's centreline resampled at this step
 CHORD_TOLERANCE = 0.15  # [m] a lanelet's straight bounds stay this close to the curve they stand for
 SIGN_SIDE = 0.75  # [m] a sign line stands this far beyond the right bound's end
 _SIGN_SUBTYPE = {Sign.STOP: "de206", Sign.YIELD: "de205", Sign.PRIORITY: "de306"}
@@ -77,6 +78,7 @@ def _chord_error(points: np.ndarray) -> float:
 
 def _drawn(lane_id: str, center: np.ndarray, width: np.ndarray) -> _Drawn:
     """A lane as lanelets whose bounds have nodes at their ends only (two-node bounds, as drawn by hand)."""
+    center, _, (width,) = resample(center, CUT_STEP, width)  # cuts can fall anywhere, not only on the reader's points
     s = arc_length(center)
     s_cut = _pieces(center)
     c = np.column_stack([np.interp(s_cut, s, center[:, 0]), np.interp(s_cut, s, center[:, 1])])
@@ -223,7 +225,8 @@ def to_lanelet2(scene: Scene, net: RoadNetwork, params: GenerateParams) -> str:
         ways.append((sign_way, [a, b], {"type": "traffic_sign", "subtype": _SIGN_SUBTYPE[lane.sign]}))
         reg = ids.next()
         regs.append((reg, [("way", "refers", sign_way)], {"type": "regulatory_element", "subtype": "traffic_sign"}))
-        refers_to.setdefault(pieces[k][-1], []).append(reg)
+        for ll in pieces[k]:  # the sign applies to the whole lane, as OpenDRIVE signal validity does
+            refers_to.setdefault(ll, []).append(reg)
 
     to_geo = Transformer.from_crs(geo_reference(params), "EPSG:4326", always_xy=True)
     root = ET.Element("osm", {"version": "0.6", "generator": "coopcli lanelet2"})
