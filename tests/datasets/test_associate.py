@@ -129,3 +129,58 @@ def test_ind_on_utm_map(main_road):
     tracks, alignment = align(rec, utm_map)
     assert alignment.on_map_share == 1.0
     assert set(associate(tracks, utm_map)[0]["route_id"]) == {"E2-X4"}
+
+
+@pytest.fixture(scope="module")
+def two_lane(tmp_path_factory):
+    """The generated two-lane roundabout, and the same scene with only the routes that keep to the
+    outer ring lane (as Lanelet2 maps draw two-lane rings whose inner lane only lane changes reach)."""
+    from coopcli.map.generate import GeneratedKind, write_map
+    from coopcli.map.importer import import_map
+
+    m = import_map(write_map(GeneratedKind.ROUNDABOUT_TWO_LANE, tmp_path_factory.mktemp("m") / "two.xodr"))
+
+    def ring_distance(r) -> float:
+        inside = (r.s >= r.s_entry) & (r.s <= r.s_exit)
+        return float(np.min(np.linalg.norm(r.centerline[inside] - m.center, axis=1)))
+
+    outer = tuple(r for r in m.routes if ring_distance(r) > 18.0)
+    assert 0 < len(outer) < len(m.routes)
+    return m, dataclasses.replace(m, routes=outer)
+
+
+def test_vehicle_on_a_lane_no_route_uses_is_in_its_routes_corridor(two_lane):
+    full, outer = two_lane
+    inner = [r for r in full.routes if r not in outer.routes and r.entry_id == "E1" and r.exit_id == "X3"][0]
+    out, summary = associate(table(route_track(inner, 60.0, inner.length - 30.0, 300, lateral=0.2)), outer)
+    assert summary.associated == 1 and summary.unassociated == ()
+    rid = out["route_id"].iat[0]
+    assert outer.route(rid).entry_id == "E1" and outer.route(rid).exit_id == "X3"
+
+
+def test_lane_change_between_parallel_routes(two_lane):
+    full, outer = two_lane
+    a = [r for r in full.routes if r.entry_id == "E1" and r.exit_id == "X4"]
+    assert len(a) == 2
+    first, second = route_track(a[0], 60.0, 110.0, 200), route_track(a[1], 115.0, a[1].length - 30.0, 200)
+    track = {k: np.concatenate([np.asarray(first[k]), np.asarray(second[k])]) for k in first}
+    track["t"] = np.arange(len(track["t"])) * 0.04
+    for scenario in (full, outer):
+        out, summary = associate(table(track), scenario)
+        assert summary.associated == 1, scenario.name
+        assert out["route_id"].iat[0] in {r.id for r in a} | {r.id for r in outer.routes if (r.entry_id, r.exit_id) == ("E1", "X4")}
+
+
+def test_standing_and_u_turn_vehicles_are_counted_by_reason(main_road):
+    r = main_road.route("E1-X3")
+    parked = route_track(r, r.s_entry + 20.0, r.s_entry + 21.0, 100, lateral=6.0, track_id=1)  # beside the lane, still
+    ahead = route_track(r, r.s_entry, r.s_entry + 30.0, 100, track_id=2)
+    back = route_track(r, r.s_entry + 30.0, r.s_entry, 100, lateral=-4.0, track_id=2)
+    back["heading"] = np.asarray(back["heading"]) + np.pi  # drives back the way it came: a U-turn
+    u_turn = {k: np.concatenate([np.asarray(ahead[k]), np.asarray(back[k])]) for k in ahead}
+    u_turn["t"] = np.arange(200) * 0.04
+    passing = route_track(r, 0.0, r.length, 300, track_id=3)
+    _, summary = associate(table(parked, u_turn, passing), main_road)
+    assert summary.vehicles_in_scene == 3 and summary.associated == 1
+    assert dict(summary.unassociated) == {"standing": 1, "u_turn": 1}
+    assert summary.passing == 2 and summary.associated_share == 0.5

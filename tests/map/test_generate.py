@@ -28,6 +28,8 @@ COUNTS = {
     GeneratedKind.ROUNDABOUT_3: (15, 3, 9),
     GeneratedKind.ROUNDABOUT_4: (20, 4, 12),
     GeneratedKind.ROUNDABOUT_5: (25, 5, 15),
+    GeneratedKind.ROUNDABOUT_TWO_LANE: (32, 4, 24),
+    GeneratedKind.ROUNDABOUT_JUNCTION: (29, 5, 18),
     GeneratedKind.NARROWING: (3, 0, 0),
 }
 ROUNDABOUTS = {GeneratedKind.ROUNDABOUT_3: 3, GeneratedKind.ROUNDABOUT_4: 4, GeneratedKind.ROUNDABOUT_5: 5}
@@ -108,6 +110,12 @@ class RoadView:
         return p.x - t * math.sin(p.h), p.y + t * math.cos(p.h)
 
 
+def _offset_lane(road: RoadView) -> bool:
+    """A two-lane ring's connecting road for the outer lane: its reference line runs on the lane
+    boundary (lane centres meet, checked by the lane links; reference lines are a lane apart)."""
+    return "_lane2" in road.el.get("name")
+
+
 def _parse(text: str):
     root = DET.fromstring(text.encode("utf-8"))
     roads = {r.get("id"): RoadView(r) for r in root.findall("road")}
@@ -184,7 +192,8 @@ def test_road_links_are_continuous(kind: GeneratedKind, maps) -> None:
                 continue
             other, contact = roads[link.get("elementId")], link.get("contactPoint")
             # start touches end (or end touches start): same heading; start-start / end-end: opposite
-            _assert_meet(road.pose(own), other.pose(contact), own != contact, f"road {road.id} {tag}")
+            if not (_offset_lane(road) or _offset_lane(other)):
+                _assert_meet(road.pose(own), other.pose(contact), own != contact, f"road {road.id} {tag}")
             n_checked += 1
             # lane links into that road meet lane centre to lane centre (where the lane widths allow)
             for lane_id, lane in road.lanes(own).items():
@@ -210,8 +219,9 @@ def test_junction_connections_are_continuous(kind: GeneratedKind, maps) -> None:
             incoming_end = link.get("contactPoint")
             back = incoming.link("successor" if incoming_end == "end" else "predecessor")
             assert (back.get("elementType"), back.get("elementId")) == ("junction", jid)
-            _assert_meet(connecting.pose(contact), incoming.pose(incoming_end), contact != incoming_end,
-                         f"connection {jid}/{conn.get('id')}")  # fmt: skip
+            if not _offset_lane(connecting):
+                _assert_meet(connecting.pose(contact), incoming.pose(incoming_end), contact != incoming_end,
+                             f"connection {jid}/{conn.get('id')}")  # fmt: skip
             for ll in conn.findall("laneLink"):
                 _assert_points(incoming.lane_centre(int(ll.get("from")), incoming_end),
                                connecting.lane_centre(int(ll.get("to")), contact),
@@ -375,3 +385,53 @@ def _reaches(net, start: str, kind: GeneratedKind) -> bool:
                 seen.add(s)
                 todo.append(s)
     return False
+
+
+def test_two_lane_roundabout_has_two_ring_lanes_with_entries_and_exits(maps) -> None:
+    _, roads = _parse(maps[GeneratedKind.ROUNDABOUT_TWO_LANE])
+    params = GenerateParams()
+    rings = [r for r in roads.values() if r.el.get("name").startswith("ring_") and r.junction == "-1"]
+    assert len(rings) == 4
+    for r in rings:  # lane -1 inner, -2 outer, one lane width apart
+        inner, outer = (math.hypot(*r.lane_centre(k, "start")) for k in (-1, -2))
+        assert abs(inner - (params.two_lane_inner_radius + params.ring_lane_width / 2)) < 1e-6
+        assert abs(outer - inner - params.ring_lane_width) < 1e-6
+    names = [r.el.get("name") for r in roads.values()]
+    for what in ("entry", "exit", "ring_continue"):
+        assert sum(n.startswith(what) for n in names) == 8  # 4 arms x 2 ring lanes
+
+
+def test_roundabout_junction_links_the_roundabout_to_a_t_junction(maps) -> None:
+    root, roads = _parse(maps[GeneratedKind.ROUNDABOUT_JUNCTION])
+    params = GenerateParams()
+    tee = [j for j in root.findall("junction") if j.get("name") == "intersection"]
+    assert len(tee) == 1 and len(tee[0].findall("priority")) > 0
+    link = roads["1"]  # the roundabout's east arm, linked start to start with the T-junction's west arm
+    other = roads[link.link("predecessor").get("elementId")]
+    assert other.link("predecessor").get("elementId") == "1"
+    assert abs(link.start.x - (params.nearby_junction_distance - params.arm_length)) < 1e-9
+
+
+@pytest.mark.parametrize("kind", ALL_KINDS, ids=lambda k: k.value)
+def test_lanelet2_text_is_deterministic_and_loads(kind: GeneratedKind, tmp_path: Path) -> None:
+    import lanelet2
+
+    text = generate_map(kind, fmt="lanelet2")
+    assert generate_map(kind, fmt="lanelet2") == text
+    path = write_map(kind, tmp_path / f"{kind.value}.osm", fmt="lanelet2")
+    assert path.read_text(encoding="utf-8") == text
+    root = DET.fromstring(text.encode("utf-8"))
+    lanelets = [r for r in root.findall("relation") if any(t.get("v") == "lanelet" for t in r.findall("tag"))]
+    tags = [{t.get("k"): t.get("v") for t in r.findall("tag")} for r in lanelets]
+    assert {t["one_way"] for t in tags} == ({"yes", "no"} if kind is GeneratedKind.NARROWING else {"yes"})
+    ways = {w.get("id"): w for w in root.findall("way")}
+    for r in lanelets:  # short, hand-drawn lanelets: two-node bounds
+        for m in r.findall("member[@type='way']"):
+            assert len(ways[m.get("ref")].findall("nd")) == 2
+    regs = [{t.get("k"): t.get("v") for t in r.findall("tag")} for r in root.findall("relation")]
+    rows = sum(t.get("subtype") == "right_of_way" for t in regs)
+    if kind in (GeneratedKind.MAIN_ROAD, GeneratedKind.T_JUNCTION) or kind.value.startswith("roundabout"):
+        assert rows > 0
+    origin = lanelet2.io.Origin(GenerateParams().origin_lat, GenerateParams().origin_lon)
+    lmap, errors = lanelet2.io.loadRobust(str(path), lanelet2.projection.LocalCartesianProjector(origin))
+    assert not errors and len(lmap.laneletLayer) == len(lanelets)

@@ -1,0 +1,84 @@
+"""`coop import-map MAP --tracks FILE`: the scene is the site the recorded vehicles pass through.
+
+The map is the generated roundabout-junction (a roundabout and a T-junction 150 m away) as Lanelet2;
+recordings are coop's synthetic ones (`coop synth-dataset`) of either site, in two layouts and as
+an imported tracks Parquet file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from coopcli.cli.main import app
+from coopcli.map.generate import GenerateParams
+
+ORIGIN = f"{GenerateParams().origin_lat},{GenerateParams().origin_lon}"
+runner = CliRunner()
+
+
+def coop(*args: str) -> str:
+    res = runner.invoke(app, [str(a) for a in args])
+    assert res.exit_code == 0, res.output
+    return res.output
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("rj")
+    coop("generate-map", "roundabout-junction", "-o", d / "rj.osm", "--format", "lanelet2")
+    coop("import-map", d / "rj.osm", "--origin", ORIGIN, "-o", d / "ring.json")
+    coop("import-map", d / "rj.osm", "--origin", ORIGIN, "--junction", "c2", "-o", d / "tee.json")
+    for scene, fmt in (("tee", "interaction"), ("ring", "ind")):
+        coop("synth-dataset", "--map", d / f"{scene}.json", "-o", d / f"rec-{scene}", "--format", fmt,
+             "--minutes", "1", "--recording-minutes", "1", "--seed", "2")
+    return d
+
+
+def _scene(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+def test_without_tracks_the_roundabout_beside_the_t_junction_is_the_scene(site: Path) -> None:
+    m = _scene(site / "ring.json")
+    assert m["kind"] == "roundabout" and m["source"]["scene"] == "roundabout"
+
+
+@pytest.mark.parametrize("scene, expect", [("tee", "main_road"), ("ring", "roundabout")])
+def test_recording_chooses_the_site(site: Path, scene: str, expect: str) -> None:
+    rec = site / f"rec-{scene}"
+    out = coop("import-map", site / "rj.osm", "--origin", ORIGIN, "--tracks", rec, "-o", site / f"chosen-{scene}.json")
+    assert expect in out
+    chosen, direct = _scene(site / f"chosen-{scene}.json"), _scene(site / f"{scene}.json")
+    assert chosen["kind"] == direct["kind"] == expect
+    assert [r["id"] for r in chosen["routes"]] == [r["id"] for r in direct["routes"]]
+    assert chosen["source"]["options"]["tracks"] == rec.name
+
+
+def test_imported_tracks_parquet_chooses_the_site(site: Path) -> None:
+    coop("import-dataset", site / "rec-tee", "--map", site / "tee.json", "-o", site / "tee.parquet")
+    coop("import-map", site / "rj.osm", "--origin", ORIGIN, "--tracks", site / "tee.parquet", "-o", site / "p.json")
+    assert _scene(site / "p.json")["kind"] == "main_road"
+
+
+def test_tracks_that_pass_no_junction_fail_with_one_line(site: Path, tmp_path: Path) -> None:
+    import pandas as pd
+
+    far = pd.read_parquet(site / "tee.parquet") if (site / "tee.parquet").exists() else None
+    if far is None:
+        coop("import-dataset", site / "rec-tee", "--map", site / "tee.json", "-o", site / "tee.parquet")
+        far = pd.read_parquet(site / "tee.parquet")
+    far["x"] += 5000.0
+    far.to_parquet(tmp_path / "far.parquet", index=False)
+    out = tmp_path / "far.json"
+    res = subprocess.run([sys.executable, "-m", "coopcli.cli.main", "import-map", str(site / "rj.osm"), "--origin", ORIGIN,
+                          "--tracks", str(tmp_path / "far.parquet"), "-o", str(out)], capture_output=True, text=True)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("coop: error:") and "passes through a junction" in lines[0]
+    assert "R1 (roundabout)" in lines[0]
+    assert not out.exists()
