@@ -25,6 +25,7 @@ def import_dataset_cmd(
     from rich.console import Console
     from rich.progress import Progress
 
+    from coopcli.datasets.associate import merged_reasons, unassociated_text
     from coopcli.datasets.detect import find_recordings
     from coopcli.datasets.importer import RecordingReport, import_recordings
     from coopcli.fileio import atomic_write
@@ -46,6 +47,7 @@ def import_dataset_cmd(
                 f"{r.recording_id} ({r.format}): {s.tracks} tracks, {s.vehicles} vehicles "
                 f"({s.vehicles_in_scene} in the scene), {share} associated, {s.vrus} VRUs kept aside"
                 + (f", {s.others} others kept aside" if s.others else "")
+                + (f"; without a route: {unassociated_text(s.unassociated)}" if s.unassociated else "")
             )
             progress.advance(task)
 
@@ -54,6 +56,8 @@ def import_dataset_cmd(
     for line in lines:
         typer.echo(line)
     n_assoc = sum(r.summary.associated for r in reports)
-    n_scene = sum(r.summary.vehicles_in_scene for r in reports)
+    n_scene = sum(r.summary.passing for r in reports)
     total = f"{100 * n_assoc / n_scene:.1f} %" if n_scene else "n/a"
-    typer.echo(f"{output}: {len(reports)} recordings, {len(tracks)} samples, {n_assoc}/{n_scene} vehicles associated ({total})")
+    reasons = merged_reasons([r.summary for r in reports])
+    typer.echo(f"{output}: {len(reports)} recordings, {len(tracks)} samples, {n_assoc}/{n_scene} vehicles passing "
+               f"the scene associated ({total})" + (f"; without a route: {unassociated_text(reasons)}" if reasons else ""))

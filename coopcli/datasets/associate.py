@@ -315,6 +315,19 @@ def _group_mean(owner: np.ndarray, values: np.ndarray, groups: np.ndarray) -> np
     return np.add.reduceat(v, lo) / (hi - lo)
 
 
+def merged_reasons(summaries: list[AssociationSummary]) -> tuple[tuple[str, int], ...]:
+    """The (reason, count) pairs of several summaries added up, in REASONS order."""
+    total = {r: sum(dict(s.unassociated).get(r, 0) for s in summaries) for r in REASONS}
+    return tuple((r, n) for r, n in total.items() if n)
+
+
+def unassociated_text(reasons: tuple[tuple[str, int], ...]) -> str:
+    """E.g. "2 standing (not passing the scene), 1 off the routes"."""
+    words = {"standing": "standing (not passing the scene)", "u_turn": "U-turn", "wrong_way": "wrong way",
+             "off_route": "off the routes"}  # fmt: skip
+    return ", ".join(f"{n} {words[r]}" for r, n in reasons)
+
+
 def match_route(scenario: ScenarioMap, xy: np.ndarray, heading: np.ndarray) -> tuple[Route | None, float, float]:
     """The route a vehicle track (xy (n, 2) [m], heading (n,) [rad], in time order) took:
     (route or None, mean |lateral| [m], mean |heading error| [rad]) of the best candidate."""

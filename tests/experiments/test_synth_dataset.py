@@ -117,3 +117,42 @@ def test_cli_rejects_bad_vehicles(tmp_path, bad):
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 2 and len(lines) == 1 and lines[0].startswith("coop: error: "), res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_drivers_change_lanes_on_a_two_lane_ring_and_stay_associated(tmp_path):
+    import dataclasses
+
+    from coopcli.datasets.associate import associate
+    from coopcli.geometry.polyline import project
+    from coopcli.map.generate import GeneratedKind, write_map
+    from coopcli.map.importer import import_map
+
+    m = import_map(write_map(GeneratedKind.ROUNDABOUT_TWO_LANE, tmp_path / "two.xodr"))
+    parallel = synth_dataset.parallel_routes(m)
+    assert len(parallel) >= len(m.routes) // 2  # inner and outer ring lane between the same arms
+    params = SynthParams(minutes=2.0, recording_minutes=2.0, seed=1)
+    rec = synth_recording(m, 0, "interaction", params)
+    off = dataclasses.replace(params, lane_change_share=0.0)
+    still = synth_recording(m, 0, "interaction", off)
+    cars = rec.tracks[rec.tracks["agent_class"] == "car"]
+    # the same traffic, but some recorded paths moved by about a ring lane (4 m) for a stretch
+    shift = np.hypot(cars["x"].to_numpy() - still.tracks.loc[cars.index, "x"].to_numpy(),
+                     cars["y"].to_numpy() - still.tracks.loc[cars.index, "y"].to_numpy())
+    moved = cars.loc[shift > 3.0, "track_id"].unique()
+    assert len(moved) >= 3
+    # association: every vehicle, also on the scene whose routes keep to the outer lane
+    outer = dataclasses.replace(m, routes=tuple(r for r in m.routes
+                                                if np.min(np.linalg.norm(r.centerline[(r.s >= r.s_entry) & (r.s <= r.s_exit)]
+                                                                         - m.center, axis=1)) > 18.0))  # fmt: skip
+    for scenario in (m, outer):
+        out, summary = associate(rec.tracks, scenario)
+        assert summary.associated_share >= 0.98, (scenario is outer, summary)
+        # a vehicle that changed lanes is on a route between its own entry and exit: where it is first
+        # and last seen lies on that route or on a route parallel to it (same entry and exit)
+        for tid in moved:
+            track = out[out["track_id"] == tid]
+            r = scenario.route(track["route_id"].iat[0])
+            corridor = [q for q in m.routes if (q.entry_id, q.exit_id) == (r.entry_id, r.exit_id)]
+            ends = track[["x", "y"]].to_numpy()[[0, -1]]
+            lat = np.min([np.abs(project(q.centerline, q.s, ends)[1]) for q in corridor], axis=0)
+            assert np.all(lat < 2.0), (tid, r.id, lat)
