@@ -22,8 +22,10 @@ Rules (thresholds are module constants, reasons in docs/datasets.md):
   vehicles that appear or vanish inside the scene on another lane than their entry's.
 - Unassociated vehicles in the scene get a reason: `standing` (moved less than STANDING_DISTANCE
   within the scene: parked or waiting all the time; not counted as passing through), `u_turn`
-  (turned by more than U_TURN within the scene, which no route of the map does), `wrong_way` (the
-  best route's mean heading error above 90 deg), else `off_route`.
+  (turned by more than U_TURN within the scene, which no route of the map does, and its approach up
+  to TURN_BACK fits no route either; when it does, the vehicle keeps that route up to the turn and
+  its rows after the turn get none), `wrong_way` (the best route's mean heading error above 90 deg),
+  else `off_route`.
 - s and lateral come from projecting every sample of an associated track onto its route.
 
 Speed: nothing loops over tracks. Projection uses `RouteGrid` (exact, same answer as
@@ -53,6 +55,7 @@ CHOICE_SAMPLES = 100  # scene samples per track used to choose the route
 OWN_WEIGHT = 0.25  # [-] second pass: weight of the mean |lateral| to the route itself (tie-break between parallel routes)
 STANDING_DISTANCE = 5.0  # [m] a vehicle whose scene samples all lie this close to its first one stood (parked)
 U_TURN = np.deg2rad(150.0)  # [rad] net heading change within the scene that makes a U-turn
+TURN_BACK = np.deg2rad(90.0)  # [rad] a U-turn keeps its route up to where it has turned this far
 REASONS = ("standing", "u_turn", "wrong_way", "off_route")  # why an in-scene vehicle has no route
 
 
@@ -123,12 +126,14 @@ class RouteChoice:
     """Per track (t,): route index into scenario.routes (-1: none), and the best candidate's mean
     |lateral| [m] and mean |heading error| [rad] (NaN when the track never enters the scene, or
     when every candidate was ruled out without projecting all its samples); reason (object): ""
-    with a route, "outside" when never in the scene, else one of REASONS."""
+    with a route, "outside" when never in the scene, else one of REASONS; last_row (int): the last
+    row (index into xy) on the route, -1 for the whole track (a U-turn keeps its route up to the turn)."""
 
     route: np.ndarray
     lateral: np.ndarray
     heading_error: np.ndarray
     reason: np.ndarray
+    last_row: np.ndarray
 
 
 def _track_bounds(tracks: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -166,7 +171,7 @@ def choose_routes(scenario: ScenarioMap, xy: np.ndarray, heading: np.ndarray, st
     routes = scenario.routes
     n_t = len(start)
     out = RouteChoice(np.full(n_t, -1, dtype=np.int64), np.full(n_t, np.nan), np.full(n_t, np.nan),
-                      np.full(n_t, "outside", dtype=object))
+                      np.full(n_t, "outside", dtype=object), np.full(n_t, -1, dtype=np.int64))
     if n_t == 0 or not routes:
         return out
     cx, cy = float(scenario.center[0]), float(scenario.center[1])
@@ -254,7 +259,37 @@ def choose_routes(scenario: ScenarioMap, xy: np.ndarray, heading: np.ndarray, st
     left = np.flatnonzero(entered & (out.route < 0))
     if len(left):
         out.reason[left] = _reasons(xy, heading, in_rows, first_pos, count, p_track, p_rows, left, out.heading_error)
+        u_turn = left[out.reason[left] == "u_turn"]
+        if len(u_turn):
+            _until_the_turn(scenario, xy, heading, p_track, p_rows, u_turn, out)
     return out
+
+
+def _until_the_turn(scenario: ScenarioMap, xy: np.ndarray, heading: np.ndarray, p_track: np.ndarray,
+                    p_rows: np.ndarray, u_turn: np.ndarray, out: RouteChoice) -> None:
+    """A U-turn's approach, up to where it has turned by TURN_BACK, on its route (second pass): the
+    vehicle came through an entry and met the scene's traffic; the rows after the turn get no route."""
+    same = np.r_[False, p_track[1:] == p_track[:-1]]
+    step = np.where(same, wrap(np.diff(heading[p_rows], prepend=0.0)), 0.0)
+    cum = np.cumsum(step)
+    turned = np.abs(cum - cum[np.searchsorted(p_track, p_track)])  # p_track is sorted: first sample of each track
+    mine = np.isin(p_track, u_turn)
+    keep = mine & (turned < TURN_BACK)
+    # only the samples before the first one past TURN_BACK (the way back may turn the total down again)
+    past = np.where(mine & (turned >= TURN_BACK), p_track, -1)
+    first_past = np.full(len(out.route), np.iinfo(np.int64).max)
+    idx = np.flatnonzero(past >= 0)
+    np.minimum.at(first_past, past[idx], idx)
+    keep &= np.arange(len(p_track)) < first_past[p_track]
+    redo = np.zeros(len(out.route), dtype=bool)
+    redo[u_turn] = True
+    c_route, c_lat, c_dh = _corridor_choice(scenario, xy, heading, p_track[keep], p_rows[keep], redo)
+    placed = np.flatnonzero(redo & (c_route >= 0))
+    last = np.zeros(len(out.route), dtype=np.int64)
+    np.maximum.at(last, p_track[keep], p_rows[keep])
+    out.route[placed], out.lateral[placed], out.heading_error[placed] = c_route[placed], c_lat[placed], c_dh[placed]
+    out.reason[placed] = ""
+    out.last_row[placed] = last[placed]
 
 
 def _corridor_choice(scenario: ScenarioMap, xy: np.ndarray, heading: np.ndarray, p_track: np.ndarray,
@@ -356,6 +391,8 @@ def associate(tracks: pd.DataFrame, scenario: ScenarioMap) -> tuple[pd.DataFrame
     lat_all = np.full(n, np.nan)
     route_code = np.full(n, -1, dtype=np.int64)
     lengths = stop - start
+    last = choice.last_row
+    lengths[veh] = np.where(last >= 0, last - start[veh] + 1, lengths[veh])  # a U-turn: up to the turn
     for r_i, route in enumerate(scenario.routes):
         tr = veh[choice.route == r_i]
         if len(tr) == 0:

@@ -180,7 +180,11 @@ def test_standing_and_u_turn_vehicles_are_counted_by_reason(main_road):
     u_turn = {k: np.concatenate([np.asarray(ahead[k]), np.asarray(back[k])]) for k in ahead}
     u_turn["t"] = np.arange(200) * 0.04
     passing = route_track(r, 0.0, r.length, 300, track_id=3)
-    _, summary = associate(table(parked, u_turn, passing), main_road)
-    assert summary.vehicles_in_scene == 3 and summary.associated == 1
-    assert dict(summary.unassociated) == {"standing": 1, "u_turn": 1}
-    assert summary.passing == 2 and summary.associated_share == 0.5
+    out, summary = associate(table(parked, u_turn, passing), main_road)
+    assert summary.vehicles_in_scene == 3 and summary.associated == 2
+    assert dict(summary.unassociated) == {"standing": 1}
+    assert summary.passing == 2 and summary.associated_share == 1.0
+    # the U-turn keeps an E1 route up to where it turned back; the way back has none
+    turn = out[out["track_id"] == 2]
+    assert turn["route_id"].iloc[:100].notna().all() and turn["route_id"].iloc[100:].isna().all()
+    assert main_road.route(turn["route_id"].iat[0]).entry_id == "E1"
