@@ -56,3 +56,34 @@ def test_both_formats_give_the_same_scene(kind: GeneratedKind, tmp_path: Path) -
         first_a = {frozenset((q.high, q.low)): q.high for q in za.priority}
         first_b = {frozenset((m[q.high], m[q.low])): m[q.high] for q in zb.priority}
         assert first_a == first_b, f"{kind.value}: zone {zb.id} (OpenDRIVE {za.id})"
+
+
+@pytest.mark.parametrize("lanes", [1, 2, 3])
+def test_rings_of_one_to_three_lanes_are_one_roundabout_in_both_formats(lanes: int, tmp_path: Path) -> None:
+    from coopcli.map.generate.lanelet2 import to_lanelet2
+    from coopcli.map.generate.roundabout import build_roundabout
+    from coopcli.map.generate.xodr import to_xodr
+    from coopcli.map.lanelet2_reader import read_lanelet2
+    from coopcli.map.opendrive import read_opendrive
+    from coopcli.map.roundabout import find_rings
+
+    p = GenerateParams()
+    scene = build_roundabout(f"ring{lanes}", 4, p, lanes=lanes)
+    xodr = tmp_path / "r.xodr"
+    xodr.write_text(to_xodr(scene, p), encoding="utf-8")
+    net_x = read_opendrive(xodr)
+    osm = tmp_path / "r.osm"
+    osm.write_text(to_lanelet2(scene, net_x, p), encoding="utf-8")
+    net_l = read_lanelet2(osm, origin=(p.origin_lat, p.origin_lon))
+    for net in (net_x, net_l):
+        rings = find_rings(net)
+        assert len(rings) == 1, net.source_format
+        ring = rings[0]
+        assert np.linalg.norm(ring.center) < 1.0
+        # each ring lane circulates: a lane on every lane centre radius is in the ring
+        mean_r = [float(np.mean(np.linalg.norm(net.lanes[k].centerline, axis=1))) for k in ring.circulating]
+        for m in range(lanes):
+            centre = p.two_lane_inner_radius + (m + 0.5) * p.ring_lane_width if lanes > 1 else p.roundabout_radius
+            assert min(abs(r - centre) for r in mean_r) < 0.3, (net.source_format, m)
+    ring_roads = {r.id for r in scene.roads if r.role == "ring" and r.junction == "-1"}
+    assert {k for k, lane in net_x.lanes.items() if lane.road_id in ring_roads} <= find_rings(net_x)[0].circulating
