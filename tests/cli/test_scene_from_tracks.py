@@ -82,3 +82,20 @@ def test_tracks_that_pass_no_junction_fail_with_one_line(site: Path, tmp_path: P
     assert len(lines) == 1 and lines[0].startswith("coop: error:") and "passes through a junction" in lines[0]
     assert "R1 (roundabout)" in lines[0]
     assert not out.exists()
+
+
+def test_a_recording_of_both_sites_gives_one_scene_around_both(site: Path, tmp_path: Path) -> None:
+    import pandas as pd
+
+    coop("import-dataset", site / "rec-ring", "--map", site / "ring.json", "-o", tmp_path / "ring.parquet")
+    if not (site / "tee.parquet").exists():
+        coop("import-dataset", site / "rec-tee", "--map", site / "tee.json", "-o", site / "tee.parquet")
+    ring = pd.read_parquet(tmp_path / "ring.parquet")
+    ring["recording_id"] = "ring-" + ring["recording_id"].astype(str)
+    pd.concat([pd.read_parquet(site / "tee.parquet"), ring]).to_parquet(tmp_path / "both.parquet", index=False)
+    coop("import-map", site / "rj.osm", "--origin", ORIGIN, "--tracks", tmp_path / "both.parquet", "-o", tmp_path / "both.json")
+    m = _scene(tmp_path / "both.json")
+    assert m["source"]["scene"] == "R1 + junction c2" and m["kind"] == "roundabout"
+    ring_only, tee_only = _scene(site / "ring.json"), _scene(site / "tee.json")
+    assert len(m["entries"]) > max(len(ring_only["entries"]), len(tee_only["entries"])) - 1
+    assert len(m["conflict_zones"]) >= len(ring_only["conflict_zones"]) + len(tee_only["conflict_zones"])
