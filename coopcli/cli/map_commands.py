@@ -97,7 +97,9 @@ def generate_map_cmd(
     except ValueError:
         raise typer.BadParameter(f"unknown kind '{kind}' (one of {', '.join(k.value for k in GeneratedKind)})", param_hint="KIND") from None
     if map_format not in FORMATS:
-        raise typer.BadParameter(f"unknown format '{map_format}' (one of {', '.join(FORMATS)})", param_hint="--format")
+        from coopcli.errors import UsageError
+
+        raise UsageError(f"unknown format '{map_format}' (one of {', '.join(FORMATS)})", where="--format")
     check_output(output, force)
     write_map(gk, output, force=force, fmt=map_format)
     p = GenerateParams()

@@ -99,3 +99,17 @@ def test_a_recording_of_both_sites_gives_one_scene_around_both(site: Path, tmp_p
     ring_only, tee_only = _scene(site / "ring.json"), _scene(site / "tee.json")
     assert len(m["entries"]) > max(len(ring_only["entries"]), len(tee_only["entries"])) - 1
     assert len(m["conflict_zones"]) >= len(ring_only["conflict_zones"]) + len(tee_only["conflict_zones"])
+
+
+@pytest.mark.parametrize("args, says", [
+    (["generate-map", "main-road", "--format", "bogus"], "--format: unknown format 'bogus'"),
+    (["import-map", "MAP", "--origin", ORIGIN, "--tracks", "missing.csv"], "missing.csv"),
+])
+def test_bad_format_or_tracks_is_one_error_line(site: Path, tmp_path: Path, args: list[str], says: str) -> None:
+    out = tmp_path / "out.file"
+    args = [str(site / "rj.osm") if a == "MAP" else str(tmp_path / a) if a == "missing.csv" else a for a in args]
+    res = subprocess.run([sys.executable, "-m", "coopcli.cli.main", *args, "-o", str(out)], capture_output=True, text=True)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("coop: error:") and says in lines[0]
+    assert not out.exists()
