@@ -65,7 +65,16 @@ class SceneKind(Choice):
     roundabout_3 = "roundabout-3"
     roundabout_4 = "roundabout-4"
     roundabout_5 = "roundabout-5"
+    roundabout_two_lane = "roundabout-two-lane"
+    roundabout_junction = "roundabout-junction"
     narrowing = "narrowing"
+
+
+class GeneratedFormat(Choice):
+    """`coopcli.map.generate.FORMATS`."""
+
+    opendrive = "opendrive"
+    lanelet2 = "lanelet2"
 
 
 class Backend(Choice):

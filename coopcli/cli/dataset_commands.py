@@ -27,6 +27,7 @@ def import_dataset_cmd(
     map_file = one_map(maps)
     check_inputs([path], "recording file or folder")
     check_output(output, force)
+    from coopcli.datasets.associate import merged_reasons, unassociated_text
     from coopcli.datasets.detect import find_recordings
     from coopcli.datasets.importer import RecordingReport, import_recordings
     from coopcli.fileio import atomic_write
@@ -44,6 +45,7 @@ def import_dataset_cmd(
                 f"{r.recording_id} ({r.format}): {s.tracks} tracks, {s.vehicles} vehicles "
                 f"({s.vehicles_in_scene} in the scene), {share} associated, {s.vrus} VRUs kept aside"
                 + (f", {s.others} others kept aside" if s.others else "")
+                + (f"; without a route: {unassociated_text(s.unassociated)}" if s.unassociated else "")
             )
             bar.advance()
 
@@ -52,6 +54,9 @@ def import_dataset_cmd(
     for line in lines:
         typer.echo(line)
     n_assoc = sum(r.summary.associated for r in reports)
-    n_scene = sum(r.summary.vehicles_in_scene for r in reports)
+    n_scene = sum(r.summary.passing for r in reports)
     total = f"{100 * n_assoc / n_scene:.1f} %" if n_scene else "n/a"
-    typer.echo(f"{output}: {plural(len(reports), 'recording')}, {plural(len(tracks), 'sample')}, {n_assoc}/{n_scene} vehicles associated ({total})")
+    reasons = merged_reasons([r.summary for r in reports])
+    typer.echo(f"{output}: {plural(len(reports), 'recording')}, {plural(len(tracks), 'sample')}, {n_assoc}/{n_scene} "
+               f"vehicles passing the scene associated ({total})"
+               + (f"; without a route: {unassociated_text(reasons)}" if reasons else ""))

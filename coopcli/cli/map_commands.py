@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from coopcli.cli.choices import MapFormat, Projection, SceneKind
+from coopcli.cli.choices import GeneratedFormat, MapFormat, Projection, SceneKind
 from coopcli.cli.options import check_inputs, check_output, force_option, map_paths, maps_option, output_option, pair
 from coopcli.errors import UsageError
 from coopcli.report.resolution import DPI, DPI_RANGE, check_dpi
@@ -25,6 +25,7 @@ def import_map_cmd(
     radius: Annotated[Optional[float], typer.Option(min=1.0, help="scene radius [m] around --center (default 60)")] = None,
     priority_file: Annotated[Optional[Path], typer.Option(help="TOML: major_entries / major_roads override right of way")] = None,
     map_format: Annotated[MapFormat, typer.Option("--format", help="map format (auto: told by content)")] = MapFormat.auto,
+    tracks: Annotated[Optional[Path], typer.Option(help="recording (any dataset layout) or tracks Parquet: the scene is where its vehicles pass")] = None,
     force: Annotated[bool, force_option()] = False,
 ) -> None:
     """Import a map: routes, conflict zones and right of way of one scene, as JSON."""
@@ -33,13 +34,19 @@ def import_map_cmd(
     src = source or map_option
     opts = dict(origin=pair(origin, "--origin"), offset=pair(offset, "--offset") or (0.0, 0.0),
                 center=pair(center, "--center"))
-    check_inputs([src] + ([priority_file] if priority_file else []))
+    check_inputs([src] + ([priority_file] if priority_file else []) + ([tracks] if tracks else []))
     check_output(output, force)
     from coopcli.map.importer import ImportOptions, import_map, repair_summary
     from coopcli.map.scenario_io import save_scenario
 
-    scenario = import_map(src, ImportOptions(format=map_format.value, projection=projection.value, junction=junction,
-                                             radius=radius, priority_file=priority_file, **opts))
+    opts = ImportOptions(format=map_format.value, projection=projection.value, junction=junction, radius=radius,
+                         priority_file=priority_file, **opts)
+    if tracks is not None:
+        from coopcli.datasets.scene_tracks import read_track_sample
+
+        scenario = import_map(src, opts, tracks=lambda frame: read_track_sample(tracks, frame))
+    else:
+        scenario = import_map(src, opts)
     save_scenario(scenario, output)
     n_pairs = sum(len(z.priority) for z in scenario.conflict_zones)
     typer.echo(
@@ -83,12 +90,15 @@ def show_map_cmd(
 
 def generate_map_cmd(
     kind: Annotated[SceneKind, typer.Argument(help="the parametric scene kind")],
-    output: Annotated[Path, output_option("OpenDRIVE file to write")],
+    output: Annotated[Path, output_option("map file to write (.xodr or, with --format lanelet2, .osm)")],
+    map_format: Annotated[GeneratedFormat, typer.Option("--format", help="opendrive | lanelet2")] = GeneratedFormat.opendrive,
     force: Annotated[bool, force_option()] = False,
 ) -> None:
-    """Write a parametric scene as OpenDRIVE (then `coop import-map` it)."""
+    """Write a parametric scene as OpenDRIVE or Lanelet2 (then `coop import-map` it)."""
     check_output(output, force)
-    from coopcli.map.generate import GeneratedKind, write_map
+    from coopcli.map.generate import GeneratedKind, GenerateParams, write_map
 
-    write_map(GeneratedKind(kind.value), output, force=force)
-    typer.echo(f"{output}: {kind.value}")
+    write_map(GeneratedKind(kind.value), output, force=force, fmt=map_format.value)
+    p = GenerateParams()
+    origin = f" (import with --origin {p.origin_lat},{p.origin_lon})" if map_format is GeneratedFormat.lanelet2 else ""
+    typer.echo(f"{output}: {kind.value}, {map_format.value}{origin}")
