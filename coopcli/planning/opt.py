@@ -36,7 +36,7 @@ import numpy as np
 
 from coopcli.planning.constraints import conflicting_cavs, constraints_of, live_pair_zones, nc_lists
 from coopcli.planning.heur import HeurPlanner, order_by_urgency
-from coopcli.planning.planners import arrival_times, plan_cost
+from coopcli.planning.planners import arrival_times, plan_cost, predict_sets
 from coopcli.planning.problem import CYCLE_BUDGET, Constraints, Plan, Planner, PlannerConfig, PlanningProblem
 from coopcli.planning.urgency import UrgencyFn
 from coopcli.prediction.priority_sets import has_cycle
@@ -275,10 +275,7 @@ class OptPlanner(Planner):
             cand, changes = cand[:keep], changes[:keep]
         prev = problem.previous
         t1 = time.perf_counter()
-        pred = predict(idx, st, cand, problem.driver, horizon=cfg.horizon, dt=cfg.dt,
-                       keep_previous_for=cfg.keep_previous_for,
-                       previous_set=None if prev is None else prev.priority,
-                       previous_order=None if prev is None else prev.order)
+        pred = predict_sets(problem, cand, cfg, st)
         ms = (time.perf_counter() - t1) * 1e3 / len(cand)
         e = prm.ema
         self._ms_per_candidate = ms if self._ms_per_candidate is None else (1 - e) * self._ms_per_candidate + e * ms
@@ -302,10 +299,7 @@ class OptPlanner(Planner):
             if len(redo):
                 cand = cand.copy()
                 cand[redo] &= ~late[redo]
-                pred2 = predict(idx, st, cand[redo], problem.driver, horizon=cfg.horizon, dt=cfg.dt,
-                                keep_previous_for=cfg.keep_previous_for,
-                                previous_set=None if prev is None else prev.priority,
-                                previous_order=None if prev is None else prev.order)
+                pred2 = predict_sets(problem, cand[redo], cfg, st)
                 cost = cost.copy()
                 cost[redo] = plan_cost(pred2, problem, cfg, None if prev is None else prev.order)
                 ok = ok.copy()

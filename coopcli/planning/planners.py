@@ -88,11 +88,27 @@ class FifoPlanner(Planner):
         return plan_single_set(problem, st, p, cfg)
 
 
+def predict_sets(problem: PlanningProblem, sets: np.ndarray, cfg: PlannerConfig, st: SceneState | None = None) -> Prediction:
+    """The planners' one prediction call: candidate sets (B, N, N) on the problem's scene (st: the
+    state with NC lists filled; default: computed), with the previous plan applied first."""
+    if st is None:
+        st = replace(problem.state, nc=nc_lists(problem.index, problem.state))
+    prev = problem.previous
+    return predict(problem.index, st, sets, problem.driver, horizon=cfg.horizon, dt=cfg.dt,
+                   keep_previous_for=cfg.keep_previous_for,
+                   previous_set=None if prev is None else prev.priority,
+                   previous_order=None if prev is None else prev.order)
+
+
+def predict_plan(problem: PlanningProblem, p: np.ndarray, cfg: PlannerConfig) -> Prediction:
+    """The prediction of one priority set p (N, N) exactly as a planner computes it (benches, tests)."""
+    return predict_sets(problem, p[None], cfg)
+
+
 def warm_up_predict(problem: PlanningProblem, cfg: PlannerConfig) -> None:
     """One untimed prediction of the empty set (loads or compiles the rollout kernels)."""
     st = problem.state
-    predict(problem.index, replace(st, nc=nc_lists(problem.index, st)), np.zeros((1, st.n, st.n), dtype=bool),
-            problem.driver, horizon=cfg.horizon, dt=cfg.dt, keep_previous_for=cfg.keep_previous_for)
+    predict_sets(replace(problem, previous=None), np.zeros((1, st.n, st.n), dtype=bool), cfg)
 
 
 def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg: PlannerConfig) -> Plan:
@@ -110,10 +126,7 @@ def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg
     zone = idx.rp_zone[st.route[:, None], st.route[None, :]]  # (N, N, Kp)
     n_pred = 0
     for _ in range(FIFO_PRUNE_ROUNDS + 1):
-        pred = predict(idx, st, p[None], problem.driver, horizon=cfg.horizon, dt=cfg.dt,
-                       keep_previous_for=cfg.keep_previous_for,
-                       previous_set=None if prev is None else prev.priority,
-                       previous_order=None if prev is None else prev.order)
+        pred = predict_sets(problem, p[None], cfg, st)
         n_pred += 1
         if pred.feasible[0]:
             cons = constraints_of(idx, st, p, pred, 0, problem.t)

@@ -19,7 +19,7 @@ import numpy as np
 
 from coopcli.map.scenario import ScenarioMap
 from coopcli.planning.planners import make_planner
-from coopcli.planning.problem import Constraints, Plan, PlanningProblem, default_prediction_driver
+from coopcli.planning.problem import Constraints, Plan, Planner, PlanningProblem, default_prediction_driver
 from coopcli.prediction.scene_index import SceneIndex, build_scene_index
 from coopcli.prediction.state import SLOW_SPEED, SceneState
 from coopcli.simulation.cav import rejects, revokes_commitment
@@ -111,11 +111,12 @@ def model_digest(obj: object) -> str:
     return hashlib.sha256(repr(obj).encode()).hexdigest()[:16]
 
 
-def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: int,
+def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float, seed: int,
                  config: SimConfig = SimConfig(), *, on_cycle: Callable[[dict], None] | None = None,
                  sim_scenario: SimScenario | None = None, reference: bool = False) -> SimRun:
     """Simulate `config.duration` seconds of `scenario` with `planner` at `cav_share` CAVs.
 
+    planner: a registered planner's name, or a Planner object (benches: a held plan).
     on_cycle: called with every cycle's plan-log record (see `coopcli.simulation.io`).
     sim_scenario: the traffic (default: `sample_scenario(index, route_exits(m), seed, n_vehicles, hdv)`).
     reference: step with the numpy reference functions instead of the compiled kernels (tests: same run).
@@ -126,7 +127,8 @@ def simulate_run(scenario: ScenarioMap, planner: str, cav_share: float, seed: in
     idx = scene_index(scenario)
     mt = map_tables(idx)
     sc = sim_scenario if sim_scenario is not None else sample_scenario(idx, route_exits(scenario), seed, cfg.n_vehicles, cfg.hdv)
-    pl = make_planner(planner, cfg.planner)
+    pl = planner if isinstance(planner, Planner) else make_planner(planner, cfg.planner)
+    planner = pl.name
     driver = cfg.prediction_driver if cfg.prediction_driver is not None else default_prediction_driver()
     n = sc.n
     n_z = mt.own_stop.shape[1]
