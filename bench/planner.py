@@ -56,7 +56,7 @@ def queued_scenes(m, idx, n: int, count: int, cav_share: float):
     0.2 s apart in time (independent scenes)."""
     import numpy as np
 
-    from coopcli.prediction.state import make_state
+    from coopcli.scene.state import make_state
 
     rng = np.random.default_rng(0)
     entries = sorted({r.entry_id for r in m.routes})

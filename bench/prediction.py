@@ -37,10 +37,10 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance  # noqa: E402
 from coopcli.models.idm import IDM  # noqa: E402
 from coopcli.models.mlp import MLP, MLPAcc, MLPGap  # noqa: E402
 from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, Driver  # noqa: E402
-from coopcli.prediction.interactions import build_interactions  # noqa: E402
+from coopcli.scene.interactions import build_interactions  # noqa: E402
 from coopcli.prediction.rollout import predict  # noqa: E402
-from coopcli.prediction.scene_index import SceneIndex, build_scene_index  # noqa: E402
-from coopcli.prediction.state import SceneState, make_state  # noqa: E402
+from coopcli.scene.index import SceneIndex, build_scene_index  # noqa: E402
+from coopcli.scene.state import SceneState, make_state  # noqa: E402
 
 
 def load_map(name: str = "main-road") -> ScenarioMap:

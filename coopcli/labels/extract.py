@@ -15,7 +15,7 @@ from coopcli.labels.precedence import precedence_labels
 from coopcli.labels.samples import SampleParams, _empty_acc, _empty_gap, recording_samples
 from coopcli.labels.tracks import SMOOTH_WINDOW, TracksError, prepare_tracks
 from coopcli.map.scenario import ScenarioMap
-from coopcli.prediction.scene_index import build_scene_index
+from coopcli.scene.index import build_scene_index
 
 TABLES = ("events", "precedence", "gap", "acc")
 COUNTS_FILE = "counts.json"

@@ -1,6 +1,6 @@
 """Gap-acceptance and acceleration samples, with the predictor's own feature extraction.
 
-Observed frames are turned into `SceneState`s and passed through `coopcli.prediction.features`
+Observed frames are turned into `SceneState`s and passed through `coopcli.scene.features`
 (the functions the rollout uses), so a trained model sees in prediction exactly the inputs it
 was trained on. Frames are taken every `sample_dt` = 0.2 s (the planner's and rollout's step;
 neighbouring 25 Hz frames are nearly identical samples) and processed in windows of
@@ -48,7 +48,7 @@ import pandas as pd
 
 from coopcli.labels.events import observed_first, route_candidates
 from coopcli.models.protocol import ACC_FEATURE_NAMES, ALL_ACC_INPUTS, ALL_GAP_INPUTS, GAP_FEATURE_NAMES
-from coopcli.prediction.features import (
+from coopcli.scene.features import (
     acc_features,
     conflict_view,
     follow_up,
@@ -58,9 +58,9 @@ from coopcli.prediction.features import (
     leaders,
     next_zone,
 )
-from coopcli.prediction.interactions import build_interactions
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import make_state
+from coopcli.scene.interactions import build_interactions
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import make_state
 
 ABSENT_S = 1e6  # [m] where a vehicle absent from a frame is put: past every line, on no path
 

@@ -44,6 +44,19 @@ class GapAcceptanceParams:
             raise ValueError("v_floor_major and a_reach must be > 0")
 
 
+def reach_time(v, d, a_reach):
+    """[s] time to cover d [m] (negative: 0) from speed v [m/s] accelerating at a_reach [m/s^2]
+    (arrays or compiled-kernel scalars)."""
+    return (np.sqrt(v * v + 2.0 * a_reach * np.maximum(d, 0.0)) - v) / a_reach
+
+
+def rule_accepts(d_stop_j, v_j, t_reach_i, t_need):
+    """THE critical-gap rule: j, d_stop_j [m] before its stop line at (judged, floored) speed v_j
+    [m/s], arrives no sooner than t_reach_i + t_need [s] (t_c, or t_f behind a leader in the zone),
+    multiplied out by v_j. Never while j is inside (d_stop_j <= 0). Arrays or kernel scalars."""
+    return np.maximum(d_stop_j, 0.0) >= (t_reach_i + t_need) * v_j
+
+
 @dataclass(frozen=True)
 class RuleGapAcceptance:
     """The rule above as a `GapModel`."""
@@ -54,15 +67,6 @@ class RuleGapAcceptance:
 
     def accept_gap(self, g: GapFeatures) -> np.ndarray:
         p = self.params
-        # t_arr_j >= t_reach_i + t_need, multiplied out by j's (floored) speed; both sides > 0 needs d_stop_j > 0
-        vi = g.v_i
-        # t_reach_i + t_need = sqrt(v^2 + 2 a d) / a + (t_need - v / a)
-        c = (p.critical_gap - (p.critical_gap - p.follow_up) * g.follow_up) - vi * (1.0 / p.a_reach)
-        q = np.maximum(g.d_stop_i, 0.0)
-        q *= 2.0 * p.a_reach
-        q += vi * vi
-        np.sqrt(q, out=q)
-        q *= 1.0 / p.a_reach
-        q += c
-        q *= np.maximum(g.v_j, p.v_floor_major)
-        return g.d_stop_j >= q
+        t_need = p.critical_gap - (p.critical_gap - p.follow_up) * g.follow_up
+        return rule_accepts(g.d_stop_j, np.maximum(g.v_j, p.v_floor_major), reach_time(g.v_i, g.d_stop_i, p.a_reach),
+                            t_need)

@@ -37,28 +37,29 @@ class IDMParams:
             raise ValueError(f"IDMParams.b_max ({self.b_max}) must be >= b ({self.b})")
 
 
+def idm_acceleration(v, v0, gap, v_lead, a, b, T, s0, b_max, delta=4.0):
+    """THE IDM formula [m/s^2], clipped at -b_max: for numpy arrays of any (shared) shape and for the
+    scalars of compiled kernels (`coopcli.scene.step` compiles this very function).
+
+    v, v0 [m/s] speed and desired speed; gap [m] bumper to bumper to the (possibly virtual) leader,
+    huge where there is none; v_lead [m/s]; a, b [m/s^2]; T [s]; s0 [m]; b_max [m/s^2]; delta [-]."""
+    r = v / np.maximum(v0, 0.1)
+    r = r * r
+    free = r * r if delta == 4.0 else r ** (0.5 * delta)
+    s_star = np.maximum(v * (T + (v - v_lead) / (2.0 * np.sqrt(a * b))), 0.0) + s0
+    q = s_star / np.maximum(gap, 0.01)
+    return np.maximum(a * (1.0 - free - q * q), -b_max)
+
+
 def idm_accel(p: IDMParams, v: np.ndarray, v0: np.ndarray, gap: np.ndarray, v_lead: np.ndarray,
               has_lead: np.ndarray | None = None) -> np.ndarray:
-    """IDM acceleration [m/s^2] for arrays of any (shared) shape, clipped at -b_max.
+    """`idm_acceleration` with the parameters p, for arrays of any (shared) shape.
 
-    v, v0 [m/s]; gap [m] bumper-to-bumper to the (possibly virtual) leader, +inf (or any huge
-    value) where there is none; v_lead [m/s]; has_lead: optional mask, False means free road.
-    """
-    v = np.asarray(v)
-    r = np.asarray(v / np.maximum(v0, 0.1))
-    r = r * r
-    free = np.asarray(1.0 - (r * r if p.delta == 4.0 else r ** (0.5 * p.delta)))
-    s_star = np.asarray(v - v_lead)
-    s_star *= 0.5 / np.sqrt(p.a * p.b)
-    s_star += p.T
-    s_star *= v
-    s_star = np.maximum(s_star, 0.0) + p.s0
-    s_star /= np.maximum(gap, 0.01)  # gap = inf where there is no leader: 0
-    s_star *= s_star
+    gap [m] is +inf (or any huge value) where there is no leader; has_lead: optional mask, False
+    means free road (the leader is ignored there)."""
     if has_lead is not None:
-        s_star = s_star * has_lead
-    free = (free - s_star) * p.a
-    return np.maximum(free, -p.b_max)
+        gap = np.where(has_lead, gap, np.inf)
+    return idm_acceleration(np.asarray(v), v0, gap, v_lead, p.a, p.b, p.T, p.s0, p.b_max, p.delta)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 A driver model gives every vehicle of every batch element an acceleration from `AccFeatures`
 and decides, for every (vehicle, conflicting vehicle) entry, whether a gap is accepted from
-`GapFeatures`. Features are computed in one place (`coopcli.prediction.features`) for the
+`GapFeatures`. Features are computed in one place (`coopcli.scene.features`) for the
 rollout and for label extraction; the models only see these values.
 
 Masked entries ("no leader", "no stop line ahead", "no conflicting vehicle") carry a mask and a

@@ -6,8 +6,8 @@ import numpy as np
 
 from coopcli.planning.problem import Constraints
 from coopcli.prediction.rollout import Prediction
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import SceneState
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import SceneState
 
 
 def live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:

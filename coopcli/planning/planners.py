@@ -10,7 +10,7 @@ from coopcli.planning.constraints import conflicting_cavs, constraints_of, live_
 from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem
 from coopcli.prediction.cost import predicted_stops, time_loss
 from coopcli.prediction.rollout import Prediction, predict
-from coopcli.prediction.state import SceneState
+from coopcli.scene.state import SceneState
 
 U_V_FLOOR = 0.1  # [m/s] arrival time u = d_stop / max(v, U_V_FLOOR) (DESIGN.md)
 FIFO_PRUNE_ROUNDS = 2  # re-predictions after dropping pairs whose first vehicle does not leave in the horizon

@@ -18,8 +18,9 @@ import numpy as np
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver, DriverModel
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import SceneState
+from coopcli.scene.world import WorldModel
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import SceneState
 
 CYCLE_BUDGET = 0.2  # [s] planner cycle (5 Hz, DESIGN.md); a slower cycle overruns
 
@@ -119,13 +120,15 @@ class Plan:
 class PlanningProblem:
     """What the edge server sees at time t [s]: the scene (HDVs with unknown routes: their
     candidate_routes hold every route of their lane), its index, the previous plan (None at start
-    or after an abort) and the model it predicts with."""
+    or after an abort), the model it predicts HDVs with and the world its CAVs live in (`world`:
+    their controller, predicted exactly)."""
 
     index: SceneIndex
     state: SceneState
     t: float
     previous: Plan | None = None
     driver: DriverModel = field(default_factory=default_prediction_driver)
+    world: WorldModel = WorldModel()  # the CAVs' controller and the world's rules (predicted exactly)
 
 
 class Planner(ABC):

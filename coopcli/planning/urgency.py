@@ -27,8 +27,8 @@ import numpy as np
 from coopcli.models.mlp import MLP
 from coopcli.models.model_files import ModelFileError, read_mlp_files, write_mlp_files
 from coopcli.planning.problem import PlanningProblem
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import SceneState
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import SceneState
 
 FEATURE_NAMES = ("d_stop", "v", "n_lead", "n_foll")
 D_STOP_CAP = 150.0  # [m] d_stop beyond this (or no zone ahead) is fed as the cap (scenes are ~100 m)

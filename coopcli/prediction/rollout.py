@@ -23,7 +23,7 @@ import numpy as np
 from coopcli.geometry.rectangles import pair_overlap
 from coopcli.models.protocol import DriverModel
 from coopcli.prediction.cost import switching_cost, time_loss, weights
-from coopcli.prediction.features import (
+from coopcli.scene.features import (
     acc_features,
     conflict_view,
     follow_up,
@@ -34,9 +34,9 @@ from coopcli.prediction.features import (
     next_zone,
 )
 from coopcli.models.protocol import ALL_ACC_INPUTS, ALL_GAP_INPUTS, model_inputs
-from coopcli.prediction.interactions import VALUE_DTYPE, Interactions, build_interactions
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import SceneState
+from coopcli.scene.interactions import VALUE_DTYPE, Interactions, build_interactions
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import SceneState
 
 
 @dataclass(frozen=True)

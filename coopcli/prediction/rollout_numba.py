@@ -29,9 +29,9 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLP, MLPAcc, MLPGap
 from coopcli.models.protocol import D_CAP, Driver
-from coopcli.prediction.features import _BIG
-from coopcli.prediction.interactions import Interactions
-from coopcli.prediction.scene_index import GRID_PAD, SceneIndex
+from coopcli.scene.features import _BIG
+from coopcli.scene.interactions import Interactions
+from coopcli.scene.index import GRID_PAD, SceneIndex
 
 _F32 = np.float32
 ACC_IDM, ACC_MLP = 0, 1

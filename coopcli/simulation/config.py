@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 
 from coopcli.models.protocol import DriverModel
 from coopcli.planning.problem import CYCLE_BUDGET, PlannerConfig
-from coopcli.simulation.cav import CAVParams
+from coopcli.scene.cav import CAVParams
+from coopcli.scene.world import DEADLOCK_LINE, DEADLOCK_RELEASE, DEADLOCK_WAIT, EXIT_MARGIN, PLANNER_PERIOD
 from coopcli.simulation.hdv import HDVParams
 
 
@@ -15,18 +16,18 @@ class SimConfig:
     dt: float = 0.1  # [s] simulation step (10 Hz, the rate of the drone datasets after resampling)
     duration: float = 60.0  # [s] per scenario (DESIGN.md)
     n_vehicles: int = 10  # vehicles in the scene at once (DESIGN.md)
-    planner_period: float = 0.2  # [s] planner cycle, 5 Hz (DESIGN.md)
+    planner_period: float = PLANNER_PERIOD  # [s] planner cycle, 5 Hz (DESIGN.md)
     latency: float = 0.1  # [s] V2X: a plan of time t is received by the CAVs at t + latency
     realtime: bool = False  # True: a cycle slower than `budget` wall-clock keeps the previous maneuver
     budget: float = CYCLE_BUDGET  # [s] wall-clock budget of one cycle (realtime mode)
     reinsert_before: float = 45.0  # [m] reinserted fronts at least this far before the first zone
     reinsert_v_cap: float = 30.0 / 3.6  # [m/s] a reinserted vehicle keeps its speed up to 30 km/h
-    exit_margin: float = 20.0  # [m] a vehicle this far past the exit border is reinserted
+    exit_margin: float = EXIT_MARGIN  # [m] a vehicle this far past the exit border is reinserted
     # deadlock breaker (docs/simulation.md): when vehicles stand at their halt lines only because of
     # other standing vehicles they yield to for longer than deadlock_wait, the longest waiter goes
-    deadlock_wait: float = 3.0  # [s]
-    deadlock_line: float = 5.0  # [m] "at its halt line": front at most this far before it
-    deadlock_release: float = 10.0  # [s] the pick ignores standing vehicles until it enters a zone, at most this long
+    deadlock_wait: float = DEADLOCK_WAIT  # [s]
+    deadlock_line: float = DEADLOCK_LINE  # [m] "at its halt line": front at most this far before it
+    deadlock_release: float = DEADLOCK_RELEASE  # [s] the pick ignores standing vehicles until it enters a zone, at most this long
     planner: PlannerConfig = PlannerConfig()
     hdv: HDVParams = HDVParams()
     cav: CAVParams = CAVParams()

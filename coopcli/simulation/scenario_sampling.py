@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopcli.geometry.rectangles import overlap
-from coopcli.prediction.scene_index import SceneIndex
+from coopcli.scene.index import SceneIndex
 from coopcli.simulation.hdv import HDVDraw, HDVParams, draw_hdv
 
 CAR_LENGTH = 4.5  # [m]

@@ -12,24 +12,33 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import NamedTuple
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from coopcli.map.scenario import ScenarioMap
 from coopcli.planning.planners import make_planner
-from coopcli.planning.problem import Constraints, Plan, Planner, PlanningProblem, default_prediction_driver
-from coopcli.prediction.scene_index import SceneIndex, build_scene_index
-from coopcli.prediction.state import SLOW_SPEED, SceneState
-from coopcli.simulation.cav import rejects, revokes_commitment
+from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem, default_prediction_driver
+from coopcli.scene.cav import CAVParams, rejects, revokes_commitment
+from coopcli.scene.index import SceneIndex, build_scene_index
+from coopcli.scene.perception import MapTables, map_tables, step_tables
+from coopcli.scene.state import SceneState
+from coopcli.scene.step import Maneuver, StepConsts, VehicleParams, new_world, refresh_regions
+from coopcli.scene.step import step as step_kernel
+from coopcli.scene.step_numpy import refresh_numpy, step_numpy
+from coopcli.scene.world import (
+    HDVValues,
+    WorldModel,
+    clear_slot,
+    empty_maneuver,
+    leave_at,
+    step_consts,
+    t_min_table,
+    vehicle_params,
+)
 from coopcli.simulation.config import SimConfig
-from coopcli.simulation.hdv import PerceptionNoise, critical_gap_now, judged_speed
-from coopcli.simulation.kernels import V_STAND, advance_numpy, collide, pose
-from coopcli.simulation.kernels import advance as advance_kernel
-from coopcli.simulation.kernels import decide as decide_kernel
-from coopcli.simulation.kernels import decide_numpy
-from coopcli.simulation.perception import map_tables, perceive
+from coopcli.simulation.hdv import PerceptionNoise
+from coopcli.simulation.kernels import collide, pose
 from coopcli.simulation.run import CollisionKind, SimRun
 from coopcli.simulation.scenario_sampling import SimScenario, reinsert_position, reinsert_speed, sample_scenario
 
@@ -37,21 +46,10 @@ BIG = 1e9  # [m] "no obstacle" in masked minima
 HDV_MODEL_NAME = "idm+stochastic-gap (coopcli.simulation.hdv)"
 
 
-@dataclass
-class _Maneuver:
-    """What the CAVs currently act on: t_min per (vehicle, zone) [s] (-inf: none), priority (N, N),
-    nc (N, N), and the constraint rows (for the rejection check)."""
-
-    t_min: np.ndarray
-    priority: np.ndarray
-    nc: np.ndarray
-
-
-
-def receive_plan(cp, mt, per, man: _Maneuver, plan: Plan, trips_then: np.ndarray, t: float, trip: np.ndarray,
-                 valid: np.ndarray, cav: np.ndarray, route: np.ndarray, s: np.ndarray, v: np.ndarray,
-                 hl: np.ndarray) -> _Maneuver | None:
-    """The maneuver the CAVs act on after receiving `plan` at t [s] (computed for the trips
+def receive_plan(cp: CAVParams, mt: MapTables, man: Maneuver, plan: Plan, trips_then: np.ndarray, t: float,
+                 trip: np.ndarray, valid: np.ndarray, cav: np.ndarray, route: np.ndarray, s: np.ndarray, v: np.ndarray,
+                 hl: np.ndarray) -> Maneuver | None:
+    """The maneuver (one row) the CAVs act on after receiving `plan` at t [s] (computed for the trips
     `trips_then`), or None if a CAV rejects it: a constraint it cannot meet (cav.rejects) or a
     priority taken away that it can no longer give up (cav.revokes_commitment). On None the
     maneuver in force stays (emptying it took priority away from CAVs that could no longer stop)
@@ -64,21 +62,41 @@ def receive_plan(cp, mt, per, man: _Maneuver, plan: Plan, trips_then: np.ndarray
     ok_pair = same[:, None] & same[None, :]
     # cz[i, j, z]: the true routes of i and j conflict in zone z (both in the scene)
     cz = mt.conflict[:, route][:, :, route].transpose(1, 2, 0) & valid[:, None, None] & valid[None, :, None]
-    if np.any(bad) or np.any(revokes_commitment(cp, front, rear, v, per.i_stop, per.i_target, cz,
-                                                man.priority, plan.priority & ok_pair)):
+    if np.any(bad) or np.any(revokes_commitment(cp, front, rear, v, mt.own_stop[route], mt.own_target[route], cz,
+                                                man.priority[0], plan.priority & ok_pair)):
         return None
-    tm = np.full(man.t_min.shape, -np.inf)
-    fin = keep & np.isfinite(c.t_min)
-    np.maximum.at(tm, (c.vehicle[fin], c.zone[fin]), c.t_min[fin])
-    return _Maneuver(t_min=tm, priority=plan.priority & ok_pair, nc=plan.nc & ok_pair)
+    n, n_z = man.t_min.shape[1:]
+    tm = t_min_table(c.vehicle[keep], c.zone[keep], c.t_min[keep], n, n_z)
+    return Maneuver(priority=(plan.priority & ok_pair)[None], nc=(plan.nc & ok_pair)[None], t_min=tm[None])
 
 
-def leave_at(sx: np.ndarray, route_len: np.ndarray, exit_margin: float) -> np.ndarray:
-    """(N,) [m] centre arc length past which a vehicle's trip is over: exit_margin past its exit
-    border sx, or 0.5 m before its route's end. A route may end at its exit border (real maps drawn
-    up to the scene edge): then the vehicle leaves once past the border, never before it (the trip
-    would not count as completed)."""
-    return np.maximum(np.minimum(sx + exit_margin, route_len - 0.5), sx)
+def world_model(cfg: SimConfig) -> WorldModel:
+    """What the planner must know of the simulated world to predict its CAVs exactly."""
+    return WorldModel(cav=cfg.cav, deadlock_wait=cfg.deadlock_wait, deadlock_line=cfg.deadlock_line,
+                      deadlock_release=cfg.deadlock_release, perception_period=cfg.planner_period,
+                      exit_margin=cfg.exit_margin)
+
+
+def planner_config(cfg: SimConfig) -> PlannerConfig:
+    """The planner's config in this simulation: it predicts at the simulator's step dt and applies the
+    previous maneuver until its plan is received (the latency), as the CAVs do."""
+    return replace(cfg.planner, dt=cfg.dt, keep_previous_for=cfg.latency)
+
+
+def sim_vehicle_params(cav: np.ndarray, cfg: SimConfig, drivers, route: np.ndarray, length: np.ndarray,
+                       s_leave: np.ndarray) -> VehicleParams:
+    """The step's per-slot parameters of a simulated run: CAVs by their controller, HDVs by their drawn
+    drivers (speed factor, headway, critical gap, reaction time) and the shared HDV constants."""
+    hp, dr = cfg.hdv, drivers
+    hdv = HDVValues(a=hp.a, b=hp.b, T=dr.T, s0=hp.s0, b_max=hp.b_max, stop_margin=hp.stop_margin,
+                    speed_factor=dr.speed_factor, t_c=dr.t_c, t_f=dr.t_f, a_reach=hp.a_reach)
+    return vehicle_params(cav, cfg.cav, hdv, route, length, np.rint(dr.reaction / cfg.dt).astype(np.intp), s_leave)
+
+
+def sim_step_consts(cfg: SimConfig) -> StepConsts:
+    hp = cfg.hdv
+    return step_consts(world_model(cfg), cfg.dt, v_floor=hp.v_floor_major, impatience=hp.impatience,
+                       gap_weight=hp.gap_distance_weight, v_ref=hp.gap_reference_speed)
 
 
 def entered_at_insertion(t: float, s: float, s_entry: float) -> bool:
@@ -121,13 +139,13 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
     sim_scenario: the traffic (default: `sample_scenario(index, route_exits(m), seed, n_vehicles, hdv)`).
     reference: step with the numpy reference functions instead of the compiled kernels (tests: same run).
     """
-    decide = decide_numpy if reference else decide_kernel
-    advance = advance_numpy if reference else advance_kernel
+    step_fn = step_numpy if reference else step_kernel
     cfg = config
     idx = scene_index(scenario)
     mt = map_tables(idx)
+    tb = step_tables(idx)
     sc = sim_scenario if sim_scenario is not None else sample_scenario(idx, route_exits(scenario), seed, cfg.n_vehicles, cfg.hdv)
-    pl = planner if isinstance(planner, Planner) else make_planner(planner, cfg.planner)
+    pl = planner if isinstance(planner, Planner) else make_planner(planner, planner_config(cfg))
     planner = pl.name
     driver = cfg.prediction_driver if cfg.prediction_driver is not None else default_prediction_driver()
     n = sc.n
@@ -140,23 +158,20 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
     length, width = sc.length.copy(), sc.width.copy()
     hl = 0.5 * length
     dr = sc.drivers
-    p_a, p_b, p_T, p_s0, p_bmax, p_margin, p_factor, p_tc, p_tf, p_reach = slot_params(cav, cp, hp, dr)
-    lag = np.where(cav, 0, np.rint(dr.reaction / dt)).astype(np.intp)
-    n_buf = int(lag.max()) + 1
-    a_buf = np.zeros((n_buf, n))
+    s_entry = np.array([r.s_entry for r in scenario.routes])
+    s_exit = np.array([r.s_exit for r in scenario.routes])
+    route_len = idx.length
+    route = sc.route.copy()
+    sx_slot = s_exit[route]
+    vp = sim_vehicle_params(cav, cfg, dr, route, length, leave_at(sx_slot, route_len[route], cfg.exit_margin))
+    consts = sim_step_consts(cfg)
+    n_buf = int(vp.lag.max()) + 1
     noise_rng = np.random.default_rng(np.random.SeedSequence([int(sc.seed), 0xD71E]))
     noise = PerceptionNoise(noise_rng, n, dt, hp.noise_correlation)
     v_noise = np.where(cav, 0.0, dr.noise)
 
-    route = sc.route.copy()
-    s = sc.s.copy()
-    v = sc.v.copy()
-    a = np.zeros(n)
-    valid = np.ones(n, dtype=bool)
-    t_slow = np.zeros(n)
-    s_entry = np.array([r.s_entry for r in scenario.routes])
-    s_exit = np.array([r.s_exit for r in scenario.routes])
-    route_len = idx.length
+    w = new_world(1, sc.s, sc.v, np.zeros(n), np.ones(n, dtype=bool), n_buf)
+    s, v, a, valid = w.s[0], w.v[0], w.a[0], w.valid[0]  # views: the step updates them in place
 
     # records
     T1 = n_steps + 1
@@ -165,11 +180,7 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
     trips, passes, colls, cycles, seen_pairs = log.trips, log.passes, log.colls, log.cycles, log.seen_pairs
     n_aborts = 0
     n_violations = 0
-    n_deadlocks = 0
-    t_wait = np.zeros(n)  # [s] how long each vehicle has stood at its halt line, yielding
-    release = np.zeros(n, dtype=bool)  # the deadlock breaker's pick (yields to no standing vehicle)
-    release_until = np.zeros(n)  # [s]
-    yields = np.zeros(n, dtype=bool)  # halting for a vehicle it yields to (last step)
+    i_stop, i_target = mt.own_stop[route], mt.own_target[route]
 
     def start_trip(k: int, t: float) -> None:
         log.start_trip(k, t, int(route[k]), bool(cav[k]), entered_at_insertion(t, float(s[k]), float(s_entry[route[k]])),
@@ -196,101 +207,63 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
         rec_trip[step] = np.where(valid, trip, -1)
         record_collisions(x, y, h, length, width, valid, trip, cav, t_now, seen_pairs, colls)
 
-    empty_z = np.full((n, n_z), -np.inf)
-    nofalse = np.zeros((n, n), dtype=bool)
-    man = _Maneuver(t_min=empty_z.copy(), priority=nofalse.copy(), nc=nofalse.copy())
+    man = empty_maneuver(1, n, n_z)
+    mrow = np.zeros(1, dtype=np.intp)
     pending: list[tuple[float, Plan, np.ndarray]] = []  # (receive time, plan, trips at snapshot)
     previous: Plan | None = None
-    # perceive depends on s only through which shared stretches [sh_lo, sh_hi] contain each vehicle:
-    # the planner cycle recomputes it only when that (or a route or the valid mask) changed
-    lo_t = np.sort(idx.sh_lo.T, axis=1)  # (R, R): breakpoints in each route's own frame
-    hi_t = np.sort(idx.sh_hi.T, axis=1)
-
-    def perception_key() -> bytes:
-        k_lo = (lo_t[route] <= s[:, None]).sum(axis=1)
-        k_hi = (hi_t[route] < s[:, None]).sum(axis=1)
-        return np.concatenate([route, k_lo, k_hi, valid]).tobytes()
-
-    per = perceive(idx, mt, route, s, valid)
-    per_key = perception_key()
+    refresh = refresh_numpy if reference else refresh_regions
+    refresh(tb, vp, w, 0)
     record(0, 0.0)
 
     for step in range(n_steps):
         t = step * dt
-        # --- planner cycle
+        # --- planner cycle (the perception regions are refreshed at every cycle)
         if step % period == 0:
-            key = perception_key()
-            if key != per_key:
-                per, per_key = perceive(idx, mt, route, s, valid), key
-            st = observed_state(idx, mt, route, s, v, a, length, width, cav, valid, t_slow, nofalse)
-            previous = plan_cycle(pl, PlanningProblem(index=idx, state=st, t=t, previous=previous, driver=driver),
+            refresh(tb, vp, w, 0)
+            st = observed_state(idx, mt, route, s, v, a, length, width, cav, valid, w.t_slow[0], np.zeros((n, n), dtype=bool))
+            previous = plan_cycle(pl, PlanningProblem(index=idx, state=st, t=t, previous=previous, driver=driver,
+                                                      world=world_model(cfg)),
                                   cfg, trip, cav & valid, cycles, pending, on_cycle)
         # --- CAVs receive plans
         while pending and pending[0][0] <= t + 1e-9:
             _, plan, trips_then = pending.pop(0)
-            received = receive_plan(cp, mt, per, man, plan, trips_then, t, trip, valid, cav, route, s, v, hl)
+            received = receive_plan(cp, mt, man, plan, trips_then, t, trip, valid, cav, route, s, v, hl)
             if received is None:
                 n_aborts += 1
                 previous = None
             else:
                 man = received
 
-        # --- perception and decisions (compiled loops over the (N, N, Z) pair tables, kernels.py)
-        front = s + hl
-        rear = s - hl
-        w = noise.step()
-        pf = np.exp(v_noise * w)  # perceived / true distance
-        tc_now = np.where(cav, p_tc, critical_gap_now(p_tc, p_tf, t_wait, hp))  # impatience (HDVs only)
-        d_halt, d_lead, jl, stuck, yields = decide(
-            s, v, hl, length, pf, cav, mt.v_cap[route], p_reach, tc_now, p_tf, judged_speed(v, hp),
-            cp.a_reach, cp.a_max, t,
-            per.conflict, per.j_prio, per.j_stop, per.j_target, per.i_stop, per.i_target, per.i_hold,
-            per.l_valid, per.l_lo, per.l_hi, per.l_off, man.nc, man.priority, man.t_min, release, yields)
-        v_lead = v[jl]
-        has_lead = d_lead < 0.5 * BIG
-        # deadlock breaker: standing at its halt line only for standing vehicles it yields to
-        waiting = valid & (v < V_STAND) & (d_halt <= cfg.deadlock_line) & (d_halt <= d_lead) & yields
-        t_wait = np.where(waiting, t_wait + dt, 0.0)  # standing at its halt line, yielding
-        stuck &= waiting
-        if stuck.any() and not release.any() and np.max(np.where(stuck, t_wait, 0.0)) > cfg.deadlock_wait:
-            k = int(np.argmax(np.where(stuck, t_wait, -1.0)))  # the longest wait; ties: the lowest slot
-            release[k] = True
-            release_until[k] = t + cfg.deadlock_release
-            n_deadlocks += 1
-        # accelerations and ballistic integration (kernels.advance; HDVs apply the command of
-        # `lag` steps ago, CAVs are jerk limited), and the events of the step
-        v0 = p_factor * idx.at(idx.grid_vmax, route, s)
-        se, sx = s_entry[route], s_exit[route]
-        a, s_new, v_new, t_slow, ent, ext, entered, ended = advance(
-            step, s, v, a, t_slow, valid, hl, cav, v0, d_halt, d_lead, has_lead, v_lead, pf, p_s0, p_margin,
-            p_a, p_b, p_T, p_bmax, a_buf, lag, cp.jerk_max, cp.b_max, cp.a_max, dt, SLOW_SPEED,
-            per.i_stop, per.i_target, pass_of, se, sx)
-        f_new, r_new = s_new + hl, s_new - hl
-        if release.any():
-            # until its front is over the stop line of its last zone (it must not halt inside the box)
-            past_all = np.all((f_new[:, None] >= per.i_stop) | ~mt.on_zone[route], axis=1)
-            release &= ~past_all & (t < release_until) & valid
+        # --- THE step (coopcli.scene.step): decisions, deadlock breaker, accelerations, integration
+        s_old = s.copy()
+        valid_old = valid.copy()
+        pf = np.exp(v_noise * noise.step())[None]  # perceived / true distance
+        step_fn(tb, vp, consts, w, man, mrow, pf, t, step)
+        # events of the step: front over a stop line, rear over a target line, scene entry / exit
+        f0, f1, r0, r1 = s_old + hl, s + hl, s_old - hl, s - hl
+        ent = valid_old[:, None] & (f0[:, None] < i_stop) & (f1[:, None] >= i_stop) & (pass_of >= 0)
+        ext = valid_old[:, None] & (r0[:, None] <= i_target) & (r1[:, None] > i_target) & (pass_of >= 0)
+        se = s_entry[route]
         if ent.any():
             for i, z in zip(*np.nonzero(ent)):
-                tc = t + dt * (per.i_stop[i, z] - front[i]) / max(f_new[i] - front[i], 1e-9)
+                tc = t + dt * (i_stop[i, z] - f0[i]) / max(f1[i] - f0[i], 1e-9)
                 passes["t_enter"][pass_of[i, z]] = tc
-                if cav[i] and man.t_min[i, z] > tc + 1e-6:
+                if cav[i] and man.t_min[0, i, z] > tc + 1e-6:
                     n_violations += 1
         if ext.any():
             for i, z in zip(*np.nonzero(ext)):
-                passes["t_exit"][pass_of[i, z]] = t + dt * (per.i_target[i, z] - rear[i]) / max(r_new[i] - rear[i], 1e-9)
-        for i in np.nonzero(entered)[0]:
+                passes["t_exit"][pass_of[i, z]] = t + dt * (i_target[i, z] - r0[i]) / max(r1[i] - r0[i], 1e-9)
+        for i in np.nonzero(valid_old & (s_old < se) & (s >= se))[0]:
             trips["entered"][trip[i]] = True
-        for i in np.nonzero(ended)[0]:
-            trips["t_end"][trip[i]] = t + dt * (sx[i] - s[i]) / max(s_new[i] - s[i], 1e-9)
-        s, v = np.where(valid, s_new, s), np.where(valid, v_new, 0.0)
+        for i in np.nonzero(valid_old & (s_old < sx_slot) & (s >= sx_slot))[0]:
+            trips["t_end"][trip[i]] = t + dt * (sx_slot[i] - s_old[i]) / max(s[i] - s_old[i], 1e-9)
         # trip ends and reinsertion
         t1 = (step + 1) * dt
-        gone = valid & (s > leave_at(sx, route_len[route], cfg.exit_margin))
+        gone = valid & (s > vp.s_leave)
         changed = False
         if gone.any():
             valid &= ~gone
-            v = np.where(gone, np.minimum(v, cfg.reinsert_v_cap), v)
+            v[:] = np.where(gone, np.minimum(v, cfg.reinsert_v_cap), v)
             changed = True
         for i in np.nonzero(~valid)[0]:
             others = valid.copy()
@@ -298,18 +271,17 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
                                       route[others], s[others], v[others], hl[others])
             if pos_i is None:
                 continue
-            s[i], valid[i], a[i], t_slow[i] = pos_i, True, 0.0, 0.0
+            s[i], valid[i], a[i], w.t_slow[0, i] = pos_i, True, 0.0, 0.0
             v[i] = reinsert_speed(idx, int(route[i]), pos_i, float(hl[i]), float(v[i]))
-            a_buf[:, i] = 0.0
+            w.a_buf[0, :, i] = 0.0
             start_trip(int(i), t1)
-            man.t_min[i] = -np.inf
-            man.priority[i, :] = man.priority[:, i] = False
-            man.nc[i, :] = man.nc[:, i] = False
+            clear_slot(man, 0, int(i))
             changed = True
         if changed:
-            per, per_key = perceive(idx, mt, route, s, valid), perception_key()
+            refresh(tb, vp, w, 0)
         record(step + 1, t1)
 
+    n_deadlocks = int(w.n_deadlocks[0])
     meta = run_meta(scenario, planner, cav_share, seed, cfg, driver, n, "native", HDV_MODEL_NAME,
                     "constraint-honouring IDM (coopcli.simulation.cav)")
     return log.to_run(dt, cav, length, width, meta, n_aborts, n_violations, n_deadlocks)
@@ -411,31 +383,6 @@ def record_collisions(x: np.ndarray, y: np.ndarray, h: np.ndarray, length: np.nd
         colls["a"].append(key[0])
         colls["b"].append(key[1])
         colls["kind"].append(kind.value)
-
-
-class SlotParams(NamedTuple):
-    """Per-slot driver parameters (N,): CAV values where the slot is a CAV, the drawn HDV driver's else."""
-
-    a: np.ndarray  # [m/s^2] comfortable acceleration
-    b: np.ndarray  # [m/s^2] comfortable deceleration
-    T: np.ndarray  # [s] time headway
-    s0: np.ndarray  # [m] standstill gap
-    b_max: np.ndarray  # [m/s^2] braking limit
-    stop_margin: np.ndarray  # [m] halt this far before a stop line
-    speed_factor: np.ndarray  # desired speed / speed limit
-    t_c: np.ndarray  # [s] critical gap
-    t_f: np.ndarray  # [s] follow-up time
-    a_reach: np.ndarray  # [m/s^2] acceleration assumed for the own time to reach the stop line
-
-
-def slot_params(cav: np.ndarray, cp, hp, drivers) -> SlotParams:
-    """The driver parameters of every slot from the CAV config, the HDV config and the drawn drivers."""
-    return SlotParams(
-        np.where(cav, cp.a_max, hp.a), np.where(cav, cp.b, hp.b), np.where(cav, cp.T, drivers.T),
-        np.where(cav, cp.s0, hp.s0), np.where(cav, cp.b_max, hp.b_max), np.where(cav, cp.stop_margin, hp.stop_margin),
-        np.where(cav, 1.0, drivers.speed_factor), np.where(cav, cp.critical_gap, drivers.t_c),
-        np.where(cav, cp.follow_up, drivers.t_f), np.where(cav, cp.a_reach, hp.a_reach),
-    )
 
 
 def observed_state(idx: SceneIndex, mt, route: np.ndarray, s: np.ndarray, v: np.ndarray, a: np.ndarray,

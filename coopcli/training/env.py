@@ -2,7 +2,7 @@
 
 E scenes (one `SceneIndex` per map, one `SceneState` of N vehicles per scene) step together;
 inside a scene everything is one array expression over the vehicles (the prediction rollout's
-own feature code: `coopcli.prediction.features`), the loop runs over scenes only. Agents are
+own feature code: `coopcli.scene.features`), the loop runs over scenes only. Agents are
 flattened scene-major: agent k = scene k // N, vehicle k % N.
 
 Per step (dt = 0.2 s, the rollout's step), for every vehicle:
@@ -45,7 +45,7 @@ import numpy as np
 
 from coopcli.geometry.rectangles import pair_overlap
 from coopcli.models.protocol import ACC_FEATURE_NAMES, ALL_ACC_INPUTS, ALL_GAP_INPUTS, GapModel, model_inputs
-from coopcli.prediction.features import (
+from coopcli.scene.features import (
     acc_features,
     conflict_view,
     follow_up,
@@ -55,9 +55,9 @@ from coopcli.prediction.features import (
     leaders,
     next_zone,
 )
-from coopcli.prediction.interactions import VALUE_DTYPE, Interactions, build_interactions
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import make_state
+from coopcli.scene.interactions import VALUE_DTYPE, Interactions, build_interactions
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import make_state
 from coopcli.simulation.scenario_sampling import reinsert_position, sample_scenario
 
 N_FEATURES = 9
@@ -354,7 +354,7 @@ class MultiAgentEnv:
 
 def scenes_from_maps(maps: list, repeat: int = 1) -> list[Scene]:
     """One `Scene` per map (ScenarioMap), each repeated `repeat` times (E = len(maps) * repeat)."""
-    from coopcli.prediction.scene_index import build_scene_index
+    from coopcli.scene.index import build_scene_index
 
     out = []
     for m in maps:

@@ -10,8 +10,8 @@ from coopcli.planning.constraints import conflicting_cavs
 from coopcli.planning.planners import PLANNERS, arrival_times, make_planner
 from coopcli.planning.problem import Plan, PlanningProblem
 from coopcli.prediction.priority_sets import has_cycle
-from coopcli.prediction.scene_index import build_scene_index
-from coopcli.prediction.state import make_state
+from coopcli.scene.index import build_scene_index
+from coopcli.scene.state import make_state
 from coopcli.simulation.scenario_sampling import sample_scenario
 from tests.conftest import REPO
 

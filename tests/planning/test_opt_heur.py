@@ -26,8 +26,8 @@ from coopcli.planning.urgency import (
 )
 from coopcli.prediction.priority_sets import from_pairs, inconsistency
 from coopcli.prediction.rollout import predict
-from coopcli.prediction.scene_index import build_scene_index
-from coopcli.prediction.state import make_state
+from coopcli.scene.index import build_scene_index
+from coopcli.scene.state import make_state
 from coopcli.simulation.scenario_sampling import sample_scenario
 from tests.conftest import REPO
 from tests.prediction import scenes as S

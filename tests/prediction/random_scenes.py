@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 from coopcli.map.scenario import ScenarioMap
-from coopcli.prediction.interactions import build_interactions
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import SceneState, make_state
+from coopcli.scene.interactions import build_interactions
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import SceneState, make_state
 
 LENGTH = 4.5  # [m]
 B_COMFORT = 2.0  # [m/s^2] initial states can stop before their first stop line at this deceleration

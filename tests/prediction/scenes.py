@@ -229,8 +229,8 @@ def run(m: ScenarioMap, vehicles: list[tuple[str, float, float]], sets=None, dri
     from coopcli.models.protocol import Driver
     from coopcli.prediction.priority_sets import from_pairs
     from coopcli.prediction.rollout import predict
-    from coopcli.prediction.scene_index import build_scene_index
-    from coopcli.prediction.state import make_state
+    from coopcli.scene.index import build_scene_index
+    from coopcli.scene.state import make_state
 
     idx = build_scene_index(m)
     rid = m.route_index()

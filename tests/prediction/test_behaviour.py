@@ -187,9 +187,9 @@ def test_switching_cost_counts_new_ordered_pairs():
 
 
 def test_hdv_is_assumed_on_its_most_conflicting_route():
-    from coopcli.prediction.interactions import assumed_routes
-    from coopcli.prediction.scene_index import build_scene_index
-    from coopcli.prediction.state import make_state
+    from coopcli.scene.interactions import assumed_routes
+    from coopcli.scene.index import build_scene_index
+    from coopcli.scene.state import make_state
 
     m = S.shipped("main-road")
     idx = build_scene_index(m)

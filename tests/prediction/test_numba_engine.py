@@ -21,8 +21,8 @@ from coopcli.models.mlp import MLP, MLPAcc, MLPGap
 from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, GAP_INPUT_SETS, Driver
 from coopcli.prediction.priority_sets import from_pairs
 from coopcli.prediction.rollout import predict
-from coopcli.prediction.scene_index import build_scene_index
-from coopcli.prediction.state import make_state
+from coopcli.scene.index import build_scene_index
+from coopcli.scene.state import make_state
 
 from . import scenes as S
 from .random_scenes import random_sets, random_state

@@ -11,7 +11,7 @@ from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver
 from coopcli.prediction.priority_sets import check_consistent
 from coopcli.prediction.rollout import predict
-from coopcli.prediction.scene_index import build_scene_index
+from coopcli.scene.index import build_scene_index
 
 from . import scenes as S
 from .random_scenes import random_sets, random_state
@@ -34,7 +34,7 @@ def test_rollouts_are_collision_free_and_deterministic(name, seed, n):
     rng = np.random.default_rng(seed)
     state = random_state(m, idx, rng, n)
     sets = random_sets(idx, state, rng, 4)
-    from coopcli.prediction.interactions import build_interactions
+    from coopcli.scene.interactions import build_interactions
 
     check_consistent(sets, state.is_cav, build_interactions(idx, state).conflicting)
     a = predict(idx, state, sets, DRIVER, horizon=10.0)

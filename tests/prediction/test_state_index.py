@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st_
 
 from coopcli.geometry.rectangles import corners, overlap, pairwise_overlap
-from coopcli.prediction.scene_index import build_scene_index
-from coopcli.prediction.state import make_state
+from coopcli.scene.index import build_scene_index
+from coopcli.scene.state import make_state
 
 from . import scenes as S
 

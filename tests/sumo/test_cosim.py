@@ -139,13 +139,13 @@ def test_a_rejected_plan_keeps_the_maneuver_in_force(scene, monkeypatch):
     stub = _HoldThenUnreachable()
     monkeypatch.setattr(cosim, "make_planner", lambda name, cfg: stub)
     seen = []  # (t [s], t_min (N, Z) [s]) the CAV motion planner acted on at each step
-    decide = cosim.decide_kernel
+    step = cosim.step
 
-    def spy(*args):
-        seen.append((args[13], args[-3].copy()))
-        return decide(*args)
+    def spy(tb, vp, consts, w, man, mrow, pf, t, k):
+        seen.append((t, man.t_min[0].copy()))
+        return step(tb, vp, consts, w, man, mrow, pf, t, k)
 
-    monkeypatch.setattr(cosim, "decide_kernel", spy)
+    monkeypatch.setattr(cosim, "step", spy)
     run = cosim.simulate_run_sumo(scene, "stub", 1.0, 3, SimConfig(duration=14.0), map_path=MAP)
     assert stub.k is not None and run.n_aborts > 0
     held = [tm[stub.k, stub.zone] for t, tm in seen if 1.0 <= t <= stub.T_MIN]

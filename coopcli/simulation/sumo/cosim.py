@@ -2,7 +2,7 @@
 
 Human drivers (HDVs) are SUMO's (Krauss car following, SUMO junction model, lane changes) with
 each slot's drawn speed factor and time headway. CAVs are driven by coop's CAV motion planner
-(the same `decide` / `advance` kernels as the native simulator: constraints, conservative gap
+(THE step of `coopcli.scene.step`, as in the native simulator: constraints, conservative gap
 acceptance, NC lists, jerk limit) through libsumo: each step the CAV's commanded speed
 v + a dt is set with `setSpeed` under speed mode `CAV_SPEED_MODE` = 33: SUMO keeps the safe speed
 to the vehicle ahead (bit 0, so it stays collision-free behind HDVs) but disregards right of way
@@ -36,17 +36,14 @@ import numpy as np
 from coopcli.map.scenario import ScenarioMap
 from coopcli.planning.planners import make_planner
 from coopcli.planning.problem import Plan, PlanningProblem, default_prediction_driver
-from coopcli.prediction.state import SLOW_SPEED
+from coopcli.scene.perception import map_tables, step_tables
+from coopcli.scene.state import SLOW_SPEED
+from coopcli.scene.step import V_STAND, new_world, refresh_regions, step
+from coopcli.scene.world import clear_slot, empty_maneuver
 from coopcli.simulation.config import SimConfig
-from coopcli.simulation.hdv import judged_speed
-from coopcli.simulation.kernels import V_STAND
-from coopcli.simulation.kernels import advance as advance_kernel
-from coopcli.simulation.kernels import decide as decide_kernel
-from coopcli.simulation.perception import map_tables, perceive
 from coopcli.simulation.run import SimRun
 from coopcli.simulation.scenario_sampling import SimScenario, reinsert_position, reinsert_speed, sample_scenario
 from coopcli.simulation.simulate import (
-    _Maneuver,
     entered_at_insertion,
     leave_at,
     observed_state,
@@ -55,9 +52,12 @@ from coopcli.simulation.simulate import (
     record_collisions,
     run_meta,
     RunLog,
-    slot_params,
+    planner_config,
     route_exits,
     scene_index,
+    sim_step_consts,
+    sim_vehicle_params,
+    world_model,
 )
 from coopcli.simulation.sumo.env import binary, sumo_version, traci_module
 from coopcli.simulation.sumo.network import SumoNet, scene_net
@@ -219,7 +219,8 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     mt = map_tables(idx)
     net = sumo_net(scenario, map_path)
     sc = sim_scenario if sim_scenario is not None else sample_scenario(idx, route_exits(scenario), seed, cfg.n_vehicles, cfg.hdv)
-    pl = make_planner(planner, cfg.planner)
+    pl = make_planner(planner, planner_config(cfg))
+    tb = step_tables(idx)
     driver = cfg.prediction_driver if cfg.prediction_driver is not None else default_prediction_driver()
     n = sc.n
     n_z = mt.own_stop.shape[1]
@@ -231,15 +232,19 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     length, width = sc.length.copy(), sc.width.copy()
     hl = 0.5 * length
     dr = sc.drivers
-    p_a, p_b, p_T, p_s0, p_bmax, p_margin, _, p_tc, p_tf, p_reach = slot_params(cav, cp, hp, dr)
-    lag = np.zeros(n, dtype=np.intp)
-    a_buf = np.zeros((1, n))
-    pf = np.ones(n)
+    pf = np.ones((1, n))
     s_entry = np.array([r.s_entry for r in scenario.routes])
     s_exit = np.array([r.s_exit for r in scenario.routes])
     route_len = idx.length
 
     route = sc.route.copy()
+    # THE step drives the CAVs (SUMO the HDVs: their own decisions are not used, nor known to the
+    # deadlock breaker); no reaction lag, desired speed = the limit (the HDVs' outputs are discarded)
+    vp = sim_vehicle_params(cav, cfg, dr, route, length, leave_at(s_exit[route], route_len[route], cfg.exit_margin))
+    vp = vp._replace(lag=np.zeros(n, dtype=np.intp), speed_factor=np.ones(n), known=cav.copy())
+    consts = sim_step_consts(cfg)
+    mrow = np.zeros(1, dtype=np.intp)
+    i_stop, i_target = mt.own_stop[route], mt.own_target[route]
     s = sc.s.copy()
     v = sc.v.copy()
     a = np.zeros(n)
@@ -257,13 +262,9 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     pose = {"x": np.zeros(n), "y": np.zeros(n), "h": np.zeros(n)}  # centre poses SUMO reported last
     t_cav_stand = np.zeros(n)  # [s] how long each CAV has been commanded to stand
     handed = np.zeros(n)  # [s] a CAV is driven by SUMO until this time (gridlock fallback)
-    t_wait = np.zeros(n)
-    release = np.zeros(n, dtype=bool)
-    release_until = np.zeros(n)
-    yields = np.zeros(n, dtype=bool)
-    empty_z = np.full((n, n_z), -np.inf)
     nofalse = np.zeros((n, n), dtype=bool)
-    man = _Maneuver(t_min=empty_z.copy(), priority=nofalse.copy(), nc=nofalse.copy())
+    man = empty_maneuver(1, n, n_z)
+    wc = new_world(1, s, v, a, valid)  # the CAV controller's world: SUMO's state written in each step
     pending: list[tuple[float, Plan, np.ndarray]] = []
     previous: Plan | None = None
 
@@ -303,46 +304,32 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
             record_collisions(cx, cy, h, length, width, valid, trip, cav, t_now, seen_pairs, colls)
 
         read(0.0, 0)
-        per = perceive(idx, mt, route, s, valid)
-        for step in range(n_steps):
-            t = step * dt
-            if step % period == 0:
-                per = perceive(idx, mt, route, s, valid)
+        wc.s[0], wc.valid[0] = s, valid
+        refresh_regions(tb, vp, wc, 0)
+        for step_k in range(n_steps):
+            t = step_k * dt
+            if step_k % period == 0:
+                wc.s[0], wc.valid[0] = s, valid
+                refresh_regions(tb, vp, wc, 0)
                 st = observed_state(idx, mt, route, s, v, a, length, width, cav, valid, t_slow, nofalse)
-                previous = plan_cycle(pl, PlanningProblem(index=idx, state=st, t=t, previous=previous, driver=driver),
+                previous = plan_cycle(pl, PlanningProblem(index=idx, state=st, t=t, previous=previous, driver=driver,
+                                                          world=world_model(cfg)),
                                       cfg, trip, cav & valid, cycles, pending, on_cycle)
             while pending and pending[0][0] <= t + 1e-9:
                 _, plan, trips_then = pending.pop(0)
                 # the native rule (simulate.receive_plan): a rejected plan keeps the maneuver in force
-                received = receive_plan(cp, mt, per, man, plan, trips_then, t, trip, valid, cav, route, s, v, hl)
+                received = receive_plan(cp, mt, man, plan, trips_then, t, trip, valid, cav, route, s, v, hl)
                 if received is None:
                     n_aborts += 1
                     previous = None
                 else:
                     man = received
 
-            # coop's CAV motion planner on SUMO's state (HDV outputs are not used: SUMO drives them)
-            d_halt, d_lead, jl, stuck, yields = decide_kernel(
-                s, v, hl, length, pf, cav & valid, mt.v_cap[route], p_reach, p_tc, p_tf, judged_speed(v, hp),
-                cp.a_reach, cp.a_max, t, per.conflict, per.j_prio, per.j_stop, per.j_target, per.i_stop, per.i_target,
-                per.i_hold, per.l_valid, per.l_lo, per.l_hi, per.l_off, man.nc, man.priority, man.t_min, release, yields)
-            # SUMO drives the HDVs: coop's guess that an HDV yields is no evidence that it will (a deadlock
-            # pick ignoring "yielding" HDVs drove in front of a priority HDV that did not yield)
-            yields = yields & cav
-            has_lead = d_lead < 0.5e9
-            waiting = valid & cav & (v < V_STAND) & (d_halt <= cfg.deadlock_line) & (d_halt <= d_lead) & yields
-            t_wait = np.where(waiting, t_wait + dt, 0.0)
-            stuck &= waiting
-            if stuck.any() and not release.any() and np.max(np.where(stuck, t_wait, 0.0)) > cfg.deadlock_wait:
-                k = int(np.argmax(np.where(stuck, t_wait, -1.0)))
-                release[k] = True
-                release_until[k] = t + cfg.deadlock_release
-                n_deadlocks += 1
-            v0 = idx.at(idx.grid_vmax, route, s)
-            a_out, _, v_cmd, _, _, _, _, _ = advance_kernel(
-                step, s, v, np.where(cav, a_cmd, a), t_slow, valid, hl, cav, v0, d_halt, d_lead, has_lead, v[jl], pf,
-                p_s0, p_margin, p_a, p_b, p_T, p_bmax, a_buf, lag, cp.jerk_max, cp.b_max, cp.a_max, dt, SLOW_SPEED,
-                per.i_stop, per.i_target, pass_of, s_entry[route], s_exit[route])
+            # coop's CAV motion planner on SUMO's state: THE step on a copy (SUMO moves the vehicles)
+            wc.s[0], wc.v[0], wc.a[0], wc.valid[0] = s, v, np.where(cav, a_cmd, a), valid
+            step(tb, vp, consts, wc, man, mrow, pf, t, step_k)
+            v_cmd = np.where(valid, wc.v[0], v)
+            a_out = wc.a[0].copy()
             # the shield: a CAV can always stop before every other vehicle's present footprint (shield.py)
             cap = shield_speed(idx, route, s, v, pose["x"], pose["y"], pose["h"], length, width, valid, cav,
                                cp.b_max, cp.b_max + EMERGENCY_EXTRA, dt)
@@ -371,38 +358,35 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
                 sim.tc.vehicle.setSpeed(vids[i], float(v_cmd[i]))
 
             sim.tc.simulationStep()
-            t1 = (step + 1) * dt
+            t1 = (step_k + 1) * dt
             s_old, valid_old = s.copy(), valid.copy()
             front_old, rear_old = s_old + hl, s_old - hl
-            read(t1, step + 1)
+            read(t1, step_k + 1)
             both = valid & valid_old
             t_slow = np.where(valid & (v < SLOW_SPEED), t_slow + dt, 0.0)
             front, rear = s + hl, s - hl
-            # events of the step, as in kernels.advance
-            ent = both[:, None] & (front_old[:, None] < per.i_stop) & (front[:, None] >= per.i_stop) & (pass_of >= 0)
-            ext = both[:, None] & (rear_old[:, None] <= per.i_target) & (rear[:, None] > per.i_target) & (pass_of >= 0)
+            # events of the step, as in the native loop
+            ent = both[:, None] & (front_old[:, None] < i_stop) & (front[:, None] >= i_stop) & (pass_of >= 0)
+            ext = both[:, None] & (rear_old[:, None] <= i_target) & (rear[:, None] > i_target) & (pass_of >= 0)
             se, sx = s_entry[route], s_exit[route]
             for i, z in zip(*np.nonzero(ent)):
-                tc = t + dt * (per.i_stop[i, z] - front_old[i]) / max(front[i] - front_old[i], 1e-9)
+                tc = t + dt * (i_stop[i, z] - front_old[i]) / max(front[i] - front_old[i], 1e-9)
                 passes["t_enter"][pass_of[i, z]] = tc
-                if cav[i] and man.t_min[i, z] > tc + 1e-6:
+                if cav[i] and man.t_min[0, i, z] > tc + 1e-6:
                     n_violations += 1
             for i, z in zip(*np.nonzero(ext)):
-                passes["t_exit"][pass_of[i, z]] = t + dt * (per.i_target[i, z] - rear_old[i]) / max(rear[i] - rear_old[i], 1e-9)
+                passes["t_exit"][pass_of[i, z]] = t + dt * (i_target[i, z] - rear_old[i]) / max(rear[i] - rear_old[i], 1e-9)
             for i in np.nonzero(both & (s_old < se) & (s >= se))[0]:
                 trips["entered"][trip[i]] = True
             for i in np.nonzero(both & (s_old < sx) & (s >= sx))[0]:
                 trips["t_end"][trip[i]] = t + dt * (sx[i] - s_old[i]) / max(s[i] - s_old[i], 1e-9)
-            if release.any():
-                past_all = np.all((front[:, None] >= per.i_stop) | ~mt.on_zone[route], axis=1)
-                release &= ~past_all & (t < release_until) & valid
             # trip ends (past the exit margin, or arrived at the end of the SUMO route) and reinsertion
             gone = valid & (s > leave_at(sx, route_len[route], cfg.exit_margin))
             arrived = valid_old & ~valid & np.array([x is not None for x in vids])
             # SUMO ends a route when the front reaches its end: on a route ending at its exit border the
             # centre never got past the border (leave_at), yet the vehicle left the scene there. Its trip
             # ends when the centre would have crossed the border at its last speed, at the latest at t1.
-            v_last = rec["v"][step]
+            v_last = rec["v"][step_k]
             for i in np.nonzero(arrived & (s_old + hl + v_last * dt >= sx - ARRIVE_SLACK))[0]:
                 if np.isnan(trips["t_end"][trip[i]]):
                     t_cross = t + max(sx[i] - s_old[i], 0.0) / max(v_last[i], 1e-6)
@@ -413,7 +397,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
                     sim.tc.vehicle.remove(vids[i])
                 vids[i] = None
                 valid[i] = False
-                v[i] = min(v[i], cfg.reinsert_v_cap) if gone[i] else min(v_old_of(i, rec, step), cfg.reinsert_v_cap)
+                v[i] = min(v[i], cfg.reinsert_v_cap) if gone[i] else min(v_old_of(i, rec, step_k), cfg.reinsert_v_cap)
                 changed = True
             for i in np.nonzero(~valid & np.array([x is None for x in vids]))[0]:
                 others = valid.copy()
@@ -431,12 +415,11 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
                 a_cmd[i] = 0.0
                 t_slow[i] = 0.0
                 t_cav_stand[i] = handed[i] = 0.0
-                man.t_min[i] = -np.inf
-                man.priority[i, :] = man.priority[:, i] = False
-                man.nc[i, :] = man.nc[:, i] = False
+                clear_slot(man, 0, int(i))
                 changed = True
             if changed or not np.array_equal(valid, valid_old):
-                per = perceive(idx, mt, route, s, valid)
+                wc.s[0], wc.valid[0] = s, valid
+                refresh_regions(tb, vp, wc, 0)
     finally:
         sim.close()
 
@@ -445,7 +428,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     meta["sumo"] = {"version": _version(), "api": traci_module().__name__, "cav_speed_mode": CAV_SPEED_MODE,
                     "max_route_dev_m": max(r.max_dev for r in net.routes), "insert_wait_steps": n_insert_wait,
                     "gridlock_handovers": n_handed, "departures_slowed": sim.n_slowed, "shield_steps": n_shield}
-    return log.to_run(dt, cav, length, width, meta, n_aborts, n_violations, n_deadlocks)
+    return log.to_run(dt, cav, length, width, meta, n_aborts, n_violations, n_deadlocks + int(wc.n_deadlocks[0]))
 
 
 _VERSION: list[str] = []

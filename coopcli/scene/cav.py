@@ -1,0 +1,110 @@
+"""The CAVs' longitudinal motion planner: IDM-like car following and halting, space-time
+constraints, conservative gap acceptance, acceleration and jerk limits.
+
+* A `t_min` constraint at a stop line is a halt line as long as the CAV could reach the line before
+  t_min even accelerating at `a_max` up to the route's highest speed limit (the earliest possible
+  arrival). Once released, every later arrival is at least as late, so the front never crosses
+  the line before t_min (the acceleration never exceeds `a_max`).
+* A `t_max` constraint at a target line: the CAV does not yield to the partner of that pair (the
+  set puts it first) and drives at its desired speed to meet it.
+* Everyone else: it yields where the map gives the other vehicle right of way (assuming every
+  route the other may still take, except CAVs on its NC list) unless the gap is accepted with
+  `critical_gap`, never enters an occupied zone, and follows its leader.
+* A constraint it cannot meet (it cannot stop before a t_min line with `b_reject`, or cannot reach
+  a t_max line in time even at full acceleration) is rejected: the maneuver is aborted for all.
+* A maneuver that takes away a priority a CAV can no longer give up (it goes first in a zone it
+  cannot stop before at `b_reject` any more, and the new set drops or reverses that pair) is
+  rejected too; then the maneuver in force stays (its partner keeps its t_min) and the next cycle
+  plans anew. Without this a CAV told to go and then to yield braked at b_max and stood in the
+  entry of the zone its partner was driving through (inD heckstrasse, OPT at 100 %).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, vectorize
+
+
+@dataclass(frozen=True)
+class CAVParams:
+    a_max: float = 2.0  # [m/s^2] acceleration limit (and IDM a)
+    b: float = 2.0  # [m/s^2] IDM comfortable deceleration
+    b_max: float = 7.0  # [m/s^2] braking limit (ISO 22179 ACC-like systems use much less; emergency here)
+    b_reject: float = 4.0  # [m/s^2] a t_min line needing harder braking than this is rejected
+    jerk_max: float = 10.0  # [m/s^3] |da/dt| limit (comfort bound of automated driving ~2-3, emergency ~10+)
+    T: float = 1.0  # [s] time headway
+    s0: float = 2.0  # [m] standstill gap
+    stop_margin: float = 1.0  # [m] halt this far before a line
+    critical_gap: float = 5.5  # [s] conservative: above the HDVs' mean of 5.0 s
+    follow_up: float = 3.0  # [s]
+    a_reach: float = 1.5  # [m/s^2] acceleration assumed for its own time to reach the stop line
+    t_max_slack: float = 0.5  # [s] tolerance before a t_max is called infeasible
+
+    def __post_init__(self) -> None:
+        if not (self.a_max > 0 and self.b > 0 and self.b_max >= self.b_reject > 0 and self.jerk_max > 0):
+            raise ValueError("CAVParams needs a_max, b, jerk_max > 0 and b_max >= b_reject > 0")
+        if self.follow_up > self.critical_gap:
+            raise ValueError("follow_up must not exceed critical_gap")
+
+
+def earliest_time(d: float, v: float, a: float, v_cap: float) -> float:
+    """THE earliest arrival [s]: the shortest time to cover d [m] (negative: 0) from speed v [m/s]
+    accelerating at a [m/s^2] up to v_cap [m/s] (scalars; compiled into the step)."""
+    d = max(d, 0.0)
+    v_cap = max(v_cap, v)
+    d_acc = (v_cap * v_cap - v * v) / (2.0 * a)
+    if d <= d_acc:
+        return (np.sqrt(v * v + 2.0 * a * d) - v) / a
+    return (v_cap - v) / a + (d - d_acc) / max(v_cap, 1e-6)
+
+
+earliest_time_jit = njit(cache=True, inline="always")(earliest_time)
+# the same function over broadcast arrays (a compiled ufunc)
+earliest_arrival = vectorize(cache=True)(earliest_time)
+
+
+def rejects(p: CAVParams, t: float, front: np.ndarray, rear: np.ndarray, v: np.ndarray, v_cap: np.ndarray,
+            vehicle: np.ndarray, s_line: np.ndarray, t_min: np.ndarray, t_max: np.ndarray,
+            hl: np.ndarray) -> np.ndarray:
+    """(C,) bool: constraint row c cannot be met by its vehicle at time t [s].
+
+    front, rear, v, v_cap (N,) per vehicle; vehicle, s_line, t_min, t_max (C,) rows (s_line: the
+    stop line for t_min rows, the target line for t_max rows); hl (N,) half lengths."""
+    fr, vv = front[vehicle], v[vehicle]
+    d = s_line - fr
+    # t_min: already past the line too early, or it cannot stop before the line at b_reject and
+    # would cross it (braking at b_reject) before t_min
+    braking = vv * vv / (2.0 * p.b_reject)
+    disc = np.maximum(vv * vv - 2.0 * p.b_reject * np.maximum(d, 0.0), 0.0)
+    t_cross = (vv - np.sqrt(disc)) / p.b_reject
+    need_min = np.isfinite(t_min) & (t_min > t)
+    bad_min = need_min & ((d < 0) | ((braking > d) & (t + t_cross < t_min)))
+    # t_max: the rear cannot pass the target line in time even at full acceleration
+    d_rear = s_line - rear[vehicle]
+    need_max = np.isfinite(t_max) & (d_rear > 0)
+    t_reach = earliest_arrival(d_rear, vv, p.a_max, v_cap[vehicle])
+    bad_max = need_max & (t + t_reach > t_max + p.t_max_slack)
+    return bad_min | bad_max
+
+
+def jerk_limit(a_cmd: np.ndarray, a_prev: np.ndarray, p: CAVParams, dt: float) -> np.ndarray:
+    """Acceleration within [-b_max, a_max] and within jerk_max * dt of the previous one."""
+    da = p.jerk_max * dt
+    return np.clip(np.clip(a_cmd, a_prev - da, a_prev + da), -p.b_max, p.a_max)
+
+
+def revokes_commitment(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.ndarray, i_stop: np.ndarray,
+                       i_target: np.ndarray, conflict: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """(N,) bool: CAV i held priority over j (old[i, j]) in a zone z where their routes conflict
+    (conflict[i, j, z], true routes) that neither has left, i cannot stop before its stop line there
+    at b_reject any more (or is past it), and the new set drops the pair (new[i, j] False).
+
+    front, rear, v (N,) [m, m, m/s]; i_stop, i_target (N, Z) [m] each vehicle's own lines."""
+    d = i_stop - front[:, None]  # (N, Z)
+    committed = (v[:, None] ** 2 / (2.0 * p.b_reject) > d) & (rear[:, None] <= i_target)
+    open_j = rear[:, None] <= i_target  # (N, Z): j has not left the zone
+    # lost[i, j, z]: i's priority over j in z is taken away while i is committed to z
+    lost = (old & ~new)[..., None] & conflict & committed[:, None, :] & open_j[None, :, :]
+    return lost.any(axis=(1, 2))

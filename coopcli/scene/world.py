@@ -1,0 +1,122 @@
+"""What the step needs to know about the world, as records: the CAVs' controller and the world's
+rules (`WorldModel`: what the planner must know to predict the CAVs exactly), the per-slot
+parameters (`vehicle_params`), the shared constants (`step_consts`) and the maneuver rows.
+
+The simulator and the predictor build the same records from different sources: the simulator's HDVs
+from their drawn drivers (per-driver speed factor, headway, critical gap, reaction time), the
+predictor's HDVs from the prediction driver's IDM and gap-rule parameters (no noise, no reaction time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coopcli.scene.cav import CAVParams
+from coopcli.scene.state import SLOW_SPEED
+from coopcli.scene.step import Maneuver, StepConsts, VehicleParams
+
+PLANNER_PERIOD = 0.2  # [s] planner cycle, 5 Hz (DESIGN.md); perception tables are refreshed at cycles
+DEADLOCK_WAIT = 3.0  # [s] standing only for standing vehicles it yields to this long: the breaker acts
+DEADLOCK_LINE = 5.0  # [m] "at its halt line": front at most this far before it
+DEADLOCK_RELEASE = 10.0  # [s] the pick ignores standing vehicles until it enters a zone, at most this long
+EXIT_MARGIN = 20.0  # [m] a vehicle this far past its exit border has left the scene
+
+
+@dataclass(frozen=True)
+class WorldModel:
+    """The world the CAVs live in, as far as the predictor must know it to predict them exactly:
+    their controller (CAVParams), the deadlock breaker, when perception is refreshed
+    (perception_period [s], the planner period) and where vehicles leave (exit_margin [m])."""
+
+    cav: CAVParams = CAVParams()
+    deadlock_wait: float = DEADLOCK_WAIT
+    deadlock_line: float = DEADLOCK_LINE
+    deadlock_release: float = DEADLOCK_RELEASE
+    perception_period: float = PLANNER_PERIOD
+    exit_margin: float = EXIT_MARGIN
+
+    def __post_init__(self) -> None:
+        if self.deadlock_wait <= 0 or self.deadlock_line < 0 or self.deadlock_release <= 0:
+            raise ValueError("deadlock_wait and deadlock_release must be > 0, deadlock_line >= 0")
+        if not (self.perception_period > 0 and self.exit_margin >= 0):
+            raise ValueError("perception_period must be > 0 and exit_margin >= 0")
+
+
+@dataclass(frozen=True)
+class HDVValues:
+    """The HDV side of `VehicleParams`, scalars or (N,) arrays: IDM a, b [m/s^2], T [s], s0 [m],
+    b_max [m/s^2], stop_margin [m], speed_factor [-], gap rule t_c, t_f [s], a_reach [m/s^2]."""
+
+    a: float | np.ndarray
+    b: float | np.ndarray
+    T: float | np.ndarray
+    s0: float | np.ndarray
+    b_max: float | np.ndarray
+    stop_margin: float | np.ndarray
+    speed_factor: float | np.ndarray
+    t_c: float | np.ndarray
+    t_f: float | np.ndarray
+    a_reach: float | np.ndarray
+
+
+def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.ndarray, length: np.ndarray,
+                   lag: np.ndarray, s_leave: np.ndarray, known: np.ndarray | None = None) -> VehicleParams:
+    """Per-slot parameters: the CAV controller's where cav (N,) is set, the HDV values elsewhere
+    (known: see VehicleParams; default all)."""
+    n = len(route)
+
+    def pick(c: float, h) -> np.ndarray:
+        return np.ascontiguousarray(np.where(cav, c, np.broadcast_to(h, (n,))), dtype=np.float64)
+
+    return VehicleParams(
+        route=np.ascontiguousarray(route, dtype=np.intp), hl=0.5 * np.asarray(length, dtype=np.float64),
+        length=np.asarray(length, dtype=np.float64), cav=np.ascontiguousarray(cav, dtype=bool),
+        a=pick(cp.a_max, hdv.a), b=pick(cp.b, hdv.b), T=pick(cp.T, hdv.T), s0=pick(cp.s0, hdv.s0),
+        b_max=pick(cp.b_max, hdv.b_max), stop_margin=pick(cp.stop_margin, hdv.stop_margin),
+        speed_factor=pick(1.0, hdv.speed_factor), t_c=pick(cp.critical_gap, hdv.t_c), t_f=pick(cp.follow_up, hdv.t_f),
+        a_reach=pick(cp.a_reach, hdv.a_reach), lag=np.where(cav, 0, lag).astype(np.intp),
+        s_leave=np.ascontiguousarray(s_leave, dtype=np.float64),
+        known=np.ones(n, dtype=bool) if known is None else np.ascontiguousarray(known, dtype=bool))
+
+
+def step_consts(world: WorldModel, dt: float, *, v_floor: float, impatience: float = 0.0, gap_weight: float = 0.0,
+                v_ref: float = 1.0) -> StepConsts:
+    """The shared constants of the step: the world's, dt [s], and the human judgement of others'
+    speeds (`simulation.hdv.judged_speed`: v_floor [m/s], gap_weight [-], v_ref [m/s]; impatience [s/s])."""
+    cp = world.cav
+    return StepConsts(dt=float(dt), slow_speed=SLOW_SPEED, a_reach_cav=cp.a_reach, a_max_cav=cp.a_max,
+                      b_max_cav=cp.b_max, jerk_max=cp.jerk_max, impatience=float(impatience), v_floor=float(v_floor),
+                      gap_weight=float(gap_weight), v_ref=float(v_ref), deadlock_wait=world.deadlock_wait,
+                      deadlock_line=world.deadlock_line, deadlock_release=world.deadlock_release)
+
+
+def leave_at(sx: np.ndarray, route_len: np.ndarray, exit_margin: float) -> np.ndarray:
+    """(N,) [m] centre arc length past which a vehicle's trip is over: exit_margin past its exit
+    border sx, or 0.5 m before its route's end. A route may end at its exit border (real maps drawn
+    up to the scene edge): then the vehicle leaves once past the border, never before it (the trip
+    would not count as completed)."""
+    return np.maximum(np.minimum(sx + exit_margin, route_len - 0.5), sx)
+
+
+def empty_maneuver(m: int, n: int, n_z: int) -> Maneuver:
+    """m maneuver rows without pairs, NC lists or t_min."""
+    return Maneuver(priority=np.zeros((m, n, n), dtype=bool), nc=np.zeros((m, n, n), dtype=bool),
+                    t_min=np.full((m, n, n_z), -np.inf))
+
+
+def clear_slot(man: Maneuver, row: int, i: int) -> None:
+    """Slot i of maneuver row `row` starts a new trip: no pairs, NC entries or t_min (in place)."""
+    man.t_min[row, i] = -np.inf
+    man.priority[row, i, :] = man.priority[row, :, i] = False
+    man.nc[row, i, :] = man.nc[row, :, i] = False
+
+
+def t_min_table(vehicle: np.ndarray, zone: np.ndarray, t_min: np.ndarray, n: int, n_z: int) -> np.ndarray:
+    """(N, Z) [s] the t_min each CAV honours per zone from constraint rows (the latest of its rows;
+    -inf: none): how the CAVs read a plan and how the predictor applies one."""
+    tm = np.full((n, n_z), -np.inf)
+    fin = np.isfinite(t_min)
+    np.maximum.at(tm, (vehicle[fin], zone[fin]), t_min[fin])
+    return tm
