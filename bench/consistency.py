@@ -47,7 +47,7 @@ from coopcli.planning.planners import make_planner  # noqa: E402
 from coopcli.planning.problem import Plan, Planner, PlanningProblem  # noqa: E402
 from coopcli.prediction.cost import time_loss  # noqa: E402
 from coopcli.simulation.config import SimConfig  # noqa: E402
-from coopcli.simulation.simulate import scene_index, simulate_run  # noqa: E402
+from coopcli.simulation.simulate import planner_config, scene_index, simulate_run  # noqa: E402
 
 HORIZON = 12.0  # [s]
 AT = (2.0, 5.0, 12.0)  # [s] error sample times
@@ -95,8 +95,9 @@ def held_prediction(planner: HoldPlanner):
 
 
 def one_scene(m, planner_name: str, share: float, seed: int, latency: float, hold: float) -> dict | None:
-    cfg = SimConfig(duration=hold + HORIZON, latency=latency)
-    hp = HoldPlanner(make_planner(planner_name, cfg.planner), hold)
+    # no new vehicles after the hold: the prediction cannot know them
+    cfg = SimConfig(duration=hold + HORIZON, latency=latency, reinsert_until=hold)
+    hp = HoldPlanner(make_planner(planner_name, planner_config(cfg)), hold)
     run = simulate_run(m, hp, share, seed, cfg)
     if hp.held is None or not hp.held.priority.any() and planner_name != "none":
         pass

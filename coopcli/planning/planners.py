@@ -11,6 +11,7 @@ from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, 
 from coopcli.prediction.cost import predicted_stops, time_loss
 from coopcli.prediction.rollout import Prediction, predict
 from coopcli.scene.state import SceneState
+from coopcli.scene.world import t_min_table
 
 U_V_FLOOR = 0.1  # [m/s] arrival time u = d_stop / max(v, U_V_FLOOR) (DESIGN.md)
 FIFO_PRUNE_ROUNDS = 2  # re-predictions after dropping pairs whose first vehicle does not leave in the horizon
@@ -94,10 +95,16 @@ def predict_sets(problem: PlanningProblem, sets: np.ndarray, cfg: PlannerConfig,
     if st is None:
         st = replace(problem.state, nc=nc_lists(problem.index, problem.state))
     prev = problem.previous
+    prev_t_min = None
+    if prev is not None:
+        c = prev.constraints
+        n_z = max(problem.index.n_zones, 1)
+        prev_t_min = t_min_table(c.vehicle, c.zone, c.t_min, st.n, n_z) - problem.t
     return predict(problem.index, st, sets, problem.driver, horizon=cfg.horizon, dt=cfg.dt,
                    keep_previous_for=cfg.keep_previous_for,
                    previous_set=None if prev is None else prev.priority,
-                   previous_order=None if prev is None else prev.order)
+                   previous_order=None if prev is None else prev.order,
+                   previous_t_min=prev_t_min, previous_nc=None if prev is None else prev.nc, world=problem.world)
 
 
 def predict_plan(problem: PlanningProblem, p: np.ndarray, cfg: PlannerConfig) -> Prediction:

@@ -15,13 +15,15 @@ acceleration (IDM: the line is a standing leader). Integration is ballistic (Tre
 
 from __future__ import annotations
 
-import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from coopcli.geometry.rectangles import pair_overlap
-from coopcli.models.protocol import DriverModel
+from coopcli.models.gap_acceptance import RuleGapAcceptance
+from coopcli.models.idm import IDM
+from coopcli.models.mlp import MLPAcc, MLPGap
+from coopcli.models.protocol import Driver, DriverModel
 from coopcli.prediction.cost import switching_cost, time_loss, weights
 from coopcli.scene.features import (
     acc_features,
@@ -37,6 +39,7 @@ from coopcli.models.protocol import ALL_ACC_INPUTS, ALL_GAP_INPUTS, model_inputs
 from coopcli.scene.interactions import VALUE_DTYPE, Interactions, build_interactions
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.state import SceneState
+from coopcli.scene.world import WorldModel
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,8 @@ class Prediction:
     before i has left it, or i does not reach it within the horizon); any_unfulfilled (B,).
     order (B, N, N): i enters a zone it shares with conflicting j before j does (O(P)).
     weights (N,); time_loss, switching_cost, cost (B,) [s]; feasible (B,): no collision, all fulfilled.
+    t_min (B, N, Z) [s] (step engine; None otherwise): the t_min each CAV honoured per zone in the
+    rollout after the plan is received (-inf: none), the values a plan of candidate b sends.
     """
 
     t: np.ndarray
@@ -81,6 +86,7 @@ class Prediction:
     switching_cost: np.ndarray
     cost: np.ndarray
     feasible: np.ndarray
+    t_min: np.ndarray | None = None
 
     def best(self) -> int | None:
         """Index of the cheapest feasible candidate, None when none is feasible."""
@@ -100,17 +106,24 @@ def predict(
     keep_previous_for: float = 1.0,
     previous_set: np.ndarray | None = None,
     previous_order: np.ndarray | None = None,
+    previous_t_min: np.ndarray | None = None,
+    previous_nc: np.ndarray | None = None,
+    world: WorldModel | None = None,
     check_collisions: bool = True,
     engine: str = "auto",
 ) -> Prediction:
     """Predict the scene under each of B candidate priority sets (B, N, N) bool.
 
     previous_set (N, N) bool: P*_{k-1}, applied during the first keep_previous_for [s] (none: empty);
-    previous_order (N, N) bool: O(P*_{k-1}) for the switching cost (none: no switching cost).
+    previous_t_min (N, Z) [s] relative to now, previous_nc (N, N): the rest of that maneuver (step
+    engine; default none / the state's NC lists); previous_order (N, N) bool: O(P*_{k-1}) for the
+    switching cost (none: no switching cost). world: the CAVs' controller and the world's rules
+    (step engine; default WorldModel()).
     check_collisions: also test vehicle rectangles in 2D (zone co-occupancy is always checked).
-    engine: the time loop's implementation: "numpy" (the reference), "numba" (the compiled kernel
-    of `rollout_numba`; IDM / MLPAcc with rule / MLP gap acceptance only), "auto" (numba when it is
-    importable and supports the driver, else numpy).
+    engine: "auto" (the driver's registered engine compiled: `DRIVER_ENGINES`; an unregistered
+    driver is an error), "numba" (the same; an error when the compiled kernel cannot run it),
+    "numpy" (the registered engine's numpy reference; for an unregistered driver the generic loop
+    over the `DriverModel` protocol).
     """
     if not (horizon > 0 and dt > 0 and keep_previous_for >= 0):
         raise ValueError("horizon and dt must be > 0, keep_previous_for >= 0")
@@ -125,33 +138,43 @@ def predict(
     n_keep = int(round(keep_previous_for / dt))
     prev = np.zeros((n, n), dtype=bool) if previous_set is None else np.asarray(previous_set, dtype=bool)
     inter = build_interactions(idx, state)
-    f32 = VALUE_DTYPE
-    hl = (0.5 * state.length).astype(f32)
-    length = state.length.astype(f32)
-    rows = np.arange(n)[None, :]
-    cv = inter.c_valid
-    yield_map = inter.c_j_prio & ~inter.c_nc
+    kind = driver_engine(driver, engine)
+    t_min_used = None
+    if kind == "step":
+        from coopcli.prediction.exact import rollout_step
 
-    def gathered(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        # held[c, i, b]: <j_c, i> in set b (i waits); ask[c, i, b]: i yields to j_c by the map's rule
-        # and the set does not put i first
-        pt = p.transpose(1, 2, 0)  # pt[i, j, b]
-        return pt[inter.c_j, rows] & cv, yield_map & ~pt[rows, inter.c_j]
-
-    held_cand, ask_cand = gathered(cand)
-    held_prev, ask_prev = gathered(prev[None])
-    s0 = np.where(state.valid, inter.s0, 0.0).astype(f32)
-    v0 = np.where(state.valid, state.v, 0.0).astype(f32)
-    front_shift = np.rint(hl / idx.ds).astype(np.intp)[:, None]  # grid samples from centre to front
-    kernel = _numba_engine(engine, driver)
-    if kernel is not None:
-        s_out, v_out, vmax_out, a_out = kernel.rollout(
-            idx, inter, driver, s0, v0, hl, length, state.valid, front_shift,
-            held_cand, ask_cand, held_prev, ask_prev, n_t, n_keep, dt)
+        s_out, v_out, vmax_out, a_out, t_min_used = rollout_step(
+            idx, state, inter, driver, cand, prev, previous_t_min, previous_nc, world or WorldModel(),
+            n_t, n_keep, dt, compiled=engine != "numpy")
     else:
-        s_out, v_out, vmax_out, a_out = _rollout_numpy(
-            idx, state, inter, driver, s0, v0, hl, length, front_shift,
-            held_cand, ask_cand, held_prev, ask_prev, n_t, n_keep, dt)
+        f32 = VALUE_DTYPE
+        hl = (0.5 * state.length).astype(f32)
+        length = state.length.astype(f32)
+        rows = np.arange(n)[None, :]
+        cv = inter.c_valid
+        yield_map = inter.c_j_prio & ~inter.c_nc
+
+        def gathered(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            # held[c, i, b]: <j_c, i> in set b (i waits); ask[c, i, b]: i yields to j_c by the map's rule
+            # and the set does not put i first
+            pt = p.transpose(1, 2, 0)  # pt[i, j, b]
+            return pt[inter.c_j, rows] & cv, yield_map & ~pt[rows, inter.c_j]
+
+        held_cand, ask_cand = gathered(cand)
+        held_prev, ask_prev = gathered(prev[None])
+        s0 = np.where(state.valid, inter.s0, 0.0).astype(f32)
+        v0 = np.where(state.valid, state.v, 0.0).astype(f32)
+        front_shift = np.rint(hl / idx.ds).astype(np.intp)[:, None]  # grid samples from centre to front
+        if engine != "numpy":
+            from coopcli.prediction import rollout_numba
+
+            s_out, v_out, vmax_out, a_out = rollout_numba.rollout(
+                idx, inter, driver, s0, v0, hl, length, state.valid, front_shift,
+                held_cand, ask_cand, held_prev, ask_prev, n_t, n_keep, dt)
+        else:
+            s_out, v_out, vmax_out, a_out = _rollout_numpy(
+                idx, state, inter, driver, s0, v0, hl, length, front_shift,
+                held_cand, ask_cand, held_prev, ask_prev, n_t, n_keep, dt)
     route = inter.route
     t = np.arange(n_t + 1) * dt
 
@@ -159,33 +182,55 @@ def predict(
         return np.ascontiguousarray(x.transpose(2, 1, 0), dtype=np.float64)
 
     overlap = _overlaps(idx, state, route, s_out) if check_collisions else np.zeros((b_n, n, n), dtype=bool)
-    return _evaluate(idx, state, inter, cand, t, bnt(s_out), bnt(v_out), bnt(vmax_out), bnt(a_out),
+    pred = _evaluate(idx, state, inter, cand, t, bnt(s_out), bnt(v_out), bnt(vmax_out), bnt(a_out),
                      previous_order, overlap, s_out)
+    return pred if t_min_used is None else replace(pred, t_min=t_min_used)
 
 
 ENGINES = ("auto", "numpy", "numba")
 
 
-@functools.cache
-def _numba_module():
-    """coopcli.prediction.rollout_numba, or None when numba cannot be imported."""
-    try:
-        from coopcli.prediction import rollout_numba
-    except ImportError:
-        return None
-    return rollout_numba
+def _step_driver(driver: Driver) -> bool:
+    return driver.acc.params.delta == 4.0  # the step's IDM has delta = 4
 
 
-def _numba_engine(engine: str, driver: DriverModel):
-    """The numba module to roll out with, or None for the numpy loop (see `predict`'s engine)."""
-    if engine == "numpy":
-        return None
-    mod = _numba_module()
-    ok = mod is not None and mod.supports(driver)
-    if engine == "numba" and not ok:
-        why = "numba is not importable" if mod is None else f"the driver {type(driver).__name__} is not supported"
-        raise ValueError(f'engine="numba": {why} (use engine="auto" or "numpy")')
-    return mod if ok else None
+def _features_driver(driver: Driver) -> bool:
+    from coopcli.prediction import rollout_numba
+
+    return rollout_numba.supports(driver)
+
+
+# (acceleration model type, gap model type) -> (engine, can the engine run this instance)
+# "step": THE step of the simulator (scene.step; CAVs by their controller, HDVs by IDM + the rule);
+# "features": the learned-model loop over the feature extraction (rollout_numba / _rollout_numpy)
+DRIVER_ENGINES = {
+    (IDM, RuleGapAcceptance): ("step", _step_driver),
+    (IDM, MLPGap): ("features", _features_driver),
+    (MLPAcc, MLPGap): ("features", _features_driver),
+    (MLPAcc, RuleGapAcceptance): ("features", _features_driver),
+}
+
+
+def driver_engine(driver: DriverModel, engine: str = "auto") -> str:
+    """The engine ("step" | "features") that predicts with `driver` (exact types, through
+    DRIVER_ENGINES): ValueError for a driver no engine is registered for or cannot run, except with
+    engine="numpy", which runs any `DriverModel` in the generic features loop."""
+    key = (type(driver.acc), type(driver.gap)) if type(driver) is Driver else None
+    hit = DRIVER_ENGINES.get(key) if key is not None else None
+    if hit is not None and hit[0] == "step" and not hit[1](driver):
+        hit = None if engine != "numpy" else ("features", None)
+    if hit is None:
+        if engine == "numpy":
+            return "features"
+        name = type(driver).__name__ + (f"({key[0].__name__}, {key[1].__name__})" if key else "")
+        known = ", ".join(f"{a.__name__}+{g.__name__}" for a, g in DRIVER_ENGINES)
+        raise ValueError(f"the driver {name} is not supported by a prediction engine (registered: {known}); "
+                         'engine="numpy" runs any DriverModel in the generic loop')
+    kind, can_run = hit
+    if kind == "features" and engine != "numpy" and can_run is not None and not can_run(driver):
+        raise ValueError(f"the driver {type(driver).__name__} is not supported by the compiled kernel "
+                         '(two hidden layers only); engine="numpy" runs it')
+    return kind
 
 
 def _rollout_numpy(idx: SceneIndex, state: SceneState, inter: Interactions, driver: DriverModel,

@@ -23,6 +23,7 @@ class SimConfig:
     reinsert_before: float = 45.0  # [m] reinserted fronts at least this far before the first zone
     reinsert_v_cap: float = 30.0 / 3.6  # [m/s] a reinserted vehicle keeps its speed up to 30 km/h
     exit_margin: float = EXIT_MARGIN  # [m] a vehicle this far past the exit border is reinserted
+    reinsert_until: float = float("inf")  # [s] a vehicle leaving later is not replaced (benches: a scene runs out)
     # deadlock breaker (docs/simulation.md): when vehicles stand at their halt lines only because of
     # other standing vehicles they yield to for longer than deadlock_wait, the longest waiter goes
     deadlock_wait: float = DEADLOCK_WAIT  # [s]

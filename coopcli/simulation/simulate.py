@@ -265,7 +265,7 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
             valid &= ~gone
             v[:] = np.where(gone, np.minimum(v, cfg.reinsert_v_cap), v)
             changed = True
-        for i in np.nonzero(~valid)[0]:
+        for i in np.nonzero(~valid)[0] if t1 <= cfg.reinsert_until else ():
             others = valid.copy()
             pos_i = reinsert_position(idx, int(route[i]), float(v[i]), float(hl[i]), cfg.reinsert_before,
                                       route[others], s[others], v[others], hl[others])

@@ -1,0 +1,234 @@
+"""The step engine of `predict`: B candidate priority sets rolled out with THE step of the simulator.
+
+Every candidate is one world of `coopcli.scene.step` (leading axis B). CAVs are driven by exactly
+the controller they run (`WorldModel.cav`) with the constraints the candidate would send them: the
+pairs of the set, the NC lists, and t_min at the yielding CAV's stop line = the prioritized CAV's
+exit time of the zone (what `planning.constraints.constraints_of` sends). HDVs are driven by the same
+step with the prediction driver's IDM and gap-rule parameters on their assumed route (no noise, no
+reaction time). Until the plan is received (`n_keep` steps: the latency) the previous maneuver
+applies. Perception tables are refreshed every planner period and when a vehicle leaves the scene,
+as in the simulator.
+
+t_min depends on the exit times it produces, so the rollout is repeated: pass 1 holds a yielding
+CAV at its line until its partner has left the zone; every further pass uses the exit times of the
+pass before as t_min (only candidates whose t_min changed are rolled out again), at most
+`max_passes` times. The t_min a pass *used* is returned with it: the plan sends exactly those, so the
+CAVs reproduce the final pass whether or not the iteration converged (converged: t_min equals the
+partner's predicted exit, the tightest feasible order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from coopcli.models.protocol import Driver
+from coopcli.scene.constraints import pair_rows, t_min_of_exits
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.interactions import Interactions
+from coopcli.scene.perception import StepTables, step_tables
+from coopcli.scene.state import SceneState
+from coopcli.scene.step import Maneuver, StepConsts, VehicleParams, World, new_world, refresh_regions, step
+from coopcli.scene.step_numpy import refresh_numpy, step_numpy
+from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
+
+MAX_PASSES = 4  # rollouts of a candidate at most (pass 1: held until the partner left; then t_min)
+
+
+def _leave(vp: VehicleParams, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int) -> bool:
+    """Vehicles of world b past their scene exit leave (as in the simulator): no longer in the
+    scene for the others, on at their speed now (gone_v); True if any left."""
+    out = False
+    for i in range(w.s.shape[1]):
+        if w.valid[b, i] and w.s[b, i] > vp.s_leave[i]:
+            w.valid[b, i] = False
+            gone[b, i] = True
+            gone_v[b, i] = w.v[b, i]
+            out = True
+    return out
+
+
+_leave_jit = njit(cache=True, inline="always")(_leave)
+
+
+@njit(cache=True)
+def _hold_dynamic(w: World, vp: VehicleParams, tb: StepTables, man: Maneuver, dyn: np.ndarray) -> None:
+    """Pass 1: t_min = +inf at (row, j, z) while a partner i of the pair (row, i, j, z) has not left
+    zone z (rear past its target line), -inf after. dyn (P, 4) int rows sorted by (row, j, z)."""
+    for p in range(dyn.shape[0]):
+        man.t_min[dyn[p, 0], dyn[p, 2], dyn[p, 3]] = -np.inf
+    for p in range(dyn.shape[0]):
+        r, i, j, z = dyn[p, 0], dyn[p, 1], dyn[p, 2], dyn[p, 3]
+        b = r - 1
+        if w.s[b, i] - vp.hl[i] <= tb.own_target[vp.route[i], z]:
+            man.t_min[r, j, z] = np.inf
+
+
+def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
+          period: int, dyn: np.ndarray, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
+          vmax_out: np.ndarray) -> None:
+    """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step)."""
+    b_n, n = w.s.shape
+    mrow = np.zeros(b_n, dtype=np.intp)
+    pf = np.ones((b_n, n))
+    gone_v = np.zeros((b_n, n))
+    gone = np.zeros((b_n, n), dtype=np.bool_)
+    m_grid = tb.grid_vmax.shape[1]
+    for b in range(b_n):
+        refresh_regions(tb, vp, w, b)
+    for k in range(n_t + 1):
+        for b in range(b_n):
+            for i in range(n):
+                s_out[k, i, b] = w.s[b, i]
+                v_out[k, i, b] = gone_v[b, i] if gone[b, i] else w.v[b, i]
+                gi = min(max(np.rint(w.s[b, i] / tb.ds), 0.0), m_grid - 1.0)
+                vmax_out[k, i, b] = tb.grid_vmax[vp.route[i], int(gi)]
+        if k == n_t:
+            break
+        if k > 0 and k % period == 0:
+            for b in range(b_n):
+                refresh_regions(tb, vp, w, b)
+        for b in range(b_n):
+            mrow[b] = 0 if k < n_keep else b + 1
+        if dyn.shape[0]:
+            _hold_dynamic(w, vp, tb, man, dyn)
+        step(tb, vp, c, w, man, mrow, pf, k * c.dt, k)
+        for b in range(b_n):
+            for i in range(n):
+                a_out[k, i, b] = w.a[b, i]
+                if gone[b, i]:
+                    w.s[b, i] += gone_v[b, i] * c.dt  # beyond the scene: on at its leaving speed
+                    a_out[k, i, b] = 0.0
+            if _leave_jit(vp, w, gone, gone_v, b):
+                refresh_regions(tb, vp, w, b)
+
+
+roll = njit(cache=True)(_roll)
+
+
+def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
+               period: int, dyn: np.ndarray, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
+               vmax_out: np.ndarray) -> None:
+    """`roll` with the numpy reference step (all B worlds as arrays; the loop is over time)."""
+    b_n, n = w.s.shape
+    gone_v = np.zeros((b_n, n))
+    gone = np.zeros((b_n, n), dtype=bool)
+    pf = np.ones((b_n, n))
+    m_grid = tb.grid_vmax.shape[1]
+    for b in range(b_n):
+        refresh_numpy(tb, vp, w, b)
+    for k in range(n_t + 1):
+        s_out[k] = w.s.T
+        v_out[k] = np.where(gone, gone_v, w.v).T
+        vmax_out[k] = tb.grid_vmax[vp.route, np.clip(np.rint(w.s / tb.ds), 0, m_grid - 1).astype(np.intp)].T
+        if k == n_t:
+            break
+        if k > 0 and k % period == 0:
+            for b in range(b_n):
+                refresh_numpy(tb, vp, w, b)
+        mrow = np.zeros(b_n, dtype=np.intp) if k < n_keep else np.arange(1, b_n + 1)
+        if len(dyn):
+            man.t_min[dyn[:, 0], dyn[:, 2], dyn[:, 3]] = -np.inf
+            r, i, j, z = dyn.T
+            held = w.s[r - 1, i] - vp.hl[i] <= tb.own_target[vp.route[i], z]
+            man.t_min[r[held], j[held], z[held]] = np.inf
+        step_numpy(tb, vp, c, w, man, mrow, pf, k * c.dt, k)
+        a_out[k] = np.where(gone, 0.0, w.a).T
+        w.s[:] = np.where(gone, w.s + gone_v * c.dt, w.s)
+        leave = w.valid & (w.s > vp.s_leave)
+        if leave.any():
+            gone_v[leave] = w.v[leave]
+            gone |= leave
+            w.valid &= ~leave
+            for b in np.nonzero(leave.any(axis=1))[0]:
+                refresh_numpy(tb, vp, w, b)
+
+
+def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver: Driver, cand: np.ndarray,
+                 prev: np.ndarray, prev_t_min: np.ndarray | None, prev_nc: np.ndarray | None, world: WorldModel,
+                 n_t: int, n_keep: int, dt: float, *, compiled: bool = True,
+                 max_passes: int = MAX_PASSES) -> tuple[np.ndarray, ...]:
+    """s, v, v_max (T+1, N, B), a (T, N, B) of the B candidates cand (B, N, N) and the t_min (B, N, Z)
+    [s] the CAVs honoured (see the module docstring). prev (N, N): the previous set, with prev_t_min
+    (N, Z) [s] relative to now and prev_nc (N, N), applied for the first n_keep steps."""
+    tb = step_tables(idx)
+    b_n, n = cand.shape[0], state.n
+    n_z = tb.own_stop.shape[1]
+    route = inter.route
+    valid = state.valid
+    cav = state.is_cav & valid
+    idm, gap = driver.acc.params, driver.gap.params
+    hdv = HDVValues(a=idm.a, b=idm.b, T=idm.T, s0=idm.s0, b_max=idm.b_max, stop_margin=idm.stop_margin,
+                    speed_factor=1.0, t_c=gap.critical_gap, t_f=gap.follow_up, a_reach=gap.a_reach)
+    s_exit = idx.s_exit if idx.s_exit is not None else idx.length
+    vp = vehicle_params(cav, world.cav, hdv, route, state.length, np.zeros(n, dtype=np.intp),
+                        leave_at(s_exit[route], idx.length[route], world.exit_margin))
+    consts = step_consts(world, dt, v_floor=gap.v_floor_major)
+    period = max(int(round(world.perception_period / dt)), 1)
+    s0 = np.where(valid, np.where(cav, state.s, inter.s0), 0.0).astype(np.float64)
+    v0 = np.where(valid, state.v, 0.0).astype(np.float64)
+    a0 = np.where(cav, state.a, 0.0).astype(np.float64)
+    nc = state.nc if prev_nc is None else np.asarray(prev_nc, dtype=bool)
+    tm_prev = np.full((n, n_z), -np.inf) if prev_t_min is None else np.asarray(prev_t_min, dtype=np.float64)
+    bb, ii, jj, _, zz = pair_rows(idx, state, cand)
+    run = roll if compiled else roll_numpy
+    hl = 0.5 * state.length
+    t = np.arange(n_t + 1) * dt
+
+    def one_pass(sel: np.ndarray, t_min: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """Roll out candidates sel with t_min (len(sel), N, Z), or held until the partner left (None)."""
+        k = len(sel)
+        w = new_world(k, s0, v0, a0, valid, 1, state.t_slow)
+        man = Maneuver(priority=np.concatenate([prev[None], cand[sel]]),
+                       nc=np.ascontiguousarray(np.broadcast_to(state.nc, (k + 1, n, n))),
+                       t_min=np.concatenate([tm_prev[None], np.full((k, n, n_z), -np.inf) if t_min is None else t_min]))
+        man.nc[0] = nc
+        if t_min is None:  # pass 1: rows (world row, i, j, z) of the selected candidates
+            pos = np.full(b_n, -1, dtype=np.intp)
+            pos[sel] = np.arange(k)
+            m = pos[bb] >= 0
+            dyn = np.stack([pos[bb[m]] + 1, ii[m], jj[m], zz[m]], axis=1).astype(np.intp)
+        else:
+            dyn = np.zeros((0, 4), dtype=np.intp)
+        out = (np.empty((n_t + 1, n, k)), np.empty((n_t + 1, n, k)), np.empty((n_t, n, k)), np.empty((n_t + 1, n, k)))
+        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), *out)
+        return out
+
+    def exits(s_tnb: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """(len(sel), N, Z) [s] predicted exit times (rear past the target line; inf: not in the horizon)."""
+        return exit_times(idx, route, valid, hl, s_tnb, t, n_z)
+
+    everyone = np.arange(b_n)
+    s_o, v_o, a_o, vm_o = one_pass(everyone, None)
+    t_used = np.full((b_n, n, n_z), -np.inf)
+    todo = np.unique(bb)
+    if len(todo):
+        t_in = t_min_of_exits(bb, ii, jj, zz, exits(s_o, everyone), b_n, n, n_z)
+        for _ in range(max_passes - 1):
+            s_k, v_k, a_k, vm_k = one_pass(todo, t_in[todo])
+            s_o[..., todo], v_o[..., todo], a_o[..., todo], vm_o[..., todo] = s_k, v_k, a_k, vm_k
+            t_used[todo] = t_in[todo]
+            e = np.full((b_n, n, n_z), np.inf)
+            e[todo] = exits(s_k, todo)
+            t_next = t_min_of_exits(bb, ii, jj, zz, e, b_n, n, n_z)
+            changed = todo[np.any(t_next[todo] != t_in[todo], axis=(1, 2))]
+            t_in[todo] = t_next[todo]
+            todo = changed
+            if not len(todo):
+                break
+    return s_o, v_o, vm_o, a_o, t_used
+
+
+def exit_times(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, hl: np.ndarray, s_tnb: np.ndarray,
+               t: np.ndarray, n_z: int) -> np.ndarray:
+    """(B, N, Z) [s] when each vehicle's rear passes each zone's target line, s_tnb (T+1, N, B)
+    (interpolated; 0 if already past at t = 0, inf if not within the horizon or not on its route)."""
+    from coopcli.prediction.rollout import _crossings
+
+    _, t_out, _ = _crossings(np.nextafter(idx.rz_target[route].astype(s_tnb.dtype), np.inf), s_tnb - hl[None, :, None], t)
+    zr_valid = idx.rz_valid[route] & valid[:, None]
+    zid = idx.rz_zone[route]
+    out = np.full((s_tnb.shape[2], len(route), max(n_z, 1)), np.inf)
+    ii = np.broadcast_to(np.arange(len(route))[:, None], zid.shape)[zr_valid]
+    out[:, ii, zid[zr_valid]] = t_out[:, zr_valid]
+    return out
