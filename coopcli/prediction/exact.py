@@ -67,22 +67,30 @@ def _hold_dynamic(w: World, vp: VehicleParams, tb: StepTables, man: Maneuver, dy
 def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
           period: int, dyn: np.ndarray, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
           vmax_out: np.ndarray) -> None:
-    """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step)."""
-    b_n, n = w.s.shape
+    """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step);
+    records s, v, v_max (B, T+1, N) and a (B, T, N) (contiguous per world)."""
+    # arrays as locals (loads hoisted out of the loops)
+    w_a = w.a
+    w_s = w.s
+    w_v = w.v
+    vp_route = vp.route
+    tb_ds = tb.ds
+    tb_grid_vmax = tb.grid_vmax
+    b_n, n = w_s.shape
     mrow = np.zeros(b_n, dtype=np.intp)
     pf = np.ones((b_n, n))
     gone_v = np.zeros((b_n, n))
     gone = np.zeros((b_n, n), dtype=np.bool_)
-    m_grid = tb.grid_vmax.shape[1]
+    m_grid = tb_grid_vmax.shape[1]
     for b in range(b_n):
         refresh_regions(tb, vp, w, b)
     for k in range(n_t + 1):
         for b in range(b_n):
             for i in range(n):
-                s_out[k, i, b] = w.s[b, i]
-                v_out[k, i, b] = gone_v[b, i] if gone[b, i] else w.v[b, i]
-                gi = min(max(np.rint(w.s[b, i] / tb.ds), 0.0), m_grid - 1.0)
-                vmax_out[k, i, b] = tb.grid_vmax[vp.route[i], int(gi)]
+                s_out[b, k, i] = w_s[b, i]
+                v_out[b, k, i] = gone_v[b, i] if gone[b, i] else w_v[b, i]
+                gi = min(max(np.rint(w_s[b, i] / tb_ds), 0.0), m_grid - 1.0)
+                vmax_out[b, k, i] = tb_grid_vmax[vp_route[i], int(gi)]
         if k == n_t:
             break
         if k > 0 and k % period == 0:
@@ -95,10 +103,10 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
         step(tb, vp, c, w, man, mrow, pf, k * c.dt, k)
         for b in range(b_n):
             for i in range(n):
-                a_out[k, i, b] = w.a[b, i]
+                a_out[b, k, i] = w_a[b, i]
                 if gone[b, i]:
-                    w.s[b, i] += gone_v[b, i] * c.dt  # beyond the scene: on at its leaving speed
-                    a_out[k, i, b] = 0.0
+                    w_s[b, i] += gone_v[b, i] * c.dt  # beyond the scene: on at its leaving speed
+                    a_out[b, k, i] = 0.0
             if _leave_jit(vp, w, gone, gone_v, b):
                 refresh_regions(tb, vp, w, b)
 
@@ -118,9 +126,9 @@ def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     for b in range(b_n):
         refresh_numpy(tb, vp, w, b)
     for k in range(n_t + 1):
-        s_out[k] = w.s.T
-        v_out[k] = np.where(gone, gone_v, w.v).T
-        vmax_out[k] = tb.grid_vmax[vp.route, np.clip(np.rint(w.s / tb.ds), 0, m_grid - 1).astype(np.intp)].T
+        s_out[:, k] = w.s
+        v_out[:, k] = np.where(gone, gone_v, w.v)
+        vmax_out[:, k] = tb.grid_vmax[vp.route, np.clip(np.rint(w.s / tb.ds), 0, m_grid - 1).astype(np.intp)]
         if k == n_t:
             break
         if k > 0 and k % period == 0:
@@ -133,13 +141,13 @@ def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
             held = w.s[r - 1, i] - vp.hl[i] <= tb.own_target[vp.route[i], z]
             man.t_min[r[held], j[held], z[held]] = np.inf
         step_numpy(tb, vp, c, w, man, mrow, pf, k * c.dt, k)
-        a_out[k] = np.where(gone, 0.0, w.a).T
+        a_out[:, k] = np.where(gone, 0.0, w.a)
         w.s[:] = np.where(gone, w.s + gone_v * c.dt, w.s)
         leave = w.valid & (w.s > vp.s_leave)
         if leave.any():
             gone_v[leave] = w.v[leave]
             gone |= leave
-            w.valid &= ~leave
+            w.valid[:] &= ~leave
             for b in np.nonzero(leave.any(axis=1))[0]:
                 refresh_numpy(tb, vp, w, b)
 
@@ -162,7 +170,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver
                     speed_factor=1.0, t_c=gap.critical_gap, t_f=gap.follow_up, a_reach=gap.a_reach)
     s_exit = idx.s_exit if idx.s_exit is not None else idx.length
     vp = vehicle_params(cav, world.cav, hdv, route, state.length, np.zeros(n, dtype=np.intp),
-                        leave_at(s_exit[route], idx.length[route], world.exit_margin))
+                        leave_at(s_exit[route], idx.length[route], world.exit_margin), tb)
     consts = step_consts(world, dt, v_floor=gap.v_floor_major)
     period = max(int(round(world.perception_period / dt)), 1)
     s0 = np.where(valid, np.where(cav, state.s, inter.s0), 0.0).astype(np.float64)
@@ -190,9 +198,9 @@ def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver
             dyn = np.stack([pos[bb[m]] + 1, ii[m], jj[m], zz[m]], axis=1).astype(np.intp)
         else:
             dyn = np.zeros((0, 4), dtype=np.intp)
-        out = (np.empty((n_t + 1, n, k)), np.empty((n_t + 1, n, k)), np.empty((n_t, n, k)), np.empty((n_t + 1, n, k)))
+        out = (np.empty((k, n_t + 1, n)), np.empty((k, n_t + 1, n)), np.empty((k, n_t, n)), np.empty((k, n_t + 1, n)))
         run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), *out)
-        return out
+        return tuple(x.transpose(1, 2, 0) for x in out)  # (T(+1), N, B), the layout of `predict`
 
     def exits(s_tnb: np.ndarray, sel: np.ndarray) -> np.ndarray:
         """(len(sel), N, Z) [s] predicted exit times (rear past the target line; inf: not in the horizon)."""

@@ -218,7 +218,7 @@ def driver_engine(driver: DriverModel, engine: str = "auto") -> str:
     key = (type(driver.acc), type(driver.gap)) if type(driver) is Driver else None
     hit = DRIVER_ENGINES.get(key) if key is not None else None
     if hit is not None and hit[0] == "step" and not hit[1](driver):
-        hit = None if engine != "numpy" else ("features", None)
+        hit = ("features", _features_driver)  # IDM with delta != 4: the features loop implements it
     if hit is None:
         if engine == "numpy":
             return "features"

@@ -123,7 +123,9 @@ class StepTables(NamedTuple):
     before breakpoint m, 2 m + 1 at it), region_set[r, k] is the set u of routes it may still take;
     conflict_u[r_i, u, z] (R, U, Z): route r_i conflicts in z with a route of u; prio_u[r_i, u, z]:
     a route of u has right of way over r_i there (and conflicts); stop_u / target_u (U, Z) [m]: the
-    earliest stop / latest target line over u in the frame of u's route (FAR / -FAR: none)."""
+    earliest stop / latest target line over u in the frame of u's route (FAR / -FAR: none).
+    route_zones (R, Zr) int: the zones on each route (the first n_route_zones[r]); conflict_any
+    (R, R, Z): route r_i conflicts in z with a route a vehicle on r_j may take somewhere."""
 
     own_stop: np.ndarray
     own_target: np.ndarray
@@ -143,6 +145,9 @@ class StepTables(NamedTuple):
     prio_u: np.ndarray
     stop_u: np.ndarray
     target_u: np.ndarray
+    route_zones: np.ndarray
+    n_route_zones: np.ndarray
+    conflict_any: np.ndarray
 
 
 def step_tables(idx: SceneIndex) -> StepTables:
@@ -193,12 +198,19 @@ def _build_step_tables(idx: SceneIndex, mt: MapTables) -> StepTables:
             region_set[r, k] = sets[key]
         region_set[r, 2 * len(b) + 1:] = region_set[r, 2 * len(b)]
     n_u = len(rows)
+    route_zones = np.zeros((n_r, max(int(mt.on_zone.sum(axis=1).max()), 1)), dtype=np.intp)
+    for r in range(n_r):
+        zs = np.nonzero(mt.on_zone[r])[0]
+        route_zones[r, :len(zs)] = zs
     cand_u = np.array([c for _, c in rows]).reshape(n_u, n_r)  # (U, R)
     r_u = np.array([r for r, _ in rows], dtype=np.intp)
     cf = cand_u.astype(np.float64)
     conflict_u = (mt.conflict.astype(np.float64) @ cf.T).transpose(1, 2, 0) > 0  # [r_i, u, z]
     prio_u = (mt.prio.transpose(0, 2, 1).astype(np.float64) @ cf.T).transpose(1, 2, 0) > 0
     prio_u &= conflict_u
+    conflict_any = np.zeros((n_r, n_r, n_z), dtype=bool)
+    for r in range(n_r):
+        conflict_any[:, r] = conflict_u[:, np.unique(region_set[r]), :].any(axis=1)
     off = idx.sh_off.T[r_u]  # (U, R): s_c = s + off[u, c]
     through = cand_u[:, :, None] & mt.on_zone[None]  # (U, R, Z)
     st = np.where(through, mt.own_stop[None] - off[:, :, None], np.inf).min(axis=1)
@@ -208,8 +220,10 @@ def _build_step_tables(idx: SceneIndex, mt: MapTables) -> StepTables:
         v_cap=mt.v_cap.astype(np.float64), sh_valid=idx.sh_valid.astype(bool), sh_lo=idx.sh_lo.astype(np.float64),
         sh_hi=idx.sh_hi.astype(np.float64), sh_off=idx.sh_off.astype(np.float64),
         grid_vmax=np.ascontiguousarray(idx.grid_vmax, dtype=np.float64), ds=float(idx.ds),
-        bp=bp, n_bp=n_bp, region_set=region_set, conflict_u=conflict_u, prio_u=prio_u,
-        stop_u=np.where(np.isfinite(st), st, FAR), target_u=np.where(np.isfinite(tg), tg, -FAR))
+        bp=bp, n_bp=n_bp, region_set=region_set, conflict_u=np.ascontiguousarray(conflict_u),
+        prio_u=np.ascontiguousarray(prio_u),
+        stop_u=np.where(np.isfinite(st), st, FAR), target_u=np.where(np.isfinite(tg), tg, -FAR),
+        route_zones=route_zones, n_route_zones=mt.on_zone.sum(axis=1).astype(np.intp), conflict_any=conflict_any)
 
 
 def regions(tb: StepTables, route: np.ndarray, s: np.ndarray) -> np.ndarray:

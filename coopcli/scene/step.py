@@ -54,7 +54,10 @@ class VehicleParams(NamedTuple):
     speed_factor (desired speed / speed limit), gap acceptance t_c, t_f [s], a_reach [m/s^2] (own time
     to reach the line), lag (int) reaction time in steps (HDVs), s_leave [m] centre arc length past
     which the vehicle has left the scene, known (bool): its yielding is known, so it counts for the
-    deadlock breaker (False for the HDVs SUMO drives)."""
+    deadlock breaker (False for the HDVs SUMO drives). Neighbour lists (from the routes: who can
+    matter at all, `neighbours`): lead_j (N, L) the vehicles that can lead i (first lead_n[i]);
+    ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
+    those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending)."""
 
     route: np.ndarray
     hl: np.ndarray
@@ -73,6 +76,11 @@ class VehicleParams(NamedTuple):
     lag: np.ndarray
     s_leave: np.ndarray
     known: np.ndarray
+    lead_j: np.ndarray
+    lead_n: np.ndarray
+    ent_j: np.ndarray
+    ent_lo: np.ndarray
+    ent_hi: np.ndarray
 
 
 class StepConsts(NamedTuple):
@@ -143,7 +151,7 @@ def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.n
                  n_deadlocks=np.zeros(b_n, dtype=np.intp))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def refresh_regions(tb: StepTables, vp: VehicleParams, w: World, b: int) -> None:
     """Perception regions of world b's vehicles at their positions now (the simulator's
     `perceive`: at planner cycles and when a vehicle leaves or is reinserted)."""
@@ -159,64 +167,114 @@ def refresh_regions(tb: StepTables, vp: VehicleParams, w: World, b: int) -> None
         w.region[b, j] = 2 * k + at
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, m: int,
-                pf: np.ndarray, b: int, t: float, k: int) -> None:
+                pf: np.ndarray, b: int, t: float, k: int, scratch: np.ndarray, iscratch: np.ndarray,
+                bscratch: np.ndarray) -> None:
     """One step of world b (maneuver row m, perceived/true distance factors pf (N,), time t [s],
-    step index k) in place."""
-    n = w.s.shape[1]
-    n_z = tb.own_stop.shape[1]
-    s, v, valid, route, hl = w.s[b], w.v[b], w.valid[b], vp.route, vp.hl
+    step index k) in place; scratch (3, N) float, iscratch (2, N) int, bscratch (2, N) bool: work
+    arrays shared by the worlds of a step (no allocation per world)."""
+    # the tables as locals (loads hoisted out of the loops)
+    c_a_max_cav = c.a_max_cav
+    c_a_reach_cav = c.a_reach_cav
+    c_b_max_cav = c.b_max_cav
+    c_deadlock_line = c.deadlock_line
+    c_deadlock_release = c.deadlock_release
+    c_deadlock_wait = c.deadlock_wait
+    c_dt = c.dt
+    c_gap_weight = c.gap_weight
+    c_impatience = c.impatience
+    c_jerk_max = c.jerk_max
+    c_slow_speed = c.slow_speed
+    c_v_floor = c.v_floor
+    c_v_ref = c.v_ref
+    w_a = w.a
+    w_a_buf = w.a_buf
+    w_n_deadlocks = w.n_deadlocks
+    w_region = w.region
+    w_release = w.release
+    w_release_until = w.release_until
+    w_s = w.s
+    w_t_slow = w.t_slow
+    w_t_wait = w.t_wait
+    w_v = w.v
+    w_valid = w.valid
+    w_yields = w.yields
+    tb_conflict_u = tb.conflict_u
+    tb_ds = tb.ds
+    tb_grid_vmax = tb.grid_vmax
+    tb_n_route_zones = tb.n_route_zones
+    tb_own_hold = tb.own_hold
+    tb_own_stop = tb.own_stop
+    tb_own_target = tb.own_target
+    tb_prio_u = tb.prio_u
+    tb_region_set = tb.region_set
+    tb_route_zones = tb.route_zones
+    tb_sh_hi = tb.sh_hi
+    tb_sh_lo = tb.sh_lo
+    tb_sh_off = tb.sh_off
+    tb_stop_u = tb.stop_u
+    tb_target_u = tb.target_u
+    tb_v_cap = tb.v_cap
+    vp_T = vp.T
+    vp_a = vp.a
+    vp_a_reach = vp.a_reach
+    vp_b = vp.b
+    vp_b_max = vp.b_max
+    vp_cav = vp.cav
+    vp_ent_hi = vp.ent_hi
+    vp_ent_j = vp.ent_j
+    vp_ent_lo = vp.ent_lo
+    vp_hl = vp.hl
+    vp_known = vp.known
+    vp_lag = vp.lag
+    vp_lead_j = vp.lead_j
+    vp_lead_n = vp.lead_n
+    vp_length = vp.length
+    vp_route = vp.route
+    vp_s0 = vp.s0
+    vp_speed_factor = vp.speed_factor
+    vp_stop_margin = vp.stop_margin
+    vp_t_c = vp.t_c
+    vp_t_f = vp.t_f
+    n = w_s.shape[1]
+    s, v, valid, route, hl = w_s[b], w_v[b], w_valid[b], vp_route, vp_hl
     priority, nc, t_min = man.priority[m], man.nc[m], man.t_min[m]
-    release, yields_prev = w.release[b], w.yields[b]
+    release, yields_prev = w_release[b], w_yields[b]
     front = s + hl
     rear = s - hl
     # --- leaders on the true routes: the nearest vehicle ahead on i's path (shared stretches)
-    d_lead = np.empty(n)
-    jl = np.zeros(n, dtype=np.intp)
+    d_lead, v_judge, d_halt = scratch[0], scratch[1], scratch[2]
+    jl, u = iscratch[0], iscratch[1]
+    stuck, yields = bscratch[0], bscratch[1]
+    for i in range(n):
+        stuck[i] = False
+        yields[i] = False
     for i in range(n):
         best = BIG
         bj = 0
-        first = True
-        for j in range(n):
-            g = BIG
-            ri, rj = route[i], route[j]
-            if valid[i] and valid[j] and i != j and tb.sh_valid[ri, rj] and (tb.sh_lo[ri, rj] - hl[j] <= s[j]) \
-                    and (s[j] <= tb.sh_hi[ri, rj] + hl[j]):
-                pos = s[j] + tb.sh_off[ri, rj]
+        ri = route[i]
+        for e in range(vp_lead_n[i]):  # ascending j: the first minimum as over all vehicles
+            j = vp_lead_j[i, e]
+            rj = route[j]
+            if valid[i] and valid[j] and (tb_sh_lo[ri, rj] - hl[j] <= s[j]) and (s[j] <= tb_sh_hi[ri, rj] + hl[j]):
+                pos = s[j] + tb_sh_off[ri, rj]
                 if pos > s[i]:
                     g = pos - s[i] - hl[i] - hl[j]
-            if first or g < best:
-                best = g
-                bj = j
-                first = False
+                    if g < best:
+                        best = g
+                        bj = j
         d_lead[i] = best
         jl[i] = bj
-    # --- per (j, z): j's stop line distance, not past its target line, inside (its perceived routes)
-    d_stop_j = np.empty((n, n_z))
-    np_j = np.empty((n, n_z), dtype=np.bool_)
-    inside_j = np.empty((n, n_z), dtype=np.bool_)
-    t_arr_j = np.empty((n, n_z))
-    u = np.empty(n, dtype=np.intp)
-    v_judge = np.empty(n)
+    # --- perception of j: the set u of routes it may still take; the judged speed of humans
     any_cav = False
     for j in range(n):
-        any_cav = any_cav or vp.cav[j]
-        u[j] = tb.region_set[route[j], w.region[b, j]]
-        vf = max(v[j], c.v_floor)
-        v_judge[j] = vf if c.gap_weight == 0.0 else vf ** (1.0 - c.gap_weight) * c.v_ref ** c.gap_weight
-    for j in range(n):
-        for z in range(n_z):
-            d = tb.stop_u[u[j], z] - front[j]
-            d_stop_j[j, z] = d
-            np_j[j, z] = rear[j] <= tb.target_u[u[j], z]
-            inside_j[j, z] = (d <= 0) and np_j[j, z]
-            if any_cav:
-                t_arr_j[j, z] = _earliest(d, v[j], c.a_reach_cav, tb.v_cap[route[j]])
-    # --- decisions: the nearest halt line of every vehicle
-    d_halt = np.empty(n)
-    stuck = np.zeros(n, dtype=np.bool_)
-    yields = np.zeros(n, dtype=np.bool_)
+        any_cav = any_cav or vp_cav[j]
+        u[j] = tb_region_set[route[j], w_region[b, j]]
+        vf = max(v[j], c_v_floor)
+        v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
+    # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
+    # nothing stops it)
     for i in range(n):
         ri = route[i]
         has_lead = d_lead[i] < 0.5 * BIG
@@ -224,29 +282,32 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         vmin_i = BIG
         dl_stand = False
         dl_other = False
-        if vp.cav[i] or c.impatience == 0.0:
-            tc_i = vp.t_c[i]
+        if vp_cav[i] or c_impatience == 0.0:
+            tc_i = vp_t_c[i]
         else:  # impatience: the critical gap shrinks while waiting, down to t_f (simulation.hdv)
-            tc_i = max(vp.t_c[i] - c.impatience * w.t_wait[b, i], min(vp.t_f[i], vp.t_c[i]))
-        for z in range(n_z):
-            i_stop, i_target = tb.own_stop[ri, z], tb.own_target[ri, z]
+            tc_i = max(vp_t_c[i] - c_impatience * w_t_wait[b, i], min(vp_t_f[i], vp_t_c[i]))
+        for q in range(tb_n_route_zones[ri]):
+            z = tb_route_zones[ri, q]
+            i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
             d_stop_i = i_stop - front[i]
             before = d_stop_i > 0
-            fu = has_lead and (rear_lead <= i_target) and (rear_lead >= i_stop - vp.length[i])
-            t_need = vp.t_f[i] if fu else tc_i
-            t_reach = _reach(v[i], d_stop_i, vp.a_reach[i])
-            tt = t_reach + t_need
             stop = False
             if before:
-                for j in range(n):
-                    if not (valid[i] and valid[j] and i != j):
+                fu = has_lead and (rear_lead <= i_target) and (rear_lead >= i_stop - vp_length[i])
+                t_need = vp_t_f[i] if fu else tc_i
+                t_reach = _reach(v[i], d_stop_i, vp_a_reach[i])
+                tt = t_reach + t_need
+                for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
+                    j = vp_ent_j[i, e]
+                    if not (valid[i] and valid[j]):
                         continue
                     ex = nc[i, j]
-                    cf = tb.conflict_u[ri, u[j], z]
-                    conf = cf and not ex
-                    if not (conf and np_j[j, z]):
-                        continue  # not open
-                    if inside_j[j, z]:
+                    if ex or not tb_conflict_u[ri, u[j], z]:
+                        continue  # no conflict (or j on i's NC list)
+                    if not (rear[j] <= tb_target_u[u[j], z]):
+                        continue  # j has left the zone: not open
+                    d_stop_j = tb_stop_u[u[j], z] - front[j]
+                    if d_stop_j <= 0:  # j is inside
                         stop = True
                         dl_other = True
                         continue
@@ -254,14 +315,14 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                         stop = True  # everyone in conflict with the breaker's pick waits for it (no gap)
                         dl_other = True
                         continue
-                    j_prio = tb.prio_u[ri, u[j], z]
-                    rule = (j_prio and not (priority[i, j] or ex)) or (conf and priority[j, i])
+                    rule = (tb_prio_u[ri, u[j], z] and not priority[i, j]) or priority[j, i]
                     if not rule:
                         continue
-                    if vp.cav[i]:
-                        acc = t_arr_j[j, z] >= tt
+                    if vp_cav[i]:
+                        # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
+                        acc = _earliest(d_stop_j, v[j], c_a_reach_cav, tb_v_cap[route[j]]) >= tt
                     else:
-                        acc = _accepts(d_stop_j[j, z] * pf[i], v_judge[j], t_reach, t_need)
+                        acc = _accepts(d_stop_j * pf[i], v_judge[j], t_reach, t_need)
                     if not acc:
                         if v[j] < V_STAND or yields_prev[j]:
                             if release[i]:
@@ -271,71 +332,74 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                             dl_other = True
                         stop = True
                         yields[i] = True
-                if any_cav and vp.cav[i] and t + _earliest(d_stop_i, v[i], c.a_max_cav, tb.v_cap[ri]) < t_min[i, z]:
+                if any_cav and vp_cav[i] and t + _earliest(d_stop_i, v[i], c_a_max_cav, tb_v_cap[ri]) < t_min[i, z]:
                     stop = True
                     dl_other = True
             elif v[i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
                 # standing at the entry: wait for a vehicle in the zone that moves or is further in
-                for j in range(n):
-                    if valid[i] and valid[j] and i != j and tb.conflict_u[ri, u[j], z] and not nc[i, j] \
-                            and inside_j[j, z] and (v[j] >= V_STAND or d_stop_j[j, z] < d_stop_i):
-                        stop = True
-                        dl_other = True
+                for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
+                    j = vp_ent_j[i, e]
+                    if valid[i] and valid[j] and tb_conflict_u[ri, u[j], z] and not nc[i, j]:
+                        d_stop_j = tb_stop_u[u[j], z] - front[j]
+                        inside = d_stop_j <= 0 and rear[j] <= tb_target_u[u[j], z]
+                        if inside and (v[j] >= V_STAND or d_stop_j < d_stop_i):
+                            stop = True
+                            dl_other = True
             if stop:
-                d_hold = tb.own_hold[ri, z] - front[i]
+                d_hold = tb_own_hold[ri, z] - front[i]
                 d_line = d_hold if d_hold > 0 else d_stop_i
                 if d_line < vmin_i:
                     vmin_i = d_line
         d_halt[i] = vmin_i
         stuck[i] = dl_stand and not dl_other
     for i in range(n):
-        yields[i] = yields[i] and vp.known[i]
+        yields[i] = yields[i] and vp_known[i]
     # --- deadlock breaker: standing at its halt line only for standing vehicles it yields to
     any_release = False
     kbest = -1
     wbest = -1.0
     for i in range(n):
-        waiting = valid[i] and v[i] < V_STAND and d_halt[i] <= c.deadlock_line and d_halt[i] <= d_lead[i] and yields[i]
-        w.t_wait[b, i] = w.t_wait[b, i] + c.dt if waiting else 0.0
+        waiting = valid[i] and v[i] < V_STAND and d_halt[i] <= c_deadlock_line and d_halt[i] <= d_lead[i] and yields[i]
+        w_t_wait[b, i] = w_t_wait[b, i] + c_dt if waiting else 0.0
         stuck[i] = stuck[i] and waiting
         any_release = any_release or release[i]
-        if stuck[i] and w.t_wait[b, i] > wbest:
-            wbest = w.t_wait[b, i]
+        if stuck[i] and w_t_wait[b, i] > wbest:
+            wbest = w_t_wait[b, i]
             kbest = i
-    if kbest >= 0 and not any_release and wbest > c.deadlock_wait:
+    if kbest >= 0 and not any_release and wbest > c_deadlock_wait:
         release[kbest] = True  # the longest wait; ties: the lowest slot
-        w.release_until[b, kbest] = t + c.deadlock_release
-        w.n_deadlocks[b] += 1
+        w_release_until[b, kbest] = t + c_deadlock_release
+        w_n_deadlocks[b] += 1
     # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
-    a_buf = w.a_buf[b]
+    a_buf = w_a_buf[b]
     n_buf = a_buf.shape[0]
     row = k % n_buf
-    da = c.jerk_max * c.dt
+    da = c_jerk_max * c_dt
     for i in range(n):
         ri = route[i]
-        g_line = d_halt[i] + (vp.s0[i] - vp.stop_margin[i])
+        g_line = d_halt[i] + (vp_s0[i] - vp_stop_margin[i])
         g_lead = d_lead[i] * pf[i]
         use_line = g_line < g_lead
         gap = g_line if use_line else g_lead
         vl = 0.0 if (use_line or not d_lead[i] < 0.5 * BIG) else v[jl[i]]
-        m_grid = tb.grid_vmax.shape[1]
-        gi = min(max(np.rint(s[i] / tb.ds), 0.0), m_grid - 1.0)
-        v0 = vp.speed_factor[i] * tb.grid_vmax[ri, int(gi)]
-        a_buf[row, i] = _idm(v[i], v0, gap, vl, vp.a[i], vp.b[i], vp.T[i], vp.s0[i], vp.b_max[i])
+        m_grid = tb_grid_vmax.shape[1]
+        gi = min(max(np.rint(s[i] / tb_ds), 0.0), m_grid - 1.0)
+        v0 = vp_speed_factor[i] * tb_grid_vmax[ri, int(gi)]
+        a_buf[row, i] = _idm(v[i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], vp_s0[i], vp_b_max[i])
     for i in range(n):
-        if vp.cav[i]:
-            x = min(max(a_buf[row, i], w.a[b, i] - da), w.a[b, i] + da)
-            ai = min(max(x, -c.b_max_cav), c.a_max_cav)
+        if vp_cav[i]:
+            x = min(max(a_buf[row, i], w_a[b, i] - da), w_a[b, i] + da)
+            ai = min(max(x, -c_b_max_cav), c_a_max_cav)
         else:
-            ai = a_buf[(k - vp.lag[i]) % n_buf, i]
+            ai = a_buf[(k - vp_lag[i]) % n_buf, i]
         ai = ai * (1.0 if valid[i] else 0.0)
-        w.a[b, i] = ai
+        w_a[b, i] = ai
         vi = v[i]
-        vn = vi + ai * c.dt
-        tau = vi / max(-ai, 1e-9) if vn < 0 else c.dt
+        vn = vi + ai * c_dt
+        tau = vi / max(-ai, 1e-9) if vn < 0 else c_dt
         vn = max(vn, 0.0)
         sn = s[i] + 0.5 * (vi + vn) * tau
-        w.t_slow[b, i] = w.t_slow[b, i] + c.dt if vn < c.slow_speed else 0.0
+        w_t_slow[b, i] = w_t_slow[b, i] + c_dt if vn < c_slow_speed else 0.0
         if valid[i]:
             s[i] = sn
             v[i] = vn
@@ -345,10 +409,10 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     for i in range(n):
         if release[i]:
             past_all = True
-            for z in range(n_z):
-                if tb.on_zone[route[i], z] and not (s[i] + hl[i] >= tb.own_stop[route[i], z]):
+            for q in range(tb_n_route_zones[route[i]]):
+                if not (s[i] + hl[i] >= tb_own_stop[route[i], tb_route_zones[route[i], q]]):
                     past_all = False
-            release[i] = (not past_all) and (t < w.release_until[b, i]) and valid[i]
+            release[i] = (not past_all) and (t < w_release_until[b, i]) and valid[i]
     for i in range(n):
         yields_prev[i] = yields[i]
 
@@ -358,5 +422,9 @@ def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuv
          pf: np.ndarray, t: float, k: int) -> None:
     """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
     true distance factors, time t [s] at the start of the step, step index k)."""
+    n = w.s.shape[1]
+    scratch = np.empty((3, n))
+    iscratch = np.zeros((2, n), dtype=np.intp)
+    bscratch = np.zeros((2, n), dtype=np.bool_)
     for b in range(w.s.shape[0]):
-        _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k)
+        _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k, scratch, iscratch, bscratch)

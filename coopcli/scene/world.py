@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopcli.scene.cav import CAVParams
+from coopcli.scene.perception import StepTables
 from coopcli.scene.state import SLOW_SPEED
 from coopcli.scene.step import Maneuver, StepConsts, VehicleParams
 
@@ -61,11 +62,41 @@ class HDVValues:
     a_reach: float | np.ndarray
 
 
-def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.ndarray, length: np.ndarray,
-                   lag: np.ndarray, s_leave: np.ndarray, known: np.ndarray | None = None) -> VehicleParams:
-    """Per-slot parameters: the CAV controller's where cav (N,) is set, the HDV values elsewhere
-    (known: see VehicleParams; default all)."""
+def neighbours(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The step's neighbour lists of vehicles on `route` (N,): lead_j, lead_n, ent_j, ent_lo, ent_hi
+    (see VehicleParams): who can lead whom (shared paths) and who can conflict with whom where."""
     n = len(route)
+    ar = np.arange(n)
+    other = ar[:, None] != ar[None, :]
+    can_lead = tb.sh_valid[route[:, None], route[None, :]] & other  # (N, N)
+    lead_n = can_lead.sum(axis=1).astype(np.intp)
+    lead_j = np.zeros((n, max(int(lead_n.max(initial=0)), 1)), dtype=np.intp)
+    n_q = tb.route_zones.shape[1]
+    ent_lo = np.zeros((n, n_q), dtype=np.intp)
+    ent_hi = np.zeros((n, n_q), dtype=np.intp)
+    rows = []
+    for i in range(n):
+        lead_j[i, :lead_n[i]] = np.nonzero(can_lead[i])[0]
+        ent: list[int] = []
+        for q in range(tb.n_route_zones[route[i]]):
+            z = tb.route_zones[route[i], q]
+            js = np.nonzero(tb.conflict_any[route[i], route, z] & other[i])[0]
+            ent_lo[i, q] = len(ent)
+            ent += js.tolist()
+            ent_hi[i, q] = len(ent)
+        rows.append(ent)
+    ent_j = np.zeros((n, max(max((len(r) for r in rows), default=0), 1)), dtype=np.intp)
+    for i, r in enumerate(rows):
+        ent_j[i, :len(r)] = r
+    return lead_j, lead_n, ent_j, ent_lo, ent_hi
+
+
+def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.ndarray, length: np.ndarray,
+                   lag: np.ndarray, s_leave: np.ndarray, tb: StepTables, known: np.ndarray | None = None) -> VehicleParams:
+    """Per-slot parameters: the CAV controller's where cav (N,) is set, the HDV values elsewhere
+    (known: see VehicleParams; default all), with the neighbour lists of the routes on map tb."""
+    n = len(route)
+    lead_j, lead_n, ent_j, ent_lo, ent_hi = neighbours(tb, np.asarray(route, dtype=np.intp))
 
     def pick(c: float, h) -> np.ndarray:
         return np.ascontiguousarray(np.where(cav, c, np.broadcast_to(h, (n,))), dtype=np.float64)
@@ -78,7 +109,8 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
         speed_factor=pick(1.0, hdv.speed_factor), t_c=pick(cp.critical_gap, hdv.t_c), t_f=pick(cp.follow_up, hdv.t_f),
         a_reach=pick(cp.a_reach, hdv.a_reach), lag=np.where(cav, 0, lag).astype(np.intp),
         s_leave=np.ascontiguousarray(s_leave, dtype=np.float64),
-        known=np.ones(n, dtype=bool) if known is None else np.ascontiguousarray(known, dtype=bool))
+        known=np.ones(n, dtype=bool) if known is None else np.ascontiguousarray(known, dtype=bool),
+        lead_j=lead_j, lead_n=lead_n, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi)
 
 
 def step_consts(world: WorldModel, dt: float, *, v_floor: float, impatience: float = 0.0, gap_weight: float = 0.0,

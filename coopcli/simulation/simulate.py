@@ -21,7 +21,7 @@ from coopcli.planning.planners import make_planner
 from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem, default_prediction_driver
 from coopcli.scene.cav import CAVParams, rejects, revokes_commitment
 from coopcli.scene.index import SceneIndex, build_scene_index
-from coopcli.scene.perception import MapTables, map_tables, step_tables
+from coopcli.scene.perception import MapTables, StepTables, map_tables, step_tables
 from coopcli.scene.state import SceneState
 from coopcli.scene.step import Maneuver, StepConsts, VehicleParams, new_world, refresh_regions
 from coopcli.scene.step import step as step_kernel
@@ -84,13 +84,13 @@ def planner_config(cfg: SimConfig) -> PlannerConfig:
 
 
 def sim_vehicle_params(cav: np.ndarray, cfg: SimConfig, drivers, route: np.ndarray, length: np.ndarray,
-                       s_leave: np.ndarray) -> VehicleParams:
+                       s_leave: np.ndarray, tb: StepTables) -> VehicleParams:
     """The step's per-slot parameters of a simulated run: CAVs by their controller, HDVs by their drawn
     drivers (speed factor, headway, critical gap, reaction time) and the shared HDV constants."""
     hp, dr = cfg.hdv, drivers
     hdv = HDVValues(a=hp.a, b=hp.b, T=dr.T, s0=hp.s0, b_max=hp.b_max, stop_margin=hp.stop_margin,
                     speed_factor=dr.speed_factor, t_c=dr.t_c, t_f=dr.t_f, a_reach=hp.a_reach)
-    return vehicle_params(cav, cfg.cav, hdv, route, length, np.rint(dr.reaction / cfg.dt).astype(np.intp), s_leave)
+    return vehicle_params(cav, cfg.cav, hdv, route, length, np.rint(dr.reaction / cfg.dt).astype(np.intp), s_leave, tb)
 
 
 def sim_step_consts(cfg: SimConfig) -> StepConsts:
@@ -163,7 +163,7 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
     route_len = idx.length
     route = sc.route.copy()
     sx_slot = s_exit[route]
-    vp = sim_vehicle_params(cav, cfg, dr, route, length, leave_at(sx_slot, route_len[route], cfg.exit_margin))
+    vp = sim_vehicle_params(cav, cfg, dr, route, length, leave_at(sx_slot, route_len[route], cfg.exit_margin), tb)
     consts = sim_step_consts(cfg)
     n_buf = int(vp.lag.max()) + 1
     noise_rng = np.random.default_rng(np.random.SeedSequence([int(sc.seed), 0xD71E]))

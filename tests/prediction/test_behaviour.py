@@ -52,19 +52,35 @@ def test_side_road_vehicle_stops_for_approaching_main_road_vehicle(map_name):
     assert pred.zone_rank[0, 0, zi] < pred.zone_rank[0, 1, zi]
 
 
-@pytest.mark.parametrize("map_name", [None, "main-road", "t-junction"])
-def test_side_road_vehicle_goes_when_the_gap_is_large(map_name):
-    m, z, hi, lo = _main_side(map_name)
+def _large_gap(m, z, hi, lo, is_cav):
     # the main-road vehicle arrives in about 10 s, the side-road vehicle in about 2 s
     s_hi = max(S.s_before(m, z, hi, 120.0), 2.5)
     ss_hi, _ = S.lines(m, z, hi)
     v_hi = min(V, (ss_hi - s_hi) / 10.0)  # arrives at its stop line after about 10 s
-    pred, idx, st = S.run(m, [(hi, s_hi, v_hi), (lo, S.s_before(m, z, lo, 15.0), 8.0)])
+    return S.run(m, [(hi, s_hi, v_hi), (lo, S.s_before(m, z, lo, 15.0), 8.0)], is_cav=is_cav)
+
+
+@pytest.mark.parametrize("map_name", [None, "main-road", "t-junction"])
+def test_side_road_vehicle_goes_when_the_gap_is_large(map_name):
+    """HDVs: the driver model's critical-gap rule (t_c 5 s) accepts a 7 s gap."""
+    m, z, hi, lo = _main_side(map_name)
+    pred, idx, st = _large_gap(m, z, hi, lo, False)
     zi = idx.zone_ids.index(z)
     assert pred.zone_entered[0, 1, zi]
     assert pred.v[0, 1].min() > 2.0  # it does not stop
     assert pred.zone_entry_t[0, 1, zi] < 4.0
     assert not pred.collision[0]
+
+
+@pytest.mark.parametrize("map_name", [None, "main-road", "t-junction"])
+def test_a_side_road_cav_is_predicted_by_its_own_conservative_gap_acceptance(map_name):
+    """The same scene with CAVs: the predictor runs the CAV controller, which assumes the main-road
+    vehicle may accelerate (CAVParams.a_reach) and needs 5.5 s: it waits, as the simulated CAV does."""
+    m, z, hi, lo = _main_side(map_name)
+    pred, idx, st = _large_gap(m, z, hi, lo, True)
+    zi = idx.zone_ids.index(z)
+    assert pred.zone_rank[0, 0, zi] < pred.zone_rank[0, 1, zi] or not pred.zone_entered[0, 1, zi]
+    assert pred.v[0, 1].min() < 1.0
 
 
 @pytest.mark.parametrize("map_name", [None, "main-road"])

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from coopcli.scene.cav import CAVParams
+
 from coopcli.prediction.priority_sets import check_consistent, from_pairs, has_cycle, inconsistency, to_pairs
 
 from . import scenes as S
@@ -21,8 +23,8 @@ def test_an_infeasible_pair_is_flagged_unfulfilled():
     assert pred.unfulfilled[1, 0, 1]
     assert pred.any_unfulfilled[1] and not pred.feasible[1]
     assert not pred.zone_entered[1, 0, 0]
-    # held: the side vehicle never enters
-    assert not pred.zone_entered[1, 1, 0]
+    # no t_min can be sent (the partner does not leave within the horizon): none is applied
+    assert pred.t_min is not None and pred.t_min[1, 1, 0] == -np.inf
     # without the pair, the side vehicle simply goes: nothing unfulfilled
     assert not pred.any_unfulfilled[0] and pred.feasible[0]
 
@@ -47,8 +49,9 @@ def test_a_vehicle_forced_into_an_occupied_zone_is_a_collision():
     assert pred.zone_conflict[0, 0, 1] and pred.zone_conflict[0, 1, 0]
     assert pred.overlap[0, 0, 1]
     assert pred.collision[0] and not pred.feasible[0]
-    # it brakes as hard as it can
-    assert pred.a[0, 1].min() == pytest.approx(-9.0)
+    # it brakes as hard as it can: a CAV, its deceleration grows at its jerk limit (dt = 0.2 s)
+    cp = CAVParams()
+    np.testing.assert_allclose(pred.a[0, 1, :2], [-cp.jerk_max * 0.2, -2 * cp.jerk_max * 0.2])
 
 
 def test_best_picks_the_cheapest_feasible_candidate():

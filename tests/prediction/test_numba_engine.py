@@ -216,7 +216,8 @@ def test_invalid_slots_and_a_general_idm_exponent():
 
 
 class _Custom:
-    """A driver the kernel does not know: auto falls back to numpy, numba refuses."""
+    """A driver no engine is registered for: auto and numba refuse it (no silent fallback), numpy runs
+    it in the generic loop over the DriverModel protocol."""
 
     def __init__(self):
         self.inner = Driver(IDM(), RuleGapAcceptance())
@@ -231,11 +232,12 @@ class _Custom:
 def test_engine_selection():
     c = _MAPS["crossing"]
     veh = [("main", S.s_before(c, "z0", "main", 40.0), V), ("side", S.s_before(c, "z0", "side", 10.0), 2.0)]
-    auto = _run(c, veh, {}, _Custom(), "auto")
+    generic = _run(c, veh, {}, _Custom(), "numpy")
+    assert generic.t_min is None  # the features loop (IDM + rule through the protocol)
     ref = _run(c, veh, {}, DRIVERS["idm"], "numpy")
-    assert np.array_equal(auto.s, ref.s)
-    with pytest.raises(ValueError, match="not supported"):
-        _run(c, veh, {}, _Custom(), "numba")
+    for engine in ("auto", "numba"):
+        with pytest.raises(ValueError, match="not supported"):
+            _run(c, veh, {}, _Custom(), engine)
     with pytest.raises(ValueError, match="engine"):
         _run(c, veh, {}, DRIVERS["idm"], "cuda")
     deep = Driver(IDM(), MLPGap(MLP.random(4, 1, np.random.default_rng(0), hidden=(8, 8, 8))))

@@ -240,7 +240,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     route = sc.route.copy()
     # THE step drives the CAVs (SUMO the HDVs: their own decisions are not used, nor known to the
     # deadlock breaker); no reaction lag, desired speed = the limit (the HDVs' outputs are discarded)
-    vp = sim_vehicle_params(cav, cfg, dr, route, length, leave_at(s_exit[route], route_len[route], cfg.exit_margin))
+    vp = sim_vehicle_params(cav, cfg, dr, route, length, leave_at(s_exit[route], route_len[route], cfg.exit_margin), tb)
     vp = vp._replace(lag=np.zeros(n, dtype=np.intp), speed_factor=np.ones(n), known=cav.copy())
     consts = sim_step_consts(cfg)
     mrow = np.zeros(1, dtype=np.intp)
