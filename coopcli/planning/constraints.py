@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from coopcli.planning.problem import Constraints
-from coopcli.scene.constraints import live_pair_zones
+from coopcli.scene.cav import CAVParams, lost_priorities, rejects, revokes_commitment
+from coopcli.scene.constraints import live_pair_zones, pair_rows
+from coopcli.scene.perception import map_tables, step_tables
 from coopcli.prediction.rollout import Prediction
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.state import SceneState
@@ -45,3 +47,60 @@ def constraints_of(idx: SceneIndex, st: SceneState, priority: np.ndarray, pred: 
         t_min=np.concatenate([-inf, t_min]),
         t_max=np.concatenate([t_exit, inf]),
     )
+
+
+def rejected_sets(idx: SceneIndex, st: SceneState, sets: np.ndarray, pred: Prediction, cp: CAVParams, k: int,
+                  dt: float, previous: np.ndarray | None) -> np.ndarray:
+    """(B,) bool: a CAV would reject the plan of candidate b when it receives it at sample k (the
+    latency): a constraint it cannot meet (`cav.rejects`) or a priority taken away that it can no
+    longer give up (`cav.revokes_commitment` against the previous set), exactly the simulator's
+    `receive_plan` on the predicted state. Only for predictions of the step engine (CAV-exact)."""
+    b_n, n = sets.shape[:2]
+    rej = np.zeros(b_n, dtype=bool)
+    if pred.t_min is None:
+        return rej
+    k = min(k, pred.s.shape[2] - 1)
+    hl = 0.5 * st.length
+    s, v = pred.s[:, :, k], pred.v[:, :, k]  # (B, N) at receipt
+    v_cap = np.tile(step_tables(idx).v_cap[st.route], b_n)
+    bb, ii, jj, kk, z = pair_rows(idx, st, sets)
+    if len(bb):
+        ri, rj = st.route[ii], st.route[jj]
+        inf = np.full(len(bb), np.inf)
+        bad = rejects(cp, k * dt, (s + hl).ravel(), (s - hl).ravel(), v.ravel(), v_cap,
+                      np.concatenate([bb * n + ii, bb * n + jj]),
+                      np.concatenate([idx.rp_target_a[ri, rj, kk], idx.rp_stop_b[ri, rj, kk]]),
+                      np.concatenate([-inf, pred.t_min[bb, jj, z]]), np.concatenate([pred.zone_exit_t[bb, ii, z], inf]),
+                      np.tile(hl, b_n))
+        np.logical_or.at(rej, np.concatenate([bb, bb]), bad)
+    if previous is not None and previous.any():
+        mt = map_tables(idx)
+        r = st.route
+        cav = st.valid & st.is_cav
+        cz = mt.conflict[:, r][:, :, r].transpose(1, 2, 0) & cav[:, None, None] & cav[None, :, None]
+        rej |= revokes_commitment(cp, s + hl, s - hl, v, mt.own_stop[r], mt.own_target[r], cz, previous & cz.any(-1),
+                                  sets).any(axis=-1)
+    return rej
+
+
+def committed_pairs(idx: SceneIndex, st: SceneState, previous: np.ndarray | None, cp: CAVParams) -> np.ndarray:
+    """(N, N) bool: pairs <i, j> of the previous set that CAV i can no longer give up (it cannot stop
+    before the shared zone at b_reject any more: `cav.lost_priorities`). A set without them would be
+    rejected on receipt, so the planners keep them in every set."""
+    n = st.n
+    if previous is None or not previous.any():
+        return np.zeros((n, n), dtype=bool)
+    mt = map_tables(idx)
+    r = st.route
+    cav = st.valid & st.is_cav
+    hl = 0.5 * st.length
+    cz = mt.conflict[:, r][:, :, r].transpose(1, 2, 0) & cav[:, None, None] & cav[None, :, None]
+    return lost_priorities(cp, st.s + hl, st.s - hl, st.v, mt.own_stop[r], mt.own_target[r], cz, previous,
+                           np.zeros((n, n), dtype=bool))
+
+
+def with_committed(sets: np.ndarray, committed: np.ndarray) -> np.ndarray:
+    """The sets (..., N, N) with the committed pairs put in (and their reverses taken out)."""
+    if not committed.any():
+        return sets
+    return (sets & ~committed.T) | committed

@@ -34,7 +34,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from coopcli.planning.constraints import conflicting_cavs, constraints_of, live_pair_zones, nc_lists
+from coopcli.planning.constraints import (
+    committed_pairs,
+    conflicting_cavs,
+    constraints_of,
+    live_pair_zones,
+    nc_lists,
+    with_committed,
+)
 from coopcli.planning.heur import HeurPlanner, order_by_urgency
 from coopcli.planning.planners import arrival_times, plan_cost, predict_sets
 from coopcli.planning.problem import CYCLE_BUDGET, Constraints, Plan, Planner, PlannerConfig, PlanningProblem
@@ -269,6 +276,10 @@ class OptPlanner(Planner):
             self._memory = None
             return Plan.empty(n, nc=st.nc)
         cand, changes, heur_at = self.candidates(problem, conf)
+        prev0 = problem.previous
+        # pairs a CAV can no longer give up stay in every candidate (else it rejects the plan)
+        committed = committed_pairs(idx, st, None if prev0 is None else prev0.priority, problem.world.cav)
+        cand = with_committed(cand, committed)
         if prm.realtime and self._ms_per_candidate is not None:
             left = prm.budget * 1e3 - (time.perf_counter() - t0) * 1e3
             keep = max(2 if heur_at is None else heur_at + 1, int(0.8 * left / self._ms_per_candidate))
@@ -294,7 +305,7 @@ class OptPlanner(Planner):
             live = live_pair_zones(idx, st)
             zone = idx.rp_zone[st.route[:, None], st.route[None, :]]  # (N, N, Kp)
             ex = pred.zone_exit_t[:, np.arange(n)[:, None, None], zone]  # (B, N, N, Kp) exit of i
-            late = np.any(live[None] & ~np.isfinite(ex), axis=-1) & cand & ~ok[:, None, None]
+            late = np.any(live[None] & ~np.isfinite(ex), axis=-1) & cand & ~ok[:, None, None] & ~committed[None]
             redo = np.nonzero(late.any(axis=(1, 2)))[0]
             if len(redo):
                 cand = cand.copy()

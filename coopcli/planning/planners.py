@@ -6,7 +6,15 @@ from dataclasses import replace
 
 import numpy as np
 
-from coopcli.planning.constraints import conflicting_cavs, constraints_of, live_pair_zones, nc_lists
+from coopcli.planning.constraints import (
+    committed_pairs,
+    conflicting_cavs,
+    constraints_of,
+    live_pair_zones,
+    nc_lists,
+    rejected_sets,
+    with_committed,
+)
 from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem
 from coopcli.prediction.cost import predicted_stops, time_loss
 from coopcli.prediction.rollout import Prediction, predict
@@ -100,11 +108,15 @@ def predict_sets(problem: PlanningProblem, sets: np.ndarray, cfg: PlannerConfig,
         c = prev.constraints
         n_z = max(problem.index.n_zones, 1)
         prev_t_min = t_min_table(c.vehicle, c.zone, c.t_min, st.n, n_z) - problem.t
-    return predict(problem.index, st, sets, problem.driver, horizon=cfg.horizon, dt=cfg.dt,
+    pred = predict(problem.index, st, sets, problem.driver, horizon=cfg.horizon, dt=cfg.dt,
                    keep_previous_for=cfg.keep_previous_for,
                    previous_set=None if prev is None else prev.priority,
                    previous_order=None if prev is None else prev.order,
                    previous_t_min=prev_t_min, previous_nc=None if prev is None else prev.nc, world=problem.world)
+    # a set a CAV would reject on receipt is no maneuver (the simulator aborts it for all)
+    rej = rejected_sets(problem.index, st, sets, pred, problem.world.cav, int(round(cfg.keep_previous_for / cfg.dt)),
+                        cfg.dt, None if prev is None else prev.priority)
+    return replace(pred, feasible=pred.feasible & ~rej) if rej.any() else pred
 
 
 def predict_plan(problem: PlanningProblem, p: np.ndarray, cfg: PlannerConfig) -> Prediction:
@@ -125,10 +137,12 @@ def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg
     is predicted again (at most FIFO_PRUNE_ROUNDS times); a set that is still infeasible gives no
     maneuver (fallback)."""
     idx, n = problem.index, st.n
+    prev = problem.previous
+    committed = committed_pairs(idx, st, None if prev is None else prev.priority, problem.world.cav)
+    p = with_committed(p, committed)
     if not p.any():
         return Plan.empty(n, nc=st.nc)
     nc = st.nc
-    prev = problem.previous
     live = live_pair_zones(idx, st)
     zone = idx.rp_zone[st.route[:, None], st.route[None, :]]  # (N, N, Kp)
     n_pred = 0
@@ -141,7 +155,7 @@ def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg
         # a pair whose first vehicle does not leave the shared zone within the horizon cannot be
         # fulfilled and orders nothing yet: drop it and predict the rest once more
         ex = pred.zone_exit_t[0][np.arange(n)[:, None, None], zone]  # (N, N, Kp) exit of i
-        late = np.any(live & ~np.isfinite(ex), axis=-1) & p
+        late = np.any(live & ~np.isfinite(ex), axis=-1) & p & ~committed
         if not late.any():
             break
         p = p & ~late

@@ -9,10 +9,11 @@ reaction time). Until the plan is received (`n_keep` steps: the latency) the pre
 applies. Perception tables are refreshed every planner period and when a vehicle leaves the scene,
 as in the simulator.
 
-t_min depends on the exit times it produces, so the rollout is repeated: pass 1 holds a yielding
-CAV at its line until its partner has left the zone; every further pass uses the exit times of the
-pass before as t_min (only candidates whose t_min changed are rolled out again), at most
-`max_passes` times. The t_min a pass *used* is returned with it: the plan sends exactly those, so the
+t_min depends on the exit times it produces, so the rollout is repeated: pass 1 applies the t_min
+of the maneuver in force where a yielding CAV keeps exactly its partners of the previous set in a
+zone (what the previous prediction found), and holds it at its line until its partner has left the
+zone elsewhere; every further pass uses the exit times of the pass before as t_min (only candidates
+whose t_min changed, or that held a CAV, are rolled out again), at most `max_passes` times. The t_min a pass *used* is returned with it: the plan sends exactly those, so the
 CAVs reproduce the final pass whether or not the iteration converged (converged: t_min equals the
 partner's predicted exit, the tightest feasible order).
 """
@@ -183,47 +184,57 @@ def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver
     hl = 0.5 * state.length
     t = np.arange(n_t + 1) * dt
 
-    def one_pass(sel: np.ndarray, t_min: np.ndarray | None) -> tuple[np.ndarray, ...]:
-        """Roll out candidates sel with t_min (len(sel), N, Z), or held until the partner left (None)."""
+    def one_pass(sel: np.ndarray, t_min: np.ndarray, dyn_rows: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Roll out candidates sel with t_min (len(sel), N, Z) and the rows dyn_rows (indices into the
+        pair rows, of candidates in sel) held until the partner has left instead."""
         k = len(sel)
         w = new_world(k, s0, v0, a0, valid, 1, state.t_slow)
         man = Maneuver(priority=np.concatenate([prev[None], cand[sel]]),
                        nc=np.ascontiguousarray(np.broadcast_to(state.nc, (k + 1, n, n))),
-                       t_min=np.concatenate([tm_prev[None], np.full((k, n, n_z), -np.inf) if t_min is None else t_min]))
+                       t_min=np.concatenate([tm_prev[None], t_min]))
         man.nc[0] = nc
-        if t_min is None:  # pass 1: rows (world row, i, j, z) of the selected candidates
-            pos = np.full(b_n, -1, dtype=np.intp)
-            pos[sel] = np.arange(k)
-            m = pos[bb] >= 0
-            dyn = np.stack([pos[bb[m]] + 1, ii[m], jj[m], zz[m]], axis=1).astype(np.intp)
-        else:
-            dyn = np.zeros((0, 4), dtype=np.intp)
+        pos = np.full(b_n, -1, dtype=np.intp)
+        pos[sel] = np.arange(k)
+        d = dyn_rows
+        dyn = np.stack([pos[bb[d]] + 1, ii[d], jj[d], zz[d]], axis=1).astype(np.intp)
         out = (np.empty((k, n_t + 1, n)), np.empty((k, n_t + 1, n)), np.empty((k, n_t, n)), np.empty((k, n_t + 1, n)))
         run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), *out)
         return tuple(x.transpose(1, 2, 0) for x in out)  # (T(+1), N, B), the layout of `predict`
 
-    def exits(s_tnb: np.ndarray, sel: np.ndarray) -> np.ndarray:
-        """(len(sel), N, Z) [s] predicted exit times (rear past the target line; inf: not in the horizon)."""
+    def exits(s_tnb: np.ndarray) -> np.ndarray:
+        """(B', N, Z) [s] predicted exit times (rear past the target line; inf: not in the horizon)."""
         return exit_times(idx, route, valid, hl, s_tnb, t, n_z)
 
+    # first guess: where a yielding CAV keeps exactly its partners of the previous set in a zone, the
+    # t_min it honours now (the previous prediction's exit times); elsewhere held until the partner left
+    same = prev[ii, jj]  # row's pair was in the previous set
+    key = (bb * n + jj) * n_z + zz
+    fresh = np.zeros(b_n * n * n_z, dtype=bool)
+    fresh[key[~same]] = True
+    dyn_rows = np.nonzero(fresh[key])[0]
+    t_in = np.full((b_n, n, n_z), -np.inf)
+    guess = ~fresh[key]
+    t_in[bb[guess], jj[guess], zz[guess]] = tm_prev[jj[guess], zz[guess]]
     everyone = np.arange(b_n)
-    s_o, v_o, a_o, vm_o = one_pass(everyone, None)
-    t_used = np.full((b_n, n, n_z), -np.inf)
-    todo = np.unique(bb)
-    if len(todo):
-        t_in = t_min_of_exits(bb, ii, jj, zz, exits(s_o, everyone), b_n, n, n_z)
-        for _ in range(max_passes - 1):
-            s_k, v_k, a_k, vm_k = one_pass(todo, t_in[todo])
-            s_o[..., todo], v_o[..., todo], a_o[..., todo], vm_o[..., todo] = s_k, v_k, a_k, vm_k
-            t_used[todo] = t_in[todo]
-            e = np.full((b_n, n, n_z), np.inf)
-            e[todo] = exits(s_k, todo)
-            t_next = t_min_of_exits(bb, ii, jj, zz, e, b_n, n, n_z)
-            changed = todo[np.any(t_next[todo] != t_in[todo], axis=(1, 2))]
-            t_in[todo] = t_next[todo]
-            todo = changed
-            if not len(todo):
-                break
+    s_o, v_o, a_o, vm_o = one_pass(everyone, t_in, dyn_rows)
+    t_used = t_in.copy()
+    t_next = t_min_of_exits(bb, ii, jj, zz, exits(s_o), b_n, n, n_z)
+    held = np.zeros(b_n, dtype=bool)
+    held[bb[dyn_rows]] = True
+    todo = everyone[held | np.any(t_next != t_in, axis=(1, 2))]
+    t_in = t_next
+    for _ in range(max_passes - 1):
+        if not len(todo):
+            break
+        s_k, v_k, a_k, vm_k = one_pass(todo, t_in[todo], np.zeros(0, dtype=np.intp))
+        s_o[..., todo], v_o[..., todo], a_o[..., todo], vm_o[..., todo] = s_k, v_k, a_k, vm_k
+        t_used[todo] = t_in[todo]
+        e = np.full((b_n, n, n_z), np.inf)
+        e[todo] = exits(s_k)
+        t_next = t_min_of_exits(bb, ii, jj, zz, e, b_n, n, n_z)
+        changed = todo[np.any(t_next[todo] != t_in[todo], axis=(1, 2))]
+        t_in[todo] = t_next[todo]
+        todo = changed
     return s_o, v_o, vm_o, a_o, t_used
 
 

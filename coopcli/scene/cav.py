@@ -101,10 +101,17 @@ def revokes_commitment(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.
     (conflict[i, j, z], true routes) that neither has left, i cannot stop before its stop line there
     at b_reject any more (or is past it), and the new set drops the pair (new[i, j] False).
 
-    front, rear, v (N,) [m, m, m/s]; i_stop, i_target (N, Z) [m] each vehicle's own lines."""
-    d = i_stop - front[:, None]  # (N, Z)
-    committed = (v[:, None] ** 2 / (2.0 * p.b_reject) > d) & (rear[:, None] <= i_target)
-    open_j = rear[:, None] <= i_target  # (N, Z): j has not left the zone
-    # lost[i, j, z]: i's priority over j in z is taken away while i is committed to z
-    lost = (old & ~new)[..., None] & conflict & committed[:, None, :] & open_j[None, :, :]
-    return lost.any(axis=(1, 2))
+    front, rear, v (..., N) [m, m, m/s] (a leading batch of candidate states broadcasts with new
+    (..., N, N)); i_stop, i_target (N, Z) [m] each vehicle's own lines."""
+    return lost_priorities(p, front, rear, v, i_stop, i_target, conflict, old, new).any(axis=-1)
+
+
+def lost_priorities(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.ndarray, i_stop: np.ndarray,
+                    i_target: np.ndarray, conflict: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """(..., N, N) bool: the pairs <i, j> of `revokes_commitment` (arguments as there)."""
+    d = i_stop - front[..., :, None]  # (..., N, Z)
+    committed = (v[..., :, None] ** 2 / (2.0 * p.b_reject) > d) & (rear[..., :, None] <= i_target)
+    open_j = rear[..., :, None] <= i_target  # (..., N, Z): j has not left the zone
+    # lost[..., i, j, z]: i's priority over j in z is taken away while i is committed to z
+    lost = (old & ~new)[..., None] & conflict & committed[..., :, None, :] & open_j[..., None, :, :]
+    return lost.any(axis=-1)
