@@ -34,7 +34,6 @@ import argparse  # noqa: E402
 import glob  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
-from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -43,8 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from coopcli.map.scenario_io import load_scenario  # noqa: E402
-from coopcli.planning.planners import make_planner  # noqa: E402
-from coopcli.planning.problem import Plan, Planner, PlanningProblem  # noqa: E402
+from coopcli.planning.planners import make_planner, predict_plan  # noqa: E402
+from coopcli.planning.held import HoldPlanner  # noqa: E402
 from coopcli.prediction.cost import time_loss  # noqa: E402
 from coopcli.simulation.config import SimConfig  # noqa: E402
 from coopcli.simulation.simulate import planner_config, scene_index, simulate_run  # noqa: E402
@@ -53,44 +52,8 @@ HORIZON = 12.0  # [s]
 AT = (2.0, 5.0, 12.0)  # [s] error sample times
 
 
-class HoldPlanner(Planner):
-    """Plans with `inner` until t_hold [s]; from then on sends the plan chosen at t_hold every cycle
-    (rows and pairs of a slot whose vehicle was reinserted are dropped). Keeps the problem."""
-
-    def __init__(self, inner: Planner, t_hold: float) -> None:
-        super().__init__(inner.config)
-        self.inner, self.t_hold, self.name = inner, t_hold, inner.name
-        self.held: Plan | None = None
-        self.problem: PlanningProblem | None = None
-        self._s: np.ndarray | None = None
-        self._gone: np.ndarray | None = None
-
-    def warm_up(self, problem: PlanningProblem) -> None:
-        self.inner.warm_up(problem)
-        self.inner._warm = True
-
-    def _plan(self, problem: PlanningProblem) -> Plan:
-        if problem.t < self.t_hold - 1e-9:
-            return self.inner.plan(problem)
-        s = problem.state.s
-        if self.held is None:
-            self.problem, self.held = problem, self.inner.plan(problem)
-            self._gone = np.zeros(len(s), dtype=bool)
-        else:
-            self._gone |= (s < self._s - 1.0) | ~problem.state.valid
-        self._s = s.copy()
-        p, g = self.held, self._gone
-        keep = ~g[p.constraints.vehicle] & ~g[p.constraints.partner]
-        c = p.constraints
-        cons = type(c)(*(getattr(c, f)[keep] for f in ("vehicle", "zone", "partner", "s", "t_min", "t_max")))
-        alive = ~g[:, None] & ~g[None, :]
-        return replace(p, priority=p.priority & alive, nc=p.nc & alive, constraints=cons)
-
-
 def held_prediction(planner: HoldPlanner):
     """The planner's prediction of the set it chose at t_hold (same inputs as inside the planner)."""
-    from coopcli.planning.planners import predict_plan
-
     return predict_plan(planner.problem, planner.held.priority, planner.config)
 
 
@@ -99,8 +62,6 @@ def one_scene(m, planner_name: str, share: float, seed: int, latency: float, hol
     cfg = SimConfig(duration=hold + HORIZON, latency=latency, reinsert_until=hold)
     hp = HoldPlanner(make_planner(planner_name, planner_config(cfg)), hold)
     run = simulate_run(m, hp, share, seed, cfg)
-    if hp.held is None or not hp.held.priority.any() and planner_name != "none":
-        pass
     pred = held_prediction(hp)
     idx = scene_index(m)
     st = hp.problem.state

@@ -33,7 +33,7 @@ from coopcli.labels.tracks import prepare_tracks
 from coopcli.labels.events import conflict_events
 from coopcli.map.scenario import ScenarioMap
 from coopcli.models.protocol import DriverModel
-from coopcli.prediction.rollout import Prediction, predict
+from coopcli.prediction.rollout import Prediction, engine_for, predict
 from coopcli.prediction.scene_index import SceneIndex, build_scene_index
 from coopcli.prediction.state import SceneState
 
@@ -77,7 +77,7 @@ def closed_loop_eval(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Mappi
                 st = scene[0]
                 for name, drv in drivers.items():
                     pr = predict(idx, st, np.zeros((1, st.n, st.n), dtype=bool), drv, horizon=horizon, dt=params.dt,
-                                 keep_previous_for=0.0, check_collisions=True)
+                                 keep_previous_for=0.0, check_collisions=True, engine=engine_for(drv))
                     on = pr.s[0] <= s_exit[pr.route][:, None]
                     v, vm = pr.v[0], pr.v_max[0]
                     a = acc[name]

@@ -1,5 +1,10 @@
 """`predict`: roll out B candidate priority sets of one scene at once (loop over time only).
 
+The driver model picks the engine through `DRIVER_ENGINES`. IDM + rule gap acceptance: the step
+engine (`prediction.exact`): THE step of the simulator, CAVs by their controller with the
+constraints the candidate sends (docs/prediction.md). Learned models: the features engine below
+(`rollout_numba` compiled, `_rollout_numpy` the reference), whose rules are:
+
 Right of way in every step, per conflict entry (vehicle i, vehicle j, zone):
 * nobody enters a zone that a conflicting vehicle occupies (also toward NC-listed CAVs);
 * a pair <j, i> of the applied priority set holds i at its halt line until j's rear has passed
@@ -209,6 +214,16 @@ DRIVER_ENGINES = {
     (MLPAcc, MLPGap): ("features", _features_driver),
     (MLPAcc, RuleGapAcceptance): ("features", _features_driver),
 }
+
+
+def engine_for(driver: DriverModel) -> str:
+    """The `predict` engine argument for a caller that accepts any DriverModel: "auto" when an engine
+    is registered for the driver, else "numpy" (the generic protocol loop, opted into explicitly)."""
+    try:
+        driver_engine(driver, "auto")
+    except ValueError:
+        return "numpy"
+    return "auto"
 
 
 def driver_engine(driver: DriverModel, engine: str = "auto") -> str:

@@ -1,6 +1,7 @@
-"""The numba time loop (`predict(..., engine="numba")`) against the numpy reference.
+"""The compiled engines (`predict(..., engine="numba")`) against their numpy references.
 
-Rule-based drivers (IDM + rule gap acceptance) agree bit for bit. The kernel evaluates the MLPs
+IDM + rule gap acceptance runs the step engine (`scene.step` vs `scene.step_numpy`): bit for bit.
+The other drivers run the features engine (`rollout_numba` vs `_rollout_numpy`). The kernel evaluates the MLPs
 with an exact tanh (within 1 ulp of np.tanh), the numpy path with a Pade approximant (|error| <
 1e-4): MLP drivers are compared with the numpy path switched to np.tanh (then only the
 dot-product order and tanh's last bit differ) to 1e-4 with identical flags, and with the default

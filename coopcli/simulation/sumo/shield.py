@@ -13,6 +13,7 @@ than `emergency` (the CAV's emergency deceleration in SUMO), so the command stay
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 SAMPLE_DS = 0.5  # [m] spacing of the CAV's future centre positions that are tested
 MARGIN = 1.0  # [m] the CAV stops this far before the first overlap
@@ -63,12 +64,7 @@ def _first_blocked(px, py, ph, el, ew, xc, yc, hc, lc, wc, other, n_look):
     return first
 
 
-try:  # numba is a dependency (coopcli.simulation.kernels); the loop above is the fallback
-    from numba import njit
-
-    _first_blocked = njit(cache=True)(_first_blocked)
-except ImportError:  # pragma: no cover
-    pass
+_first_blocked = njit(cache=True)(_first_blocked)  # numba is a dependency
 
 
 def shield_speed(idx, route: np.ndarray, s: np.ndarray, v: np.ndarray, x: np.ndarray, y: np.ndarray,

@@ -1,0 +1,96 @@
+"""THE step (coopcli.scene.step): the compiled kernel against its numpy reference, and the
+perception lookups against the dense `perceive` tables they replace."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coopcli.map.scenario_io import load_scenario
+from coopcli.scene.cav import CAVParams
+from coopcli.scene.index import build_scene_index
+from coopcli.scene.perception import map_tables, perceive, regions, step_tables
+from coopcli.scene.step import Maneuver, new_world, refresh_regions, step
+from coopcli.scene.step_numpy import refresh_numpy, step_numpy
+from coopcli.scene.world import HDVValues, WorldModel, step_consts, vehicle_params
+from coopcli.simulation.scenario_sampling import sample_scenario
+
+MAPS = Path(__file__).resolve().parents[2] / "maps"
+NAMES = ("main-road", "roundabout-4", "t-junction", "narrowing", "right-before-left")
+
+
+@pytest.fixture(scope="module", params=NAMES)
+def scene(request):
+    m = load_scenario(MAPS / f"{request.param}.json")
+    idx = build_scene_index(m)
+    return m, idx, step_tables(idx)
+
+
+def test_perception_regions_give_the_perceive_tables(scene):
+    m, idx, tb = scene
+    mt = map_tables(idx)
+    for seed in range(4):
+        sc = sample_scenario(idx, np.array([r.s_exit for r in m.routes]), seed, 10)
+        rng = np.random.default_rng(seed)
+        s = sc.s + rng.uniform(0, 60, sc.n)  # vehicles further on, past diverges
+        valid = rng.uniform(size=sc.n) < 0.9
+        per = perceive(idx, mt, sc.route, s, valid)
+        u = tb.region_set[sc.route, regions(tb, sc.route, s)]
+        n = sc.n
+        pair = valid[:, None] & valid[None, :] & ~np.eye(n, dtype=bool)
+        conflict = tb.conflict_u[sc.route[:, None], u[None, :]] & pair[..., None]
+        np.testing.assert_array_equal(conflict, per.conflict)
+        np.testing.assert_array_equal(tb.prio_u[sc.route[:, None], u[None, :]] & conflict, per.j_prio)
+        np.testing.assert_array_equal(np.where(valid[:, None], tb.stop_u[u], 0), np.where(valid[:, None], per.j_stop, 0))
+        np.testing.assert_array_equal(np.where(valid[:, None], tb.target_u[u], 0), np.where(valid[:, None], per.j_target, 0))
+
+
+def _random_world(m, idx, tb, seed: int, b_n: int):
+    """B worlds of one sampled scene, mixed CAVs/HDVs with per-driver values, reaction lags, random
+    priority sets, NC lists and t_min, perceived-distance noise."""
+    rng = np.random.default_rng(seed)
+    sc = sample_scenario(idx, np.array([r.s_exit for r in m.routes]), seed, 10)
+    n, n_z = sc.n, tb.own_stop.shape[1]
+    cav = rng.uniform(size=n) < 0.6
+    dr = sc.drivers
+    hdv = HDVValues(a=1.0, b=1.5, T=dr.T, s0=2.0, b_max=9.0, stop_margin=1.0, speed_factor=dr.speed_factor,
+                    t_c=dr.t_c, t_f=dr.t_f, a_reach=1.5)
+    lag = rng.integers(0, 4, n)
+    vp = vehicle_params(cav, CAVParams(), hdv, sc.route, sc.length, lag, np.full(n, 1e9), tb)
+    w = new_world(b_n, sc.s, sc.v, np.zeros(n), np.ones(n, dtype=bool), int(lag.max()) + 1)
+    w.s[:] += rng.uniform(-3, 3, (b_n, n))
+    pri = rng.uniform(size=(b_n + 1, n, n)) < 0.15
+    pri &= cav[None, :, None] & cav[None, None, :] & ~np.eye(n, dtype=bool)[None]
+    pri &= ~pri.transpose(0, 2, 1)
+    nc = (rng.uniform(size=(b_n + 1, n, n)) < 0.1) & cav[None, :, None] & cav[None, None, :]
+    t_min = np.where(rng.uniform(size=(b_n + 1, n, n_z)) < 0.2, rng.uniform(0, 8, (b_n + 1, n, n_z)), -np.inf)
+    man = Maneuver(priority=pri, nc=nc, t_min=t_min)
+    consts = step_consts(WorldModel(), 0.1, v_floor=0.1, impatience=0.3, gap_weight=0.2, v_ref=50 / 3.6)
+    return vp, w, man, consts
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_kernel_equals_the_numpy_reference(scene, seed):
+    m, idx, tb = scene
+    b_n = 4
+    vp, w1, man, c = _random_world(m, idx, tb, seed, b_n)
+    w2 = type(w1)(*(x.copy() for x in w1))
+    rng = np.random.default_rng(100 + seed)
+    mrow = np.arange(1, b_n + 1)
+    for b in range(b_n):
+        refresh_regions(tb, vp, w1, b)
+        refresh_numpy(tb, vp, w2, b)
+    np.testing.assert_array_equal(w1.region, w2.region)
+    for k in range(150):
+        pf = np.exp(0.05 * rng.standard_normal((b_n, vp.route.shape[0])))
+        step(tb, vp, c, w1, man, mrow, pf, k * 0.1, k)
+        step_numpy(tb, vp, c, w2, man, mrow, pf, k * 0.1, k)
+        if k % 2 == 1:
+            for b in range(b_n):
+                refresh_regions(tb, vp, w1, b)
+                refresh_numpy(tb, vp, w2, b)
+        for f in w1._fields:
+            np.testing.assert_array_equal(getattr(w1, f), getattr(w2, f), err_msg=f"{f} at step {k}")
+    assert np.any(w1.s != w2.s * 0)  # the worlds moved
