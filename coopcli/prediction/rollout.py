@@ -43,6 +43,7 @@ from coopcli.scene.features import (
 from coopcli.models.protocol import ALL_ACC_INPUTS, ALL_GAP_INPUTS, model_inputs
 from coopcli.scene.interactions import VALUE_DTYPE, Interactions, build_interactions
 from coopcli.scene.index import SceneIndex
+from coopcli.scene.kinematics import ballistic
 from coopcli.scene.state import SceneState
 from coopcli.scene.world import WorldModel
 
@@ -300,18 +301,8 @@ def _rollout_numpy(idx: SceneIndex, state: SceneState, inter: Interactions, driv
         if not all_valid:
             acc *= valid_c
         s_out[k], v_out[k], vmax_out[k], a_out[k] = s, v, f.v_max, acc
-        v_new = acc * dt32
-        v_new += v
-        # ballistic update, exact when the vehicle comes to a halt within the step:
-        # ds = (v + v') / 2 * tau, tau = dt, or v / -a when it stops within the step
-        halting = v_new < 0.0
-        tau = np.where(halting, v / np.minimum(acc, f32(-1e-6)) * f32(-1.0), dt32)
-        np.maximum(v_new, f32(0.0), out=v_new)
-        ds = v + v_new
-        ds *= tau
-        ds *= f32(0.5)
+        ds, v = ballistic(v, acc, dt32)  # exact when the vehicle comes to a halt within the step
         s = s + ds
-        v = v_new
     if s.shape[1] != b_n:  # keep_previous_for covered the whole horizon
         s = np.repeat(s, b_n, axis=1)
         v = np.repeat(v, b_n, axis=1)

@@ -34,6 +34,7 @@ from numba import njit
 from coopcli.models.gap_acceptance import reach_time, rule_accepts
 from coopcli.models.idm import idm_acceleration
 from coopcli.scene.cav import earliest_time_jit as _earliest
+from coopcli.scene.kinematics import ballistic
 from coopcli.scene.perception import StepTables
 
 BIG = 1e9  # [m] "no obstacle" in masked minima
@@ -46,6 +47,7 @@ ENTRY_SLACK = 1.0  # [m] a standing front at most this far past a stop line is a
 _idm = njit(cache=True, inline="always")(idm_acceleration)
 _reach = njit(cache=True, inline="always")(reach_time)
 _accepts = njit(cache=True, inline="always")(rule_accepts)
+_ballistic = njit(cache=True, inline="always")(ballistic)
 
 
 class VehicleParams(NamedTuple):
@@ -394,11 +396,8 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             ai = a_buf[(k - vp_lag[i]) % n_buf, i]
         ai = ai * (1.0 if valid[i] else 0.0)
         w_a[b, i] = ai
-        vi = v[i]
-        vn = vi + ai * c_dt
-        tau = vi / max(-ai, 1e-9) if vn < 0 else c_dt
-        vn = max(vn, 0.0)
-        sn = s[i] + 0.5 * (vi + vn) * tau
+        d_s, vn = _ballistic(v[i], ai, c_dt)
+        sn = s[i] + d_s
         w_t_slow[b, i] = w_t_slow[b, i] + c_dt if vn < c_slow_speed else 0.0
         if valid[i]:
             s[i] = sn

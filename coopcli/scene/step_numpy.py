@@ -10,6 +10,7 @@ import numpy as np
 from coopcli.models.gap_acceptance import reach_time, rule_accepts
 from coopcli.models.idm import idm_acceleration
 from coopcli.scene.cav import earliest_arrival
+from coopcli.scene.kinematics import ballistic
 from coopcli.scene.perception import StepTables
 from coopcli.scene.step import BIG, ENTRY_SLACK, V_STAND, Maneuver, StepConsts, VehicleParams, World
 
@@ -125,10 +126,8 @@ def step_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     da = c.jerk_max * c.dt
     a_cav = np.clip(np.clip(a_cmd, w.a - da, w.a + da), -c.b_max_cav, c.a_max_cav)
     a = np.where(cav, a_cav, a_hdv) * valid
-    v_new = v + a * c.dt
-    tau = np.where(v_new < 0, v / np.maximum(-a, 1e-9), c.dt)
-    v_new = np.maximum(v_new, 0.0)
-    s_new = s + 0.5 * (v + v_new) * tau
+    d_s, v_new = ballistic(v, a, c.dt)
+    s_new = s + d_s
     w.a[:] = a
     w.t_slow[:] = np.where(v_new < c.slow_speed, w.t_slow + c.dt, 0.0)
     s[:] = np.where(valid, s_new, s)

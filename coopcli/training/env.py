@@ -55,6 +55,7 @@ from coopcli.scene.features import (
     leaders,
     next_zone,
 )
+from coopcli.scene.kinematics import ballistic
 from coopcli.scene.interactions import VALUE_DTYPE, Interactions, build_interactions
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.state import make_state
@@ -215,11 +216,7 @@ class MultiAgentEnv:
             sl = slice(e * n, (e + 1) * n)
             lead_j = self._leader_index(sim)
             ae = a[sl]
-            v_new = sim.v + ae * dt
-            halting = v_new < 0.0
-            tau = np.where(halting, sim.v / np.maximum(-ae, 1e-6), dt)
-            v_new = np.maximum(v_new, 0.0)
-            travelled[sl] = 0.5 * (sim.v + v_new) * tau
+            travelled[sl], v_new = ballistic(sim.v, ae, dt)  # THE integration (coopcli.scene.kinematics)
             sim.s = sim.s + travelled[sl]
             sim.v = v_new
             sim.t += dt
