@@ -6,8 +6,9 @@ For every shipped map and seed: simulate `--hold` seconds under the planner (a s
 take the plan the planner chose at that cycle, predict it over 12 s exactly as the planner did,
 and simulate the same 12 s with that plan held (re-sent every cycle; a reinserted slot is dropped
 from it). Compared per vehicle (while it is on the same trip in the simulation): the 2D position
-error at 2 / 5 / 12 s (median, p95, max) and the crossing order per zone (the vehicles entering
-the zone within the horizon in both, in the same order). Settings:
+error at 2 / 5 / 12 s (median, p95, max) and the crossing order per zone (agreement: the same
+vehicles entering the zone within the horizon, in the same order, wherever two or more
+enter in either). Settings:
 
 * cav_only: 100 % CAVs, latency 0 (the CAV-exact target: max <= 0.05 m at 5 s, <= 0.5 m at 12 s,
   order agreement 100 %);
@@ -75,7 +76,7 @@ def one_scene(m, planner_name: str, share: float, seed: int, latency: float, hol
         x, y, _ = idx.pose_xyh(pred.route, pred.s[0, :, kp])
         err = np.hypot(run.x[ks] - x, run.y[ks] - y)
         out["err"][tau] = np.where(same, err, np.nan)
-    # crossing order per zone: vehicles entering in both within the horizon, same order
+    # crossing order per zone: the vehicles entering within the horizon, in order, in both
     t0, t1 = run.t[k0], run.t[k0] + HORIZON
     for z in range(idx.n_zones):
         sim_t = np.full(st.n, np.inf)
@@ -88,12 +89,13 @@ def one_scene(m, planner_name: str, share: float, seed: int, latency: float, hol
                 if np.isfinite(te) and t0 < te <= t1:
                     sim_t[k] = te - t0
         pr_t = np.where(pred.zone_entry_t[0, :, z] > 0, pred.zone_entry_t[0, :, z], np.inf)
-        both = np.isfinite(sim_t) & np.isfinite(pr_t) & st.valid
-        if (np.isfinite(sim_t) | np.isfinite(pr_t)).sum() < 2 or both.sum() < 2:
-            continue
-        ids = np.nonzero(both)[0]
-        out["orders"].append(bool(np.array_equal(ids[np.argsort(sim_t[ids], kind="stable")],
-                                                 ids[np.argsort(pr_t[ids], kind="stable")])))
+        either = (np.isfinite(sim_t) | np.isfinite(pr_t)) & st.valid
+        if either.sum() < 2:
+            continue  # an order needs two vehicles
+        ids_s = np.nonzero(np.isfinite(sim_t) & st.valid)[0]
+        ids_p = np.nonzero(np.isfinite(pr_t) & st.valid)[0]
+        out["orders"].append(bool(np.array_equal(ids_s[np.argsort(sim_t[ids_s], kind="stable")],
+                                                 ids_p[np.argsort(pr_t[ids_p], kind="stable")])))
     # predicted vs realised time loss of the same vehicles over the same samples
     n_t = int(round(HORIZON / pdt))
     step = int(round(pdt / cfg.dt))
