@@ -46,14 +46,21 @@ def overlap(
     cb, sb = np.cos(heading_b), np.sin(heading_b)
     hla, hwa = 0.5 * np.asarray(length_a), 0.5 * np.asarray(width_a)
     hlb, hwb = 0.5 * np.asarray(length_b), 0.5 * np.asarray(width_b)
+    return ~separated(dx, dy, ca, sa, cb, sb, hla, hwa, hlb, hwb)
+
+
+def separated(dx, dy, ca, sa, cb, sb, hla, hwa, hlb, hwb):
+    """THE separating-axis test of two oriented rectangles: centre offset (dx, dy) [m] of b from a,
+    cos / sin of their headings, half lengths / widths [m]; True where an axis separates them.
+    Element-wise for numpy arrays and for the scalars of compiled kernels (the simulator's
+    collision kernel compiles this very function)."""
     # cos/sin of the relative heading: projections of b's axes on a's axes
     cab = np.abs(ca * cb + sa * sb)
     sab = np.abs(sa * cb - ca * sb)
     sep = np.abs(dx * ca + dy * sa) > hla + hlb * cab + hwb * sab  # a's length axis
-    sep |= np.abs(-dx * sa + dy * ca) > hwa + hlb * sab + hwb * cab  # a's width axis
-    sep |= np.abs(dx * cb + dy * sb) > hlb + hla * cab + hwa * sab  # b's length axis
-    sep |= np.abs(-dx * sb + dy * cb) > hwb + hla * sab + hwa * cab  # b's width axis
-    return ~sep
+    sep = sep | (np.abs(-dx * sa + dy * ca) > hwa + hlb * sab + hwb * cab)  # a's width axis
+    sep = sep | (np.abs(dx * cb + dy * sb) > hlb + hla * cab + hwa * sab)  # b's length axis
+    return sep | (np.abs(-dx * sb + dy * cb) > hwb + hla * sab + hwa * cab)  # b's width axis
 
 
 def pairwise_overlap(center: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray,

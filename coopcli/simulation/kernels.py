@@ -6,10 +6,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from coopcli.geometry.rectangles import separated
+
+_separated = njit(cache=True, inline="always")(separated)
+
 
 def _collide(x, y, c, sn, length, width, valid):
     """(P, 2) pairs i < j (row-major order) whose rectangles overlap (bounding-circle prefilter,
-    then the separating axis theorem of `coopcli.geometry.rectangles.overlap`); c, sn = cos, sin
+    then the separating axis test `coopcli.geometry.rectangles.separated`); c, sn = cos, sin
     of the headings."""
     n = x.shape[0]
     out = np.empty((n * (n - 1) // 2, 2), dtype=np.intp)
@@ -28,14 +32,7 @@ def _collide(x, y, c, sn, length, width, valid):
             if dx * dx + dy * dy > (ra + rb) ** 2:
                 continue
             hlb, hwb = 0.5 * length[b], 0.5 * width[b]
-            ca, sa, cb, sb = c[a], sn[a], c[b], sn[b]
-            cab = abs(ca * cb + sa * sb)
-            sab = abs(sa * cb - ca * sb)
-            sep = abs(dx * ca + dy * sa) > hla + hlb * cab + hwb * sab
-            sep = sep or abs(-dx * sa + dy * ca) > hwa + hlb * sab + hwb * cab
-            sep = sep or abs(dx * cb + dy * sb) > hlb + hla * cab + hwa * sab
-            sep = sep or abs(-dx * sb + dy * cb) > hwb + hla * sab + hwa * cab
-            if not sep:
+            if not _separated(dx, dy, c[a], sn[a], c[b], sn[b], hla, hwa, hlb, hwb):
                 out[k, 0], out[k, 1] = a, b
                 k += 1
     return out[:k]
