@@ -4,9 +4,10 @@ Run on one core:  taskset -c 0 .venv/bin/python bench/prediction.py
 Scene: the shipped main-road intersection (maps/main-road.json; a built-in crossing if missing),
 vehicles queued on all entries (40 % HDVs), B random consistent priority sets over conflicting
 CAV pairs. Drivers: IDM + rule gap acceptance, and MLP_acc + MLP_gap of the paper's size (2 x 16
-tanh, random weights). Every case runs with the default engine ("auto": the numba kernel when
-numba is importable) and with engine="numpy"; each is warmed up first, so numba's one compile (or
-cache load) per process is not timed. Prints a table of both, then as its last line JSON
+tanh, random weights). Every case runs with the default engine ("auto": IDM + rule -> the step
+engine, THE step of the simulator with the CAVs' controller; MLPs -> the features kernel), and the
+small ones (B * N <= 400) with engine="numpy" too; each is warmed up first, so numba's one compile
+(or cache load) per process is not timed. Prints a table of both, then as its last line JSON
 {"batch_ms": {"idm": {"B100_N10": ms, ...}, "mlp": {...}}} with the default engine's median per case.
 
 `--dt-error` instead measures the error of dt = 0.2 s against dt = 0.05 s (positions, zone
@@ -86,6 +87,9 @@ def random_sets(idx: SceneIndex, st: SceneState, b: int, rng: np.random.Generato
     return out
 
 
+NUMPY_MAX = 400  # B * N up to which the numpy engine is timed too (median of at most 3)
+
+
 def drivers(rng: np.random.Generator) -> dict[str, Driver]:
     return {
         "idm": Driver(IDM(), RuleGapAcceptance()),
@@ -118,7 +122,8 @@ def bench(repeats: int) -> dict:
                 st = queued_state(m, idx, n, rng)
                 sets = random_sets(idx, st, b, rng)
                 auto = _time(idx, st, sets, d, "auto", repeats)
-                ref = _time(idx, st, sets, d, "numpy", repeats)
+                # the numpy reference of the step engine is dense (B, N, N, Z): small cases only
+                ref = _time(idx, st, sets, d, "numpy", min(repeats, 3)) if b * n <= NUMPY_MAX else [float("nan")]
                 med = statistics.median(auto)
                 out[name][f"B{b}_N{n}"] = round(med, 2)
                 print(f"{name:5} {b:4d} {n:4d} {med:10.2f} {min(auto):8.2f} {statistics.median(ref):10.2f} {min(ref):8.2f}",
