@@ -18,6 +18,7 @@ import numpy as np
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver, DriverModel
+from coopcli.prediction.cost import SWITCH_COST, T_SLOW_SCALE
 from coopcli.scene.world import WorldModel
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.state import SceneState
@@ -32,8 +33,8 @@ class PlannerConfig:
     horizon: float = 12.0  # [s] prediction horizon
     dt: float = 0.2  # [s] prediction step
     keep_previous_for: float = 1.0  # [s] the previous best set applies this long in each prediction
-    switching_cost: float = 1.0  # [s] per ordered pair of the new crossing order not in the previous one
-    weight_time: float = 10.0  # [s] w_i = 1 + t_slow_i / weight_time
+    switching_cost: float = SWITCH_COST  # [s] per ordered pair of the new crossing order not in the previous one
+    weight_time: float = T_SLOW_SCALE  # [s] w_i = 1 + t_slow_i / weight_time
     candidate_cap: int = 100  # predictions per cycle at most (the deterministic budget)
     fifo_window: float = 6.0  # [s] FIFO orders a pair only when the first arrives within this time
     # (half the horizon: a full order of every pair in the scene is rarely fulfillable in 12 s)
