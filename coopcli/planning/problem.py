@@ -19,6 +19,7 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver, DriverModel
 from coopcli.prediction.cost import SWITCH_COST, T_SLOW_SCALE
+from coopcli.prediction.rollout import DT, HORIZON, KEEP_PREVIOUS_FOR
 from coopcli.scene.world import WorldModel
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.state import SceneState
@@ -30,9 +31,9 @@ CYCLE_BUDGET = 0.2  # [s] planner cycle (5 Hz, DESIGN.md); a slower cycle overru
 class PlannerConfig:
     """Every planner constant (DESIGN.md defaults)."""
 
-    horizon: float = 12.0  # [s] prediction horizon
-    dt: float = 0.2  # [s] prediction step
-    keep_previous_for: float = 1.0  # [s] the previous best set applies this long in each prediction
+    horizon: float = HORIZON  # [s] prediction horizon
+    dt: float = DT  # [s] prediction step
+    keep_previous_for: float = KEEP_PREVIOUS_FOR  # [s] the previous best set applies this long in each prediction
     switching_cost: float = SWITCH_COST  # [s] per ordered pair of the new crossing order not in the previous one
     weight_time: float = T_SLOW_SCALE  # [s] w_i = 1 + t_slow_i / weight_time
     candidate_cap: int = 100  # predictions per cycle at most (the deterministic budget)

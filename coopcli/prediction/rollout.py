@@ -48,6 +48,11 @@ from coopcli.scene.state import SceneState
 from coopcli.scene.world import WorldModel
 
 
+HORIZON = 12.0  # [s] prediction horizon (DESIGN.md)
+DT = 0.2  # [s] default prediction step (the simulator's planners predict at its dt: docs/prediction.md)
+KEEP_PREVIOUS_FOR = 1.0  # [s] the previous best set applies this long (DESIGN.md: delays)
+
+
 @dataclass(frozen=True)
 class Prediction:
     """B rollouts of N vehicles on T + 1 time samples t = 0, dt, ..., horizon (index 0 = the state).
@@ -107,9 +112,9 @@ def predict(
     candidate_sets: np.ndarray,
     driver: DriverModel,
     *,
-    horizon: float = 12.0,
-    dt: float = 0.2,
-    keep_previous_for: float = 1.0,
+    horizon: float = HORIZON,
+    dt: float = DT,
+    keep_previous_for: float = KEEP_PREVIOUS_FOR,
     previous_set: np.ndarray | None = None,
     previous_order: np.ndarray | None = None,
     previous_t_min: np.ndarray | None = None,
