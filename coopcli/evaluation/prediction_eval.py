@@ -50,8 +50,8 @@ from coopcli.labels.tracks import TracksError, prepare_tracks
 from coopcli.map.scenario import ScenarioMap
 from coopcli.models.protocol import DriverModel, GapFeatures
 from coopcli.prediction.rollout import predict
-from coopcli.prediction.scene_index import SceneIndex, build_scene_index
-from coopcli.prediction.state import make_state
+from coopcli.scene.index import SceneIndex, build_scene_index
+from coopcli.scene.state import make_state
 
 REPORT_AT = (2.0, 4.0, 6.0, 8.0, 10.0)  # [s]
 CV = "cv"

@@ -20,8 +20,8 @@ from coopcli.models.gap_acceptance import GapAcceptanceParams, RuleGapAcceptance
 from coopcli.models.idm import IDM, IDMParams
 from coopcli.models.protocol import Driver
 from coopcli.prediction.rollout import predict
-from coopcli.prediction.scene_index import SceneIndex, build_scene_index
-from coopcli.prediction.state import make_state
+from coopcli.scene.index import SceneIndex, build_scene_index
+from coopcli.scene.state import make_state
 
 SPAWN_CLEAR = 25.0  # [m] lane start that must be free to insert a vehicle
 NOISE_S = 0.05  # [m]

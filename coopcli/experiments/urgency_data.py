@@ -46,8 +46,8 @@ from coopcli.planning.constraints import conflicting_cavs, nc_lists
 from coopcli.planning.problem import default_prediction_driver
 from coopcli.planning.urgency import FEATURE_NAMES, urgency_features
 from coopcli.prediction.rollout import predict
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import SLOW_SPEED, SceneState
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import SLOW_SPEED, SceneState
 from coopcli.simulation.config import SimConfig
 from coopcli.simulation.run import SimRun
 from coopcli.simulation.simulate import scene_index, simulate_run

@@ -34,9 +34,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from coopcli.planning.constraints import conflicting_cavs, constraints_of, live_pair_zones, nc_lists
+from coopcli.planning.constraints import (
+    committed_pairs,
+    conflicting_cavs,
+    constraints_of,
+    live_pair_zones,
+    nc_lists,
+    with_committed,
+)
 from coopcli.planning.heur import HeurPlanner, order_by_urgency
-from coopcli.planning.planners import arrival_times, plan_cost
+from coopcli.planning.planners import arrival_times, plan_cost, predict_sets
 from coopcli.planning.problem import CYCLE_BUDGET, Constraints, Plan, Planner, PlannerConfig, PlanningProblem
 from coopcli.planning.urgency import UrgencyFn
 from coopcli.prediction.priority_sets import has_cycle
@@ -269,16 +276,17 @@ class OptPlanner(Planner):
             self._memory = None
             return Plan.empty(n, nc=st.nc)
         cand, changes, heur_at = self.candidates(problem, conf)
+        prev0 = problem.previous
+        # pairs a CAV can no longer give up stay in every candidate (else it rejects the plan)
+        committed = committed_pairs(idx, st, None if prev0 is None else prev0.priority, problem.world.cav)
+        cand = with_committed(cand, committed)
         if prm.realtime and self._ms_per_candidate is not None:
             left = prm.budget * 1e3 - (time.perf_counter() - t0) * 1e3
             keep = max(2 if heur_at is None else heur_at + 1, int(0.8 * left / self._ms_per_candidate))
             cand, changes = cand[:keep], changes[:keep]
         prev = problem.previous
         t1 = time.perf_counter()
-        pred = predict(idx, st, cand, problem.driver, horizon=cfg.horizon, dt=cfg.dt,
-                       keep_previous_for=cfg.keep_previous_for,
-                       previous_set=None if prev is None else prev.priority,
-                       previous_order=None if prev is None else prev.order)
+        pred = predict_sets(problem, cand, cfg, st)
         ms = (time.perf_counter() - t1) * 1e3 / len(cand)
         e = prm.ema
         self._ms_per_candidate = ms if self._ms_per_candidate is None else (1 - e) * self._ms_per_candidate + e * ms
@@ -297,15 +305,12 @@ class OptPlanner(Planner):
             live = live_pair_zones(idx, st)
             zone = idx.rp_zone[st.route[:, None], st.route[None, :]]  # (N, N, Kp)
             ex = pred.zone_exit_t[:, np.arange(n)[:, None, None], zone]  # (B, N, N, Kp) exit of i
-            late = np.any(live[None] & ~np.isfinite(ex), axis=-1) & cand & ~ok[:, None, None]
+            late = np.any(live[None] & ~np.isfinite(ex), axis=-1) & cand & ~ok[:, None, None] & ~committed[None]
             redo = np.nonzero(late.any(axis=(1, 2)))[0]
             if len(redo):
                 cand = cand.copy()
                 cand[redo] &= ~late[redo]
-                pred2 = predict(idx, st, cand[redo], problem.driver, horizon=cfg.horizon, dt=cfg.dt,
-                                keep_previous_for=cfg.keep_previous_for,
-                                previous_set=None if prev is None else prev.priority,
-                                previous_order=None if prev is None else prev.order)
+                pred2 = predict_sets(problem, cand[redo], cfg, st)
                 cost = cost.copy()
                 cost[redo] = plan_cost(pred2, problem, cfg, None if prev is None else prev.order)
                 ok = ok.copy()

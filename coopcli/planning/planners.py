@@ -7,11 +7,20 @@ from dataclasses import replace
 
 import numpy as np
 
-from coopcli.planning.constraints import conflicting_cavs, constraints_of, live_pair_zones, nc_lists
+from coopcli.planning.constraints import (
+    committed_pairs,
+    conflicting_cavs,
+    constraints_of,
+    live_pair_zones,
+    nc_lists,
+    rejected_sets,
+    with_committed,
+)
 from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem
 from coopcli.prediction.cost import predicted_stops, time_loss
 from coopcli.prediction.rollout import Prediction, predict
-from coopcli.prediction.state import SceneState
+from coopcli.scene.state import SceneState
+from coopcli.scene.world import t_min_table
 
 U_V_FLOOR = 0.1  # [m/s] arrival time u = d_stop / max(v, U_V_FLOOR) (DESIGN.md)
 FIFO_PRUNE_ROUNDS = 2  # re-predictions after dropping pairs whose first vehicle does not leave in the horizon
@@ -89,11 +98,37 @@ class FifoPlanner(Planner):
         return plan_single_set(problem, st, p, cfg)
 
 
+def predict_sets(problem: PlanningProblem, sets: np.ndarray, cfg: PlannerConfig, st: SceneState | None = None) -> Prediction:
+    """The planners' one prediction call: candidate sets (B, N, N) on the problem's scene (st: the
+    state with NC lists filled; default: computed), with the previous plan applied first."""
+    if st is None:
+        st = replace(problem.state, nc=nc_lists(problem.index, problem.state))
+    prev = problem.previous
+    prev_t_min = None
+    if prev is not None:
+        c = prev.constraints
+        n_z = max(problem.index.n_zones, 1)
+        prev_t_min = t_min_table(c.vehicle, c.zone, c.t_min, st.n, n_z) - problem.t
+    pred = predict(problem.index, st, sets, problem.driver, horizon=cfg.horizon, dt=cfg.dt,
+                   keep_previous_for=cfg.keep_previous_for,
+                   previous_set=None if prev is None else prev.priority,
+                   previous_order=None if prev is None else prev.order,
+                   previous_t_min=prev_t_min, previous_nc=None if prev is None else prev.nc, world=problem.world)
+    # a set a CAV would reject on receipt is no maneuver (the simulator aborts it for all)
+    rej = rejected_sets(problem.index, st, sets, pred, problem.world.cav, int(round(cfg.keep_previous_for / cfg.dt)),
+                        cfg.dt, None if prev is None else prev.priority)
+    return replace(pred, feasible=pred.feasible & ~rej) if rej.any() else pred
+
+
+def predict_plan(problem: PlanningProblem, p: np.ndarray, cfg: PlannerConfig) -> Prediction:
+    """The prediction of one priority set p (N, N) exactly as a planner computes it (benches, tests)."""
+    return predict_sets(problem, p[None], cfg)
+
+
 def warm_up_predict(problem: PlanningProblem, cfg: PlannerConfig) -> None:
     """One untimed prediction of the empty set (loads or compiles the rollout kernels)."""
     st = problem.state
-    predict(problem.index, replace(st, nc=nc_lists(problem.index, st)), np.zeros((1, st.n, st.n), dtype=bool),
-            problem.driver, horizon=cfg.horizon, dt=cfg.dt, keep_previous_for=cfg.keep_previous_for)
+    predict_sets(replace(problem, previous=None), np.zeros((1, st.n, st.n), dtype=bool), cfg)
 
 
 def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg: PlannerConfig) -> Plan:
@@ -103,18 +138,17 @@ def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg
     is predicted again (at most FIFO_PRUNE_ROUNDS times); a set that is still infeasible gives no
     maneuver (fallback)."""
     idx, n = problem.index, st.n
+    prev = problem.previous
+    committed = committed_pairs(idx, st, None if prev is None else prev.priority, problem.world.cav)
+    p = with_committed(p, committed)
     if not p.any():
         return Plan.empty(n, nc=st.nc)
     nc = st.nc
-    prev = problem.previous
     live = live_pair_zones(idx, st)
     zone = idx.rp_zone[st.route[:, None], st.route[None, :]]  # (N, N, Kp)
     n_pred = 0
     for _ in range(FIFO_PRUNE_ROUNDS + 1):
-        pred = predict(idx, st, p[None], problem.driver, horizon=cfg.horizon, dt=cfg.dt,
-                       keep_previous_for=cfg.keep_previous_for,
-                       previous_set=None if prev is None else prev.priority,
-                       previous_order=None if prev is None else prev.order)
+        pred = predict_sets(problem, p[None], cfg, st)
         n_pred += 1
         if pred.feasible[0]:
             cons = constraints_of(idx, st, p, pred, 0, problem.t)
@@ -122,7 +156,7 @@ def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg
         # a pair whose first vehicle does not leave the shared zone within the horizon cannot be
         # fulfilled and orders nothing yet: drop it and predict the rest once more
         ex = pred.zone_exit_t[0][np.arange(n)[:, None, None], zone]  # (N, N, Kp) exit of i
-        late = np.any(live & ~np.isfinite(ex), axis=-1) & p
+        late = np.any(live & ~np.isfinite(ex), axis=-1) & p & ~committed
         if not late.any():
             break
         p = p & ~late

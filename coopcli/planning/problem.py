@@ -18,8 +18,11 @@ import numpy as np
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver, DriverModel
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import SceneState
+from coopcli.prediction.cost import SWITCH_COST, T_SLOW_SCALE
+from coopcli.prediction.rollout import DT, HORIZON, KEEP_PREVIOUS_FOR
+from coopcli.scene.world import WorldModel
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import SceneState
 
 CYCLE_BUDGET = 0.2  # [s] planner cycle (5 Hz, DESIGN.md); a slower cycle overruns
 
@@ -28,11 +31,11 @@ CYCLE_BUDGET = 0.2  # [s] planner cycle (5 Hz, DESIGN.md); a slower cycle overru
 class PlannerConfig:
     """Every planner constant (DESIGN.md defaults)."""
 
-    horizon: float = 12.0  # [s] prediction horizon
-    dt: float = 0.2  # [s] prediction step
-    keep_previous_for: float = 1.0  # [s] the previous best set applies this long in each prediction
-    switching_cost: float = 1.0  # [s] per ordered pair of the new crossing order not in the previous one
-    weight_time: float = 10.0  # [s] w_i = 1 + t_slow_i / weight_time
+    horizon: float = HORIZON  # [s] prediction horizon
+    dt: float = DT  # [s] prediction step
+    keep_previous_for: float = KEEP_PREVIOUS_FOR  # [s] the previous best set applies this long in each prediction
+    switching_cost: float = SWITCH_COST  # [s] per ordered pair of the new crossing order not in the previous one
+    weight_time: float = T_SLOW_SCALE  # [s] w_i = 1 + t_slow_i / weight_time
     candidate_cap: int = 100  # predictions per cycle at most (the deterministic budget)
     fifo_window: float = 6.0  # [s] FIFO orders a pair only when the first arrives within this time
     # (half the horizon: a full order of every pair in the scene is rarely fulfillable in 12 s)
@@ -119,13 +122,15 @@ class Plan:
 class PlanningProblem:
     """What the edge server sees at time t [s]: the scene (HDVs with unknown routes: their
     candidate_routes hold every route of their lane), its index, the previous plan (None at start
-    or after an abort) and the model it predicts with."""
+    or after an abort), the model it predicts HDVs with and the world its CAVs live in (`world`:
+    their controller, predicted exactly)."""
 
     index: SceneIndex
     state: SceneState
     t: float
     previous: Plan | None = None
     driver: DriverModel = field(default_factory=default_prediction_driver)
+    world: WorldModel = WorldModel()  # the CAVs' controller and the world's rules (predicted exactly)
 
 
 class Planner(ABC):

@@ -2,7 +2,7 @@
 
 E scenes (one `SceneIndex` per map, one `SceneState` of N vehicles per scene) step together;
 inside a scene everything is one array expression over the vehicles (the prediction rollout's
-own feature code: `coopcli.prediction.features`), the loop runs over scenes only. Agents are
+own feature code: `coopcli.scene.features`), the loop runs over scenes only. Agents are
 flattened scene-major: agent k = scene k // N, vehicle k % N.
 
 Per step (dt = 0.2 s, the rollout's step), for every vehicle:
@@ -45,7 +45,7 @@ import numpy as np
 
 from coopcli.geometry.rectangles import pair_overlap
 from coopcli.models.protocol import ACC_FEATURE_NAMES, ALL_ACC_INPUTS, ALL_GAP_INPUTS, GapModel, model_inputs
-from coopcli.prediction.features import (
+from coopcli.scene.features import (
     acc_features,
     conflict_view,
     follow_up,
@@ -55,9 +55,10 @@ from coopcli.prediction.features import (
     leaders,
     next_zone,
 )
-from coopcli.prediction.interactions import VALUE_DTYPE, Interactions, build_interactions
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import make_state
+from coopcli.scene.kinematics import ballistic
+from coopcli.scene.interactions import VALUE_DTYPE, Interactions, build_interactions
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import make_state
 from coopcli.simulation.scenario_sampling import reinsert_position, sample_scenario
 
 N_FEATURES = 9
@@ -215,11 +216,7 @@ class MultiAgentEnv:
             sl = slice(e * n, (e + 1) * n)
             lead_j = self._leader_index(sim)
             ae = a[sl]
-            v_new = sim.v + ae * dt
-            halting = v_new < 0.0
-            tau = np.where(halting, sim.v / np.maximum(-ae, 1e-6), dt)
-            v_new = np.maximum(v_new, 0.0)
-            travelled[sl] = 0.5 * (sim.v + v_new) * tau
+            travelled[sl], v_new = ballistic(sim.v, ae, dt)  # THE integration (coopcli.scene.kinematics)
             sim.s = sim.s + travelled[sl]
             sim.v = v_new
             sim.t += dt
@@ -354,7 +351,7 @@ class MultiAgentEnv:
 
 def scenes_from_maps(maps: list, repeat: int = 1) -> list[Scene]:
     """One `Scene` per map (ScenarioMap), each repeated `repeat` times (E = len(maps) * repeat)."""
-    from coopcli.prediction.scene_index import build_scene_index
+    from coopcli.scene.index import build_scene_index
 
     out = []
     for m in maps:

@@ -11,8 +11,8 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver
 from coopcli.prediction.rollout import predict
-from coopcli.prediction.scene_index import build_scene_index
-from coopcli.prediction.state import make_state
+from coopcli.scene.index import build_scene_index
+from coopcli.scene.state import make_state
 
 MAPS = Path(__file__).resolve().parents[2] / "maps"
 

@@ -121,7 +121,7 @@ def test_entry_on_observed_matches_zone_entry_on_the_own_route_and_follows_share
     from coopcli.labels.events import conflict_events, route_divergence
     from coopcli.labels.tracks import prepare_tracks
     from coopcli.prediction.rollout import predict
-    from coopcli.prediction.scene_index import build_scene_index
+    from coopcli.scene.index import build_scene_index
 
     m, path = recording
     tr = prepare_tracks(pd.read_parquet(path), m)

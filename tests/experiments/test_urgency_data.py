@@ -21,8 +21,8 @@ from coopcli.experiments.urgency_data import (
 )
 from coopcli.planning.problem import default_prediction_driver
 from coopcli.planning.urgency import load_urgency_model
-from coopcli.prediction.scene_index import build_scene_index
-from coopcli.prediction.state import make_state
+from coopcli.scene.index import build_scene_index
+from coopcli.scene.state import make_state
 from tests.conftest import REPO
 from tests.prediction import scenes as S
 

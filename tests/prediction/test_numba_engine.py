@@ -1,6 +1,7 @@
-"""The numba time loop (`predict(..., engine="numba")`) against the numpy reference.
+"""The compiled engines (`predict(..., engine="numba")`) against their numpy references.
 
-Rule-based drivers (IDM + rule gap acceptance) agree bit for bit. The kernel evaluates the MLPs
+IDM + rule gap acceptance runs the step engine (`scene.step` vs `scene.step_numpy`): bit for bit.
+The other drivers run the features engine (`rollout_numba` vs `_rollout_numpy`). The kernel evaluates the MLPs
 with an exact tanh (within 1 ulp of np.tanh), the numpy path with a Pade approximant (|error| <
 1e-4): MLP drivers are compared with the numpy path switched to np.tanh (then only the
 dot-product order and tanh's last bit differ) to 1e-4 with identical flags, and with the default
@@ -21,8 +22,8 @@ from coopcli.models.mlp import MLP, MLPAcc, MLPGap
 from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, GAP_INPUT_SETS, Driver
 from coopcli.prediction.priority_sets import from_pairs
 from coopcli.prediction.rollout import predict
-from coopcli.prediction.scene_index import build_scene_index
-from coopcli.prediction.state import make_state
+from coopcli.scene.index import build_scene_index
+from coopcli.scene.state import make_state
 
 from . import scenes as S
 from .random_scenes import random_sets, random_state
@@ -213,7 +214,8 @@ def test_invalid_slots_and_a_general_idm_exponent():
 
 
 class _Custom:
-    """A driver the kernel does not know: auto falls back to numpy, numba refuses."""
+    """A driver no engine is registered for: auto and numba refuse it (no silent fallback), numpy runs
+    it in the generic loop over the DriverModel protocol."""
 
     def __init__(self):
         self.inner = Driver(IDM(), RuleGapAcceptance())
@@ -228,11 +230,12 @@ class _Custom:
 def test_engine_selection():
     c = _MAPS["crossing"]
     veh = [("main", S.s_before(c, "z0", "main", 40.0), V), ("side", S.s_before(c, "z0", "side", 10.0), 2.0)]
-    auto = _run(c, veh, {}, _Custom(), "auto")
+    generic = _run(c, veh, {}, _Custom(), "numpy")
+    assert generic.t_min is None  # the features loop (IDM + rule through the protocol)
     ref = _run(c, veh, {}, DRIVERS["idm"], "numpy")
-    assert np.array_equal(auto.s, ref.s)
-    with pytest.raises(ValueError, match="not supported"):
-        _run(c, veh, {}, _Custom(), "numba")
+    for engine in ("auto", "numba"):
+        with pytest.raises(ValueError, match="not supported"):
+            _run(c, veh, {}, _Custom(), engine)
     with pytest.raises(ValueError, match="engine"):
         _run(c, veh, {}, DRIVERS["idm"], "cuda")
     deep = Driver(IDM(), MLPGap(MLP.random(4, 1, np.random.default_rng(0), hidden=(8, 8, 8))))

@@ -91,7 +91,7 @@ def test_standing_just_past_the_stop_line_waits_for_the_vehicle_in_the_zone(shar
 def test_a_cav_does_not_give_up_a_priority_it_cannot_yield_any_more():
     """<0, 1> in one zone: dropping the pair is refused while CAV 0 cannot stop before the zone at
     b_reject (or is in it), accepted while it still can, and when CAV 1 has left the zone."""
-    from coopcli.simulation.cav import CAVParams, revokes_commitment
+    from coopcli.scene.cav import CAVParams, revokes_commitment
 
     p = CAVParams()
     i_stop, i_target = np.array([[50.0], [50.0]]), np.array([[60.0], [60.0]])

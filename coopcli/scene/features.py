@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopcli.models.protocol import ALL_ACC_INPUTS, ALL_GAP_INPUTS, AccFeatures, GapFeatures
-from coopcli.prediction.interactions import Interactions
-from coopcli.prediction.scene_index import SceneIndex
+from coopcli.scene.interactions import Interactions
+from coopcli.scene.index import SceneIndex
 
 _BIG = 1e9  # [m] stands for "nothing there" in masked minima (cheaper than np.where)
 

@@ -48,7 +48,7 @@ class SceneIndex:
     s_b with sh_lo[a, b] <= s_b <= sh_hi[a, b] is on route a's path at s_a = s_b + sh_off[a, b].
     nz_stop / nz_target / nz_valid (R, M): for a front bumper at grid sample m of the route, the
     stop and target line of the next zone (the first whose target line is ahead) and whether there is one.
-    zone_ids (Z,), route_ids (R,).
+    zone_ids (Z,), route_ids (R,). s_exit (R,) [m]: each route's exit border.
     """
 
     ds: float
@@ -82,6 +82,7 @@ class SceneIndex:
     nz_valid: np.ndarray
     zone_ids: tuple[str, ...]
     route_ids: tuple[str, ...]
+    s_exit: np.ndarray | None = None  # (R,) [m] where each route leaves the scene (its exit border)
 
     @property
     def grid_vmax32(self) -> np.ndarray:
@@ -269,6 +270,7 @@ def build_scene_index(m: ScenarioMap, ds: float = 0.5) -> SceneIndex:
         rp_valid=rp_valid, sh_valid=sh_valid, sh_lo=sh_lo, sh_hi=sh_hi, sh_off=sh_off,
         nz_stop=nz_stop, nz_target=nz_target, nz_valid=nz_valid,
         zone_ids=tuple(z.id for z in zones), route_ids=tuple(r.id for r in routes),
+        s_exit=np.array([r.s_exit for r in routes], dtype=np.float64),
     )
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, vectorize
 
 
 @dataclass(frozen=True)
@@ -48,14 +49,20 @@ class CAVParams:
             raise ValueError("follow_up must not exceed critical_gap")
 
 
-def earliest_arrival(d: np.ndarray, v: np.ndarray, a: float, v_cap: np.ndarray) -> np.ndarray:
-    """Shortest time [s] to cover d >= 0 [m] from speed v accelerating at a up to v_cap (arrays)."""
-    d = np.maximum(d, 0.0)
-    v_cap = np.maximum(v_cap, v)
+def earliest_time(d: float, v: float, a: float, v_cap: float) -> float:
+    """THE earliest arrival [s]: the shortest time to cover d [m] (negative: 0) from speed v [m/s]
+    accelerating at a [m/s^2] up to v_cap [m/s] (scalars; compiled into the step)."""
+    d = max(d, 0.0)
+    v_cap = max(v_cap, v)
     d_acc = (v_cap * v_cap - v * v) / (2.0 * a)
-    t_short = (np.sqrt(v * v + 2.0 * a * d) - v) / a
-    t_long = (v_cap - v) / a + (d - d_acc) / np.maximum(v_cap, 1e-6)
-    return np.where(d <= d_acc, t_short, t_long)
+    if d <= d_acc:
+        return (np.sqrt(v * v + 2.0 * a * d) - v) / a
+    return (v_cap - v) / a + (d - d_acc) / max(v_cap, 1e-6)
+
+
+earliest_time_jit = njit(cache=True, inline="always")(earliest_time)
+# the same function over broadcast arrays (a compiled ufunc)
+earliest_arrival = vectorize(cache=True)(earliest_time)
 
 
 def rejects(p: CAVParams, t: float, front: np.ndarray, rear: np.ndarray, v: np.ndarray, v_cap: np.ndarray,
@@ -94,10 +101,17 @@ def revokes_commitment(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.
     (conflict[i, j, z], true routes) that neither has left, i cannot stop before its stop line there
     at b_reject any more (or is past it), and the new set drops the pair (new[i, j] False).
 
-    front, rear, v (N,) [m, m, m/s]; i_stop, i_target (N, Z) [m] each vehicle's own lines."""
-    d = i_stop - front[:, None]  # (N, Z)
-    committed = (v[:, None] ** 2 / (2.0 * p.b_reject) > d) & (rear[:, None] <= i_target)
-    open_j = rear[:, None] <= i_target  # (N, Z): j has not left the zone
-    # lost[i, j, z]: i's priority over j in z is taken away while i is committed to z
-    lost = (old & ~new)[..., None] & conflict & committed[:, None, :] & open_j[None, :, :]
-    return lost.any(axis=(1, 2))
+    front, rear, v (..., N) [m, m, m/s] (a leading batch of candidate states broadcasts with new
+    (..., N, N)); i_stop, i_target (N, Z) [m] each vehicle's own lines."""
+    return lost_priorities(p, front, rear, v, i_stop, i_target, conflict, old, new).any(axis=-1)
+
+
+def lost_priorities(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.ndarray, i_stop: np.ndarray,
+                    i_target: np.ndarray, conflict: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """(..., N, N) bool: the pairs <i, j> of `revokes_commitment` (arguments as there)."""
+    d = i_stop - front[..., :, None]  # (..., N, Z)
+    committed = (v[..., :, None] ** 2 / (2.0 * p.b_reject) > d) & (rear[..., :, None] <= i_target)
+    open_j = rear[..., :, None] <= i_target  # (..., N, Z): j has not left the zone
+    # lost[..., i, j, z]: i's priority over j in z is taken away while i is committed to z
+    lost = (old & ~new)[..., None] & conflict & committed[..., :, None, :] & open_j[..., None, :, :]
+    return lost.any(axis=-1)

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopcli.prediction.scene_index import SceneIndex
-from coopcli.prediction.state import SceneState
+from coopcli.scene.index import SceneIndex
+from coopcli.scene.state import SceneState
 
 PAD = 1e6  # [m] line position of padding entries: far behind every vehicle
 VALUE_DTYPE = np.float32  # the rollout's dtype: tiny per-step arrays, float32 halves the memory traffic
