@@ -25,7 +25,7 @@ judges every recording once, 36 instead of 12.
 Prints one table per map (association share, label counts, gap-acceptance accuracy of the per-map
 and the pooled MLP_gap beside the majority class and the critical-gap rule, with a 90 % bootstrap
 interval by recording of the margin over the better baseline, the reference classifiers of
-`gap_reference.py` under the same folds (boosted trees on MLP_gap's four paper inputs, with the
+`coopcli/evaluation/gap_reference.py` under the same folds (boosted trees on MLP_gap's four paper inputs, with the
 follow-up flag, the rule with t_c fitted on the training folds; not part of the verdict), RMSE@10 s learned / idm / cv,
 crossing-order accuracy learned / idm / arrival order in both route modes) and, as the LAST line,
 one JSON object: `{"association_min": x, "gap_beats_baselines": {map: bool}, "gap_accuracy": {...},
@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import subprocess
 import sys
 import tempfile
@@ -55,7 +54,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/pinning.py
 
 MAPS = ("main-road", "t-junction", "right-before-left", "roundabout-3", "roundabout-4", "roundabout-5", "narrowing")
 FORMAT = {"main-road": "ind", "right-before-left": "ind", "t-junction": "interaction", "narrowing": "interaction",
@@ -129,7 +128,7 @@ def evaluate_map(name: str, work: Path, models: Path, known_routes: bool) -> dic
 def train_models(work: Path, names: list[str], epochs: int, seed: int, synth_seed: int, n_train: int, n_test: int,
                  rec_min: float, out: Path, gap_weight_decay: float) -> dict:
     """MLP_gap and MLP_acc on the training labels of `names`, saved to out/gap, out/acc."""
-    from coopcli.models.train_mlp import TrainConfig, save_trained, train_acc, train_gap
+    from coopcli.training.train_mlp import TrainConfig, save_trained, train_acc, train_gap
 
     dirs = [work / "labels" / "train" / n for n in names]
     cfg = TrainConfig(epochs=epochs, seed=seed)
@@ -158,85 +157,24 @@ def train_models(work: Path, names: list[str], epochs: int, seed: int, synth_see
     return val
 
 
-def _rec_order(rec_id: str) -> tuple:
-    """Natural order of recording ids ("rdb1_2" before "rdb1_10")."""
-    m = re.search(r"(\d+)$", rec_id)
-    return (rec_id[: m.start()], int(m.group(1))) if m else (rec_id, -1)
-
-
-def _bootstrap(acc: dict, test, model: str, rng) -> list[float]:
-    """90 % interval of (model - the better baseline) over 1000 resamples of whole recordings (their
-    samples are correlated); acc: `gap_accuracy` per recording."""
-    import numpy as np
-
-    from coopcli.evaluation.prediction_eval import OVERALL
-
-    recs = sorted(k for k in acc if k != OVERALL)
-    if not recs:
-        return []
-    n = np.array([acc[r]["samples"] for r in recs], float)
-    pos = test.groupby(test["recording_id"].astype(str))["i_first"].sum().reindex(recs).to_numpy(float)
-    hits = {k: np.array([acc[r][k] for r in recs]) * n for k in (model, "critical_gap")}
-    diffs = []
-    for _ in range(1000):
-        k = rng.integers(0, len(recs), len(recs))
-        tot = n[k].sum()
-        share = pos[k].sum() / tot
-        best = max(hits["critical_gap"][k].sum() / tot, share, 1 - share)
-        diffs.append(hits[model][k].sum() / tot - best)
-    return [round(float(q), 3) for q in np.percentile(diffs, [5, 95])]
-
-
 def per_map_gap(name: str, work: Path, epochs: int, seed: int, n_test: int) -> dict:
     """MLP_gap of this map alone ("per map", as a user with recordings of one site would train), by
-    k-fold cross-validation over ALL its recordings: the recordings in natural order cut into blocks
-    of `n_test` (the last block is the held-out split), each block's gap samples predicted by a
-    model trained on the other blocks only. Accuracy over all recordings beside the baselines on
-    the same samples, and a 90 % bootstrap interval by recording of (MLP_gap - better baseline).
-    Besides, on the held-out split alone: the last fold's model and the pooled model."""
-    import numpy as np
+    k-fold cross-validation over ALL its recordings (`coopcli.evaluation.cross_validation`): blocks
+    of `n_test` recordings, the last block the held-out split, on which the last fold's model and
+    the pooled model are also scored alone."""
     import pandas as pd
 
-    from coopcli.evaluation.prediction_eval import OVERALL, gap_accuracy, gap_accuracy_of, gap_decisions
+    from coopcli.evaluation.cross_validation import cross_validate_gap
     from coopcli.models.model_files import load_model
-    from coopcli.models.train_mlp import TrainConfig, save_trained, train_gap
-    from gap_reference import cv_reference
+    from coopcli.training.train_mlp import TrainConfig
 
     parts = {p: pd.read_parquet(work / "labels" / p / name / "gap.parquet") for p in ("train", "test")}
     acc_ids = [pd.read_parquet(work / "labels" / p / name / "acc.parquet", columns=["recording_id"])["recording_id"]
                for p in ("train", "test")]  # every recording has acceleration samples, not all have gap samples
-    recs = sorted({str(r) for ids in acc_ids for r in ids.unique()}, key=_rec_order)
-    fold_of = {r: k // n_test for k, r in enumerate(recs)}
+    recs = sorted({str(r) for ids in acc_ids for r in ids.unique()})
     gap = pd.concat(parts.values(), ignore_index=True)
-    fold = gap["recording_id"].astype(str).map(fold_of).to_numpy()
-    n_folds = max(fold_of.values()) + 1
-    pred = gap_decisions(gap, {})  # the critical-gap rule; "per_map" filled fold by fold
-    pred["per_map"] = np.zeros(len(gap), bool)
-    kept = []
-    for k in range(n_folds):
-        d = work / "cv" / name / f"fold{k}"
-        d.mkdir(parents=True, exist_ok=True)
-        gap[fold != k].to_parquet(d / "gap.parquet")
-        tr = train_gap([d], TrainConfig(epochs=epochs, seed=seed))
-        save_trained(tr, d / "gap")
-        kept.append(tr.meta["validation"]["epoch_kept"])
-        sel = fold == k
-        if sel.any():
-            pred["per_map"][sel] = gap_decisions(gap[sel], {"m": load_model(d / "gap").model})["m"]
-    ref, ref_info = cv_reference(gap, fold)
-    cv = gap_accuracy_of(gap, {**pred, **ref})
-    test = parts["test"]
-    last = load_model(work / "cv" / name / f"fold{n_folds - 1}" / "gap").model
-    held = gap_accuracy(test, {"per_map": last, "pooled": load_model(work / "models" / "gap").model})
-    rng = np.random.default_rng(0)
-    return {
-        "accuracy": {k: cv.get(OVERALL, {}).get(k) for k in ("per_map", "majority_class", "critical_gap")},
-        "samples": int(len(gap)), "samples_i_first": int(gap["i_first"].sum()), "recordings": len(recs), "folds": n_folds, "epoch_kept": kept,
-        "ci90": {"per_map": _bootstrap(cv, gap, "per_map", rng)},
-        "reference": {**{k: cv.get(OVERALL, {}).get(k) for k in ref}, **ref_info},
-        "held_out": {k: held.get(OVERALL, {}).get(k) for k in ("per_map", "pooled", "majority_class", "critical_gap")},
-        "held_out_ci90": {m: _bootstrap(held, test, m, rng) for m in ("per_map", "pooled")},
-    }
+    return cross_validate_gap(gap, recs, n_test, TrainConfig(epochs=epochs, seed=seed), work / "cv" / name,
+                              held_out=parts["test"], pooled=load_model(work / "models" / "gap").model)
 
 
 def _f(x, nd: int = 3) -> str:
@@ -262,7 +200,7 @@ def report(p: dict, ev: dict, kn: dict, pm: dict) -> tuple[str, bool]:
         f"  gap acceptance, {pm['folds']}-fold CV over all {pm['recordings']} recordings ({pm['samples']} samples): MLP_gap of "
         f"this map {_f(pa['per_map'])} (90 % CI of the margin over the better baseline, by recording: {pm['ci90'].get('per_map')}); "
         f"majority {_f(pa['majority_class'])}  critical gap {_f(pa['critical_gap'])}  -> {'beats both' if beats else 'DOES NOT beat both'}",
-        f"  gap reference, same CV (bench/gap_reference.py): boosted trees on MLP_gap's 4 inputs {_f(rf['boosting_4'])}, "
+        f"  gap reference, same CV (evaluation/gap_reference.py): boosted trees on MLP_gap's 4 inputs {_f(rf['boosting_4'])}, "
         f"with the follow-up flag {_f(rf['boosting_4_follow_up'])}; critical gap with t_c fitted on the training folds "
         f"{_f(rf['critical_gap_fitted'])} (t_c {rf['fitted_t_c']} s)",
         f"  gap acceptance, held-out {te['recordings']} recordings only: MLP_gap of this map (last fold) {_f(ho['per_map'])} "

@@ -79,7 +79,7 @@ def extract_labels_cmd(
 def label_folders(paths: list[Path]) -> list[Path]:
     """Labels folders from a list of paths: a folder with gap.parquet is one; any other folder stands
     for every labels folder below it (sorted), so `coop train gap labels/` trains on all maps."""
-    from coopcli.models.train_mlp import TrainingError
+    from coopcli.training.train_mlp import TrainingError
 
     out: list[Path] = []
     for p in paths:
@@ -96,7 +96,7 @@ def label_folders(paths: list[Path]) -> list[Path]:
 def _train(kind: str, labels: list[Path], output: Path, force: bool, epochs: int, seed: int,
            weight_decay: Optional[float] = None, per_decision: bool = False, inputs: str = GapInputs.follow_up.value,
            refit: Optional[bool] = None) -> None:
-    from coopcli.models.train_mlp import TrainConfig, save_trained, train_acc, train_gap
+    from coopcli.training.train_mlp import TrainConfig, save_trained, train_acc, train_gap
 
     check_output(output, force)
     labels = label_folders(labels)

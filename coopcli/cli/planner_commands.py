@@ -52,7 +52,8 @@ def train_urgency_cmd(
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
 ) -> None:
     """Train MLP_urg (HEUR's urgency) on the pairwise target u(x_i) - u(x_j)."""
-    from coopcli.experiments.urgency_data import UrgencyTrainConfig, read_urgency_data, train_urgency
+    from coopcli.experiments.urgency_data import read_urgency_data
+    from coopcli.training.urgency import UrgencyTrainConfig, train_urgency
     from coopcli.planning.urgency import save_urgency_model
 
     check_output(output, force)

@@ -15,20 +15,12 @@ One Parquet part per run (`<out>/part-<run>.parquet`, written atomically): a rer
 parts already there (resumable); runs go in parallel with joblib. `pandas.read_parquet(out)`
 reads the whole set.
 
-Fit (`train_urgency`, torch imported inside): the paper's 2 x 16 tanh network u(x), trained on
-the pairwise target: loss = mean((u(x_i) - u(x_j) - label)^2) over the rows where at least one
-order is feasible (`rows="any"`, default) or both (`rows="both"`). Where only one order is
-feasible (a collision or an unfulfilled pair in the other: about half the draws, mostly a far
-vehicle put first), its time loss is no cost of that order, so the label is moved to favour the
-feasible order by at least `infeasible_margin` = 1 s. Inputs
-normalized with the training mean/std, the target divided by its std while training (multiplied
-back into the last layer, so u is in seconds). Validation split by run (runs are correlated).
+Fit: `coopcli.training.urgency.train_urgency` (the one supervised loop of `coopcli.training`).
 """
 
 from __future__ import annotations
 
 import functools
-import hashlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -40,7 +32,6 @@ from coopcli.errors import CoopError
 from coopcli.fileio import atomic_write
 from coopcli.map.scenario import ScenarioMap
 from coopcli.map.scenario_io import load_scenario
-from coopcli.models.mlp import MLP
 from coopcli.models.protocol import DriverModel
 from coopcli.planning.constraints import conflicting_cavs, nc_lists
 from coopcli.planning.problem import default_prediction_driver
@@ -201,113 +192,3 @@ def read_urgency_data(paths: Sequence[Path]) -> pd.DataFrame:
     if missing:
         raise UrgencyDataError(f"urgency data lacks columns {sorted(missing)}")
     return df
-
-
-# --- fit
-
-
-@dataclass(frozen=True)
-class UrgencyTrainConfig:
-    epochs: int = 200
-    lr: float = 3e-3
-    batch_size: int = 256
-    val_fraction: float = 0.2
-    seed: int = 0
-    rows: str = "any"  # "any": rows with at least one feasible order; "both": both feasible
-    infeasible_margin: float = 1.0  # [s] a row with one feasible order favours it by at least this
-
-    def __post_init__(self) -> None:
-        if self.epochs < 1 or self.batch_size < 1 or not (0 < self.val_fraction < 1) or not self.lr > 0:
-            raise ValueError("epochs, batch_size >= 1, 0 < val_fraction < 1, lr > 0")
-        if self.rows not in ("any", "both") or self.infeasible_margin < 0:
-            raise ValueError('rows must be "any" or "both", infeasible_margin >= 0')
-
-
-def training_targets(df: pd.DataFrame, cfg: UrgencyTrainConfig) -> tuple[pd.DataFrame, np.ndarray]:
-    """The rows used and their targets u_i - u_j [s] (see the module docstring)."""
-    fi, fj = df["feasible_ij"].to_numpy(bool), df["feasible_ji"].to_numpy(bool)
-    keep = (fi & fj) if cfg.rows == "both" else (fi | fj)
-    y = df["label"].to_numpy(float).copy()
-    m = cfg.infeasible_margin
-    y = np.where(fi & ~fj, np.maximum(y, m), np.where(fj & ~fi, np.minimum(y, -m), y))
-    return df[keep], y[keep]
-
-
-def data_fingerprint(df: pd.DataFrame) -> str:
-    return hashlib.sha256(pd.util.hash_pandas_object(df, index=False).values.tobytes()).hexdigest()
-
-
-def train_urgency(df: pd.DataFrame, cfg: UrgencyTrainConfig = UrgencyTrainConfig(),
-                  on_epoch: Callable[[int, int, float], None] | None = None) -> tuple[MLP, dict]:
-    """Fit MLP_urg on the pairwise target; returns the numpy MLP (u in seconds) and metadata."""
-    import torch
-
-    use, y = training_targets(df, cfg)
-    runs = np.unique(use["run"].to_numpy())
-    if len(use) < 10 or len(runs) < 2:
-        raise UrgencyDataError(f"{len(use)} usable rows from {len(runs)} runs: need >= 10 rows from >= 2 runs")
-    rng = np.random.default_rng(cfg.seed)
-    n_val = max(1, int(round(cfg.val_fraction * len(runs))))
-    val_runs = set(rng.choice(runs, n_val, replace=False).tolist())
-    is_val = use["run"].isin(val_runs).to_numpy()
-    xi = use[[f"{f}_i" for f in FEATURE_NAMES]].to_numpy(float)
-    xj = use[[f"{f}_j" for f in FEATURE_NAMES]].to_numpy(float)
-    tr = ~is_val
-    both = np.concatenate([xi[tr], xj[tr]])
-    mean, std = both.mean(axis=0), np.maximum(both.std(axis=0), 1e-6)
-    scale = max(float(np.std(y[tr])), 1e-6)
-
-    torch.manual_seed(cfg.seed)
-    torch.set_num_threads(1)
-    net = torch.nn.Sequential(torch.nn.Linear(4, 16), torch.nn.Tanh(), torch.nn.Linear(16, 16), torch.nn.Tanh(),
-                              torch.nn.Linear(16, 1)).double()
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-
-    def tens(a: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(np.ascontiguousarray(a))
-
-    ti, tj = tens((xi[tr] - mean) / std), tens((xj[tr] - mean) / std)
-    ty = tens(y[tr] / scale)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    loss_v = float("nan")
-    for ep in range(cfg.epochs):
-        perm = torch.randperm(len(ty), generator=gen)
-        total = 0.0
-        for k in range(0, len(ty), cfg.batch_size):
-            b = perm[k:k + cfg.batch_size]
-            d = net(ti[b])[:, 0] - net(tj[b])[:, 0]
-            loss = torch.mean((d - ty[b]) ** 2)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(b)
-        loss_v = total / len(ty)
-        if on_epoch is not None:
-            on_epoch(ep + 1, cfg.epochs, loss_v)
-    lin = [m for m in net if isinstance(m, torch.nn.Linear)]
-    ws = [m.weight.detach().numpy().T.copy() for m in lin]
-    bs = [m.bias.detach().numpy().copy() for m in lin]
-    ws[-1] *= scale
-    bs[-1] = np.zeros_like(bs[-1])  # the output bias cancels in u_i - u_j
-    mlp = MLP(tuple(ws), tuple(bs), mean, std)
-
-    def metrics(sel: np.ndarray) -> dict:
-        if not sel.any():
-            return {}
-        d = mlp(xi[sel])[:, 0].astype(float) - mlp(xj[sel])[:, 0].astype(float)
-        clear = np.abs(y[sel]) > 0.1
-        return {"rows": int(sel.sum()), "mse": float(np.mean((d - y[sel]) ** 2)),
-                "baseline_mse": float(np.mean(y[sel] ** 2)),
-                "order_accuracy": float(np.mean(np.sign(d[clear]) == np.sign(y[sel][clear]))) if clear.any() else None}
-
-    meta = {
-        "training": {"rows_total": int(len(df)), "rows_used": int(len(use)), "runs": int(len(runs)),
-                     "val_runs": sorted(int(r) for r in val_runs), "target_scale": scale,
-                     "rows": cfg.rows, "infeasible_margin": cfg.infeasible_margin, "epochs": cfg.epochs, "lr": cfg.lr, "batch_size": cfg.batch_size, "seed": cfg.seed,
-                     "final_train_loss": loss_v, "torch": torch.__version__,
-                     "data_sha256": data_fingerprint(df)},
-        "validation": metrics(is_val), "train_metrics": metrics(tr),
-        "note": "baseline_mse: predicting u_i - u_j = 0; order_accuracy: sign of u_i - u_j vs the target "
-                "(rows with |target| > 0.1 s)",
-    }
-    return mlp, meta

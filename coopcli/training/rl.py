@@ -297,7 +297,7 @@ def run_training(label_dirs: list[Path], maps: list, gap, output: Path, *, gail:
 
     from coopcli.models.model_files import save_model
     from coopcli.models.protocol import ACC_FEATURE_NAMES
-    from coopcli.models.train_mlp import load_tables
+    from coopcli.training.train_mlp import load_tables
     from coopcli.training.env import EnvConfig, scenes_from_maps
 
     env_cfg = env_cfg or EnvConfig()

@@ -12,17 +12,15 @@ from coopcli.experiments.urgency_data import (
     COLUMNS,
     PART,
     UrgencyDataConfig,
-    UrgencyTrainConfig,
     generate_urgency_data,
     pair_labels,
     read_urgency_data,
-    train_urgency,
-    training_targets,
 )
 from coopcli.planning.problem import default_prediction_driver
 from coopcli.planning.urgency import load_urgency_model
 from coopcli.prediction.scene_index import build_scene_index
 from coopcli.prediction.state import make_state
+from coopcli.training.urgency import UrgencyTrainConfig, train_urgency, training_targets
 from tests.conftest import REPO
 from tests.prediction import scenes as S
 

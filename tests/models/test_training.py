@@ -13,7 +13,7 @@ from coopcli.evaluation.synthetic import synthetic_tracks  # noqa: E402
 from coopcli.labels import extract_labels, write_labels  # noqa: E402
 from coopcli.models.mlp import MLPAcc, MLPGap  # noqa: E402
 from coopcli.models.model_files import ModelFileError, load_model, reference_forward  # noqa: E402
-from coopcli.models.train_mlp import TrainConfig, TrainingError, save_trained, train_acc, train_gap  # noqa: E402
+from coopcli.training.train_mlp import TrainConfig, TrainingError, save_trained, train_acc, train_gap  # noqa: E402
 from tests.prediction.scenes import shipped  # noqa: E402
 
 
@@ -100,14 +100,15 @@ def test_torch_is_not_imported_by_the_cli():
 def test_early_stopping_keeps_the_epoch_with_the_lowest_validation_loss():
     """On labels that are pure noise every epoch after the first few only memorizes the training
     rows: the kept network is an early one, and its validation loss is below the last epoch's."""
-    from coopcli.models.train_mlp import _fit
+    from coopcli.training.train_mlp import fit_rows
 
     rng = np.random.default_rng(0)
     x, xv = rng.normal(size=(600, 4)), rng.normal(size=(600, 4))
     y, yv = (rng.random(600) < 0.5).astype(float), (rng.random(600) < 0.5).astype(float)
     cfg = TrainConfig(epochs=200, patience=20, lr=1e-2, batch_size=64, seed=0)
-    kept, _, best_ep = _fit(x, y, "bce", cfg, None, xv, yv)
-    full, _, last = _fit(x, y, "bce", TrainConfig(epochs=200, lr=1e-2, batch_size=64, seed=0), None)
+    k = fit_rows(x, y, "bce", cfg, None, xv, yv)
+    f = fit_rows(x, y, "bce", TrainConfig(epochs=200, lr=1e-2, batch_size=64, seed=0), None)
+    kept, best_ep, full, last = k.net, k.epoch_kept, f.net, f.epoch_kept
     assert last == 200 and best_ep < 100
 
     def val_loss(net):
@@ -137,7 +138,7 @@ def test_gap_training_has_weight_decay_and_acc_training_not(label_dirs):
 
 def test_weight_decay_shrinks_the_weights():
     """Same data, same seed: a strong decay gives a network of smaller weights."""
-    from coopcli.models.train_mlp import _fit
+    from coopcli.training.train_mlp import fit_rows
 
     rng = np.random.default_rng(1)
     x = rng.normal(size=(800, 4))
@@ -145,7 +146,7 @@ def test_weight_decay_shrinks_the_weights():
     cfg = TrainConfig(epochs=60, lr=1e-2, batch_size=64, seed=0)
 
     def norm(wd: float) -> float:
-        net, _, _ = _fit(x, y, "bce", cfg, None, weight_decay=wd)
+        net = fit_rows(x, y, "bce", cfg, None, weight_decay=wd).net
         return float(sum((p.detach() ** 2).sum() for n, p in net.named_parameters() if n.endswith("weight")))
 
     assert norm(1.0) < 0.5 * norm(0.0)
@@ -156,7 +157,7 @@ def test_per_decision_weights_give_every_decision_weight_one():
     roundabout rows end up with equal total weight."""
     import pandas as pd
 
-    from coopcli.models.train_mlp import decision_weights
+    from coopcli.training.train_mlp import decision_weights
 
     df = pd.DataFrame({"rec_key": ["0:a"] * 5 + ["1:b"] * 2, "track_i": [1, 1, 1, 1, 2, 7, 7],
                        "track_j": [3, 3, 3, 3, 3, 8, 8], "zone_id": ["Z1"] * 7, "i_first": [False] * 7})

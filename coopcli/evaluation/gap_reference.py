@@ -1,4 +1,5 @@
-"""Reference gap-acceptance classifiers for the per-map cross-validation of `synthetic_pipeline.py`.
+"""Reference gap-acceptance classifiers for the per-map cross-validation (`evaluation.cross_validation`,
+run by `bench/synthetic_pipeline.py`).
 
 Not baselines of the done-when verdict (that is MLP_gap against the majority class and the
 critical-gap rule with its literature values); they say what the verdict means:

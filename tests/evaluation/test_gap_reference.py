@@ -1,17 +1,11 @@
-"""bench/gap_reference.py: the reference classifiers beside the per-map MLP_gap verdict."""
-
-import sys
-from pathlib import Path
+"""evaluation/gap_reference.py: the reference classifiers beside the per-map MLP_gap verdict."""
 
 import numpy as np
 import pandas as pd
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
-
-from gap_reference import cv_reference  # noqa: E402
-
-from coopcli.models.gap_acceptance import GapAcceptanceParams, RuleGapAcceptance  # noqa: E402
-from coopcli.models.protocol import GapFeatures  # noqa: E402
+from coopcli.evaluation.gap_reference import cv_reference
+from coopcli.models.gap_acceptance import GapAcceptanceParams, RuleGapAcceptance
+from coopcli.models.protocol import GapFeatures
 
 
 def _samples(n: int, t_c: float, seed: int = 0) -> pd.DataFrame:

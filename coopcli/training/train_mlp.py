@@ -1,4 +1,5 @@
-"""Training MLP_gap (supervised, BCE) and MLP_acc (behaviour cloning, MSE) with torch.
+"""Training MLP_gap (supervised, BCE) and MLP_acc (behaviour cloning, MSE) with torch, through the
+one supervised loop of `coopcli.training.supervised`.
 
 torch is imported only inside the training functions: no other command pays for it.
 
@@ -55,10 +56,9 @@ import numpy as np
 import pandas as pd
 
 from coopcli.errors import CoopError
-from coopcli.models.mlp import MLP
+from coopcli.training.supervised import HIDDEN, Fitted, LoopConfig, fit, mlp_module, progress, to_numpy
 from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, GAP_INPUT_SETS
 
-HIDDEN = (16, 16)
 DEFAULT_WEIGHT_DECAY = {"gap": 0.1, "acc": 0.0}  # module docstring: measured on synthetic recordings
 DEFAULT_REFIT = {"gap": True, "acc": False}  # module docstring
 DEFAULT_GAP_INPUTS = "follow-up"  # key of GAP_INPUT_SETS (module docstring)
@@ -197,71 +197,37 @@ def _norm(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.where(std > 1e-6, std, 1.0)
 
 
-def _fit(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
-         on_epoch: Callable[[int, int, float], None] | None,
-         x_val: np.ndarray | None = None, y_val: np.ndarray | None = None, w: np.ndarray | None = None,
-         weight_decay: float = 0.0):
-    """The trained torch module, torch's version and the epoch kept. With `cfg.patience` and a
-    validation split (x_val, y_val), the weights of the epoch with the lowest validation loss are
-    kept and training stops `cfg.patience` epochs after it (early stopping); otherwise all epochs."""
+def fit_rows(x: np.ndarray, y: np.ndarray, loss_name: str, cfg: TrainConfig,
+             on_epoch: Callable[[int, int, float], None] | None,
+             x_val: np.ndarray | None = None, y_val: np.ndarray | None = None, w: np.ndarray | None = None,
+             weight_decay: float = 0.0) -> Fitted:
+    """A fresh 2 x 16 network fitted by the supervised loop (`training.supervised.fit`) to rows x
+    (n, F) -> y (n,), loss "bce" (logits) or "mse", optional row weights w (n,). With
+    `cfg.patience` and a validation split (x_val, y_val) early stopping keeps the best epoch."""
     import torch  # noqa: PLC0415 (training only)
 
-    torch.manual_seed(cfg.seed)
-    torch.set_num_threads(1)
-    layers: list = []
-    sizes = (x.shape[1], *HIDDEN, 1)
-    for k, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
-        layers.append(torch.nn.Linear(a, b))
-        if k < len(sizes) - 2:
-            layers.append(torch.nn.Tanh())
-    net = torch.nn.Sequential(*layers)
-    loss_fn = torch.nn.BCEWithLogitsLoss() if loss_name == "bce" else torch.nn.MSELoss()
-    row_loss = torch.nn.BCEWithLogitsLoss(reduction="none") if loss_name == "bce" else torch.nn.MSELoss(reduction="none")
-    opt = (torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=weight_decay) if weight_decay > 0
-           else torch.optim.Adam(net.parameters(), lr=cfg.lr))
-    # row weights of mean 1 (None: plain mean loss)
-    wt = None if w is None else torch.tensor(w / w.mean(), dtype=torch.float32)[:, None]
+    net = mlp_module(x.shape[1], cfg.seed)
+    reduce = "none" if w is not None else "mean"
+    loss_fn = torch.nn.BCEWithLogitsLoss(reduction=reduce) if loss_name == "bce" else torch.nn.MSELoss(reduction=reduce)
+    wt = None if w is None else torch.tensor(w / w.mean(), dtype=torch.float32)[:, None]  # row weights of mean 1
     xt = torch.tensor(x, dtype=torch.float32)
     yt = torch.tensor(y, dtype=torch.float32)[:, None]
-    watch = cfg.patience is not None and x_val is not None and y_val is not None and len(x_val) > 0
-    if watch:
+
+    def batch_loss(net, b):
+        out = loss_fn(net(xt[b]), yt[b])
+        return out if wt is None else (out * wt[b]).mean()
+
+    val_loss = None
+    if cfg.patience is not None and x_val is not None and y_val is not None and len(x_val) > 0:
         xv = torch.tensor(x_val, dtype=torch.float32)
         yv = torch.tensor(y_val, dtype=torch.float32)[:, None]
-    best, best_ep, best_state = np.inf, cfg.epochs, None
-    gen = torch.Generator().manual_seed(cfg.seed)
-    n = len(xt)
-    for ep in range(cfg.epochs):
-        perm = torch.randperm(n, generator=gen)
-        total = 0.0
-        for i in range(0, n, cfg.batch_size):
-            b = perm[i:i + cfg.batch_size]
-            opt.zero_grad()
-            loss = loss_fn(net(xt[b]), yt[b]) if wt is None else (row_loss(net(xt[b]), yt[b]) * wt[b]).mean()
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(b)
-        if on_epoch:
-            on_epoch(ep + 1, cfg.epochs, total / n)
-        if watch:
-            with torch.no_grad():
-                vl = float(loss_fn(net(xv), yv))
-            if vl < best:
-                best, best_ep = vl, ep + 1
-                best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
-            elif ep + 1 - best_ep >= cfg.patience:
-                break
-    if best_state is not None:
-        net.load_state_dict(best_state)
-    return net, torch.__version__, best_ep
+        plain = torch.nn.BCEWithLogitsLoss() if loss_name == "bce" else torch.nn.MSELoss()
 
-
-def _to_numpy(module, mean: np.ndarray, std: np.ndarray) -> MLP:
-    import torch  # noqa: PLC0415
-
-    lin = [m for m in module if isinstance(m, torch.nn.Linear)]
-    ws = tuple(m.weight.detach().double().numpy().T.copy() for m in lin)
-    bs = tuple(m.bias.detach().double().numpy().copy() for m in lin)
-    return MLP(ws, bs, mean.astype(float), std.astype(float))
+        def val_loss(net):
+            return plain(net(xv), yv)
+    loop = LoopConfig(epochs=cfg.epochs, lr=cfg.lr, batch_size=cfg.batch_size, seed=cfg.seed,
+                      weight_decay=weight_decay, patience=cfg.patience)
+    return fit(net, len(xt), batch_loss, loop, val_loss, on_epoch)
 
 
 def _bce(p: np.ndarray, y: np.ndarray) -> float:
@@ -291,9 +257,9 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     xtr, ytr = x[~val][rows], y[~val][rows]
     w = decision_weights(df[~val].iloc[rows], kind[rows]) if cfg.per_decision else None
     mean, std = _norm(xtr)
-    module, tv, best_ep = _fit((xtr - mean) / std, ytr, "bce", cfg, _progress(on_epoch, 0, total),
+    fitted = fit_rows((xtr - mean) / std, ytr, "bce", cfg, progress(on_epoch, 0, total),
                                (x[val] - mean) / std, y[val], w, cfg.decay("gap"))
-    net = _to_numpy(module, mean, std)
+    net, best_ep = to_numpy(fitted.net, mean, std), fitted.epoch_kept
     p = 1.0 / (1.0 + np.exp(-reference_forward(net, x[val])[:, 0]))
     base = float(ytr.mean())
     yv = y[val]
@@ -316,20 +282,12 @@ def train_gap(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
         wa = decision_weights(df.iloc[rows_all], kind_all[rows_all]) if cfg.per_decision else None
         mean, std = _norm(xa)
         cfg_all = replace(cfg, epochs=best_ep, patience=None)
-        module, tv, _ = _fit((xa - mean) / std, ya, "bce", cfg_all, _progress(on_epoch, cfg.epochs, total),
+        fitted = fit_rows((xa - mean) / std, ya, "bce", cfg_all, progress(on_epoch, cfg.epochs, total),
                              None, None, wa, cfg.decay("gap"))
-        net = _to_numpy(module, mean, std)
+        net = to_numpy(fitted.net, mean, std)
         extra["n_refit"] = int(len(xa))
-    meta = _meta(cfg, fp, metrics, tv, extra)
-    return Trained("gap", net, 1.0, meta, module, features)
-
-
-def _progress(on_epoch: Callable[[int, int, float], None] | None, done: int,
-              total: int) -> Callable[[int, int, float], None] | None:
-    """on_epoch of one training pass inside `total` epochs of which `done` are behind."""
-    if on_epoch is None:
-        return None
-    return lambda ep, _n, loss: on_epoch(done + ep, total, loss)
+    meta = _meta(cfg, fp, metrics, fitted.torch_version, extra)
+    return Trained("gap", net, 1.0, meta, fitted.net, features)
 
 
 def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
@@ -349,9 +307,9 @@ def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     scale = float(max(y[~val].std(), 1e-3))
     refit = cfg.refits("acc")
     total = 2 * cfg.epochs if refit else cfg.epochs
-    module, tv, best_ep = _fit((x[~val] - mean) / std, y[~val] / scale, "mse", cfg, _progress(on_epoch, 0, total),
+    fitted = fit_rows((x[~val] - mean) / std, y[~val] / scale, "mse", cfg, progress(on_epoch, 0, total),
                                (x[val] - mean) / std, y[val] / scale, None, cfg.decay("acc"))
-    net = _to_numpy(module, mean, std)
+    net, best_ep = to_numpy(fitted.net, mean, std), fitted.epoch_kept
     pred = reference_forward(net, x[val])[:, 0] * scale
     yv = y[val]
     base = float(y[~val].mean())
@@ -367,11 +325,11 @@ def train_acc(label_dirs: Sequence[Path], cfg: TrainConfig = TrainConfig(),
     if refit:  # as in train_gap: the saved weights see every recording; the metrics are the validated run's
         mean, std = _norm(x)
         scale = float(max(y.std(), 1e-3))
-        module, tv, _ = _fit((x - mean) / std, y / scale, "mse", replace(cfg, epochs=best_ep, patience=None),
-                             _progress(on_epoch, cfg.epochs, total), None, None, None, cfg.decay("acc"))
-        net = _to_numpy(module, mean, std)
-    meta = _meta(cfg, fp, metrics, tv, extra)
-    return Trained("acc", net, scale, meta, module)
+        fitted = fit_rows((x - mean) / std, y / scale, "mse", replace(cfg, epochs=best_ep, patience=None),
+                             progress(on_epoch, cfg.epochs, total), None, None, None, cfg.decay("acc"))
+        net = to_numpy(fitted.net, mean, std)
+    meta = _meta(cfg, fp, metrics, fitted.torch_version, extra)
+    return Trained("acc", net, scale, meta, fitted.net)
 
 
 def _meta(cfg: TrainConfig, fp: dict, metrics: dict, torch_version: str, extra: dict) -> dict:
