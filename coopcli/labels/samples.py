@@ -78,7 +78,7 @@ class SampleParams:
             raise ValueError("sample_dt, window and approach distances must be > 0")
 
 
-def _entry_times(events: pd.DataFrame, rec: str, tracks: np.ndarray, zone_ids: tuple[str, ...]) -> np.ndarray:
+def entry_times(events: pd.DataFrame, rec: str, tracks: np.ndarray, zone_ids: tuple[str, ...]) -> np.ndarray:
     """te (N, Z) [s]: entry time of each track into each zone; -inf before its track started, +inf
     never observed (or not on its route)."""
     te = np.full((len(tracks), max(len(zone_ids), 1)), np.inf)
@@ -120,7 +120,7 @@ def recording_samples(tr: pd.DataFrame, events: pd.DataFrame, idx: SceneIndex, p
     s_all[ti, fi] = sub["s_f"].to_numpy()
     v_all[ti, fi] = sub["v_f"].to_numpy()
     a_all[ti, fi] = sub["a_f"].to_numpy()
-    te_all = _entry_times(events, rec, tracks, idx.zone_ids)
+    te_all = entry_times(events, rec, tracks, idx.zone_ids)
     last = tr.groupby("track_id").agg(t_last=("t", "max"), s_last=("s_f", "last")).loc[tracks]
     t_last = last["t_last"].to_numpy(float)
     if div is None:
@@ -144,33 +144,68 @@ def recording_samples(tr: pd.DataFrame, events: pd.DataFrame, idx: SceneIndex, p
             pd.concat(accs, ignore_index=True) if accs else _empty_acc())
 
 
+@dataclass(frozen=True)
+class ObservedFeatures:
+    """The predictor's feature extraction on given states (N, B) of one window's scene: positions s
+    (absent vehicles at ABSENT_S), speeds v, fronts, next zones, leaders, conflict view, the MLP_acc
+    features `acc` with the observed gap decision, and the entry times te_i, te_j (C, N) [s] of each
+    conflict entry's two vehicles."""
+
+    s: np.ndarray
+    v: np.ndarray
+    front: np.ndarray
+    nz: tuple
+    lead: object
+    view: object
+    acc: object
+    te_i: np.ndarray
+    te_j: np.ndarray
+
+
+def window_interactions(idx: SceneIndex, route: np.ndarray, length: np.ndarray, width: np.ndarray, s_obs: np.ndarray):
+    """The `Interactions` of a window's vehicles (N,) on their observed routes; s_obs (N, B) [m],
+    NaN where absent: entries of zones a vehicle left before the window are not listed."""
+    s0 = np.nanmin(s_obs, axis=1)
+    st = make_state(route, s0, 0.0, idx.n_routes, length=length, width=width)
+    return build_interactions(idx, st)
+
+
+def observed_features(idx: SceneIndex, inter, length: np.ndarray, te: np.ndarray, s_obs: np.ndarray,
+                      v_obs: np.ndarray, present: np.ndarray) -> ObservedFeatures:
+    """Features of the vehicles (N,) at states s_obs, v_obs (N, B) [m, m/s] (present (N, B) bool),
+    with the observed gap decision (module docstring) from the entry times te (N, Z) [s]. Used by
+    the label extraction on observed frames and by the rollout training of MLP_acc on rolled-out
+    states (`coopcli.training.rollout_acc`)."""
+    route = inter.route
+    s = np.where(present, s_obs, ABSENT_S)
+    v = np.where(present, v_obs, 0.0)
+    front = s + (0.5 * length)[:, None]
+    flat = grid_flat(idx, route, np.where(present, s, 0.0))
+    nz = next_zone(idx, route, np.where(present, front, 0.0))
+    lead = leaders(inter, s, v)
+    view = conflict_view(inter, s, v, front)
+    # the observed decision per entry: j_first[c, i] (j entered the zone before i)
+    zone = inter.c_zone
+    te_i = te[np.arange(len(length))[None, :], zone]
+    te_j = te[inter.c_j, zone]
+    j_first = (te_j < te_i) & inter.c_valid[..., 0]
+    stop_entry = view.open_i & (view.inside_j | (inter.c_j_prio & j_first[..., None]))
+    d_hold = halt_distance(inter, view, front)
+    f = acc_features(idx, inter, s, v, front, lead, view, d_hold, stop_entry, nz, ALL_ACC_INPUTS, flat)
+    return ObservedFeatures(s, v, front, nz, lead, view, f, te_i, te_j)
+
+
 def _window(idx: SceneIndex, p: SampleParams, rec: str, tracks: np.ndarray, meta: pd.DataFrame, t: np.ndarray,
             s_obs: np.ndarray, v_obs: np.ndarray, a_obs: np.ndarray, present: np.ndarray, te: np.ndarray,
             t_last: np.ndarray, cand: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Samples of one window: N vehicles (present somewhere in it) x B frames."""
     route = meta["route"].to_numpy().astype(np.intp)
     length = meta["length"].to_numpy().astype(float)
-    s0 = np.nanmin(s_obs, axis=1)  # entries of zones a vehicle left before the window are not listed
-    st = make_state(route, s0, 0.0, idx.n_routes, length=length, width=meta["width"].to_numpy().astype(float))
-    inter = build_interactions(idx, st)
-    s = np.where(present, s_obs, ABSENT_S)
-    v = np.where(present, v_obs, 0.0)
-    hl = (0.5 * length)[:, None]
-    front = s + hl
-    on_grid = np.where(present, s, 0.0)
-    flat = grid_flat(idx, route, on_grid)
-    nz = next_zone(idx, route, np.where(present, front, 0.0))
-    lead = leaders(inter, s, v)
-    view = conflict_view(inter, s, v, front)
-    # the observed decision per entry: j_first[c, i] (j entered the zone before i), static in the window
+    inter = window_interactions(idx, route, length, meta["width"].to_numpy().astype(float), s_obs)
+    ob = observed_features(idx, inter, length, te, s_obs, v_obs, present)
+    s, v, front, nz, lead, view, f = ob.s, ob.v, ob.front, ob.nz, ob.lead, ob.view, ob.acc
     zone = inter.c_zone
-    te_i = te[np.arange(len(tracks))[None, :], zone]
-    te_j = te[inter.c_j, zone]
-    cv = inter.c_valid[..., 0]
-    j_first = (te_j < te_i) & cv
-    stop_entry = view.open_i & (view.inside_j | (inter.c_j_prio & j_first[..., None]))
-    d_hold = halt_distance(inter, view, front)
-    f = acc_features(idx, inter, s, v, front, lead, view, d_hold, stop_entry, nz, ALL_ACC_INPUTS, flat)
+    te_i, te_j, cv = ob.te_i, ob.te_j, inter.c_valid[..., 0]
     fu = follow_up(lead, front, nz, length)
     # ask[c, i, b]: a gap sample of i toward prioritized j at frame b
     pj = present[inter.c_j]
