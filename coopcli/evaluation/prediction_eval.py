@@ -11,9 +11,14 @@
 * Crossing order: for every zone and every pair of the scene's vehicles whose observed routes
   conflict there, that had not entered it at t0 and of which at least one entered it within the
   horizon (pairs whose order is unknown because a track ends first are skipped): who entered
-  first. A scene is correct when every such pair is predicted in the observed order (a vehicle
-  predicted not to enter within the horizon counts as "after"); the accuracy is the share of
-  scenes with at least one pair that are correct. A pair "completes its crossing" within the
+  first. Two figures:
+  - per pair (`crossing_order_accuracy`): every (scene, zone, pair) of which BOTH vehicles were
+    seen entering the zone within the horizon counts once; correct when the predicted order is the
+    observed one (a vehicle predicted not to enter within the horizon counts as "after"; both
+    predicted not to enter is wrong);
+  - per scene (`crossing_order_scene_accuracy`, the paper's): a scene is correct when every pair
+    of the scene (also those of which only one vehicle entered) is predicted in the observed
+    order; the share of scenes with at least one pair that are correct. A pair "completes its crossing" within the
   horizon when its first vehicle enters the zone within it (the order is then decided).
   Predicted entry into a zone of the observed route: when the predicted front reaches that
   zone's stop line. With unknown routes the predictor drives a vehicle along its assumed route;
@@ -81,10 +86,11 @@ class EvalParams:
 @dataclass(frozen=True)
 class EvalResult:
     """curve: model, t [s], rmse [m], n (overall); table: one row per model (rmse_2s ... rmse_10s,
-    order_accuracy, n_scenes, n_order_scenes; overall); by_recording: recording_id ("all" for the
-    pooled rows), model, t, rmse, n; summary: recording_id -> model -> {crossing_order_accuracy,
-    gap_acceptance_accuracy, scenes, order_scenes, gap_samples} (None where a model has no such
-    prediction)."""
+    order_accuracy (per pair), order_scene_accuracy, n_scenes, n_order_scenes, n_order_pairs;
+    overall); by_recording: recording_id ("all" for the pooled rows), model, t, rmse, n; summary:
+    recording_id -> model -> {crossing_order_accuracy (per pair), crossing_order_scene_accuracy,
+    gap_acceptance_accuracy, scenes, order_scenes, order_pairs, gap_samples} (None where a model
+    has no such prediction)."""
 
     curve: pd.DataFrame
     table: pd.DataFrame
@@ -133,7 +139,9 @@ def evaluate_prediction(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Ma
     sq = {(r, m): np.zeros(n_k) for r in rec_ids for m in models}
     cnt = {(r, m): np.zeros(n_k) for r in rec_ids for m in models}
     order_ok = {(r, m): 0 for r in rec_ids for m in order_models}
+    pair_ok = {(r, m): 0 for r in rec_ids for m in order_models}
     n_order = {r: 0 for r in rec_ids}
+    n_pairs = {r: 0 for r in rec_ids}
     n_scene = {r: 0 for r in rec_ids}
     plans = [_scene_times(g, params) for g in recs]
     total = sum(len(p) for p in plans)
@@ -149,6 +157,7 @@ def evaluate_prediction(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Ma
                 st, gt, pairs = scene
                 if pairs is not None:
                     n_order[rid] += 1
+                    n_pairs[rid] += int(pairs[3].sum())
                 preds = {}
                 for name, drv in drivers.items():
                     pr = predict(idx, st, np.zeros((1, st.n, st.n), dtype=bool), drv, horizon=params.horizon,
@@ -157,6 +166,7 @@ def evaluate_prediction(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Ma
                     if pairs is not None:
                         entry = rec.entry_on_observed(t0, pr.route, pr.s[0], pr.t)
                         order_ok[rid, name] += int(_order_correct(entry, pairs, params.horizon))
+                        pair_ok[rid, name] += _pairs_correct(entry, pairs, params.horizon)
                 if params.constant_velocity:
                     xy0, h0 = rec.start_pose(t0)
                     v0 = rec.speed(t0)
@@ -164,7 +174,9 @@ def evaluate_prediction(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Ma
                     preds[CV] = xy0[:, None, :] + (v0[:, None] * tk[None, :])[..., None] * np.stack(
                         [np.cos(h0), np.sin(h0)], axis=-1)[:, None, :]
                     if pairs is not None:
-                        order_ok[rid, ARRIVAL] += int(_order_correct(rec.arrival_times(t0), pairs, params.horizon))
+                        arrival = rec.arrival_times(t0)
+                        order_ok[rid, ARRIVAL] += int(_order_correct(arrival, pairs, params.horizon))
+                        pair_ok[rid, ARRIVAL] += _pairs_correct(arrival, pairs, params.horizon)
                 for name, xy in preds.items():
                     err = ((xy - gt) ** 2).sum(axis=-1)  # (N, K)
                     ok = np.isfinite(err)
@@ -177,7 +189,9 @@ def evaluate_prediction(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Ma
         cnt[OVERALL, m] = sum(cnt[r, m] for r in rec_ids)
     for m in order_models:
         order_ok[OVERALL, m] = sum(order_ok[r, m] for r in rec_ids)
+        pair_ok[OVERALL, m] = sum(pair_ok[r, m] for r in rec_ids)
     n_order[OVERALL] = sum(n_order[r] for r in rec_ids)
+    n_pairs[OVERALL] = sum(n_pairs[r] for r in rec_ids)
     n_scene[OVERALL] = done
     by_rec = pd.concat([pd.DataFrame({"recording_id": r, "model": m, "t": tk,
                                       "rmse": np.sqrt(sq[r, m] / np.maximum(cnt[r, m], 1)), "n": cnt[r, m].astype(int)})
@@ -191,10 +205,12 @@ def evaluate_prediction(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Ma
         for ta in params.report_at:
             k = int(np.argmin(np.abs(c["t"].to_numpy() - ta)))
             row[f"rmse_{ta:g}s"] = float(c["rmse"].iat[k])
-        n_o = n_order[OVERALL]
-        row["order_accuracy"] = order_ok[OVERALL, m] / n_o if n_o and m in drivers else float("nan")
+        n_o, n_p = n_order[OVERALL], n_pairs[OVERALL]
+        row["order_accuracy"] = pair_ok[OVERALL, m] / n_p if n_p and m in drivers else float("nan")
+        row["order_scene_accuracy"] = order_ok[OVERALL, m] / n_o if n_o and m in drivers else float("nan")
         row["n_scenes"] = done
         row["n_order_scenes"] = n_o
+        row["n_order_pairs"] = n_p
         rows.append(row)
     if gap_samples is None:
         from coopcli.labels.extract import extract_labels
@@ -208,11 +224,12 @@ def evaluate_prediction(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Ma
         entry = {}
         baselines = [CV, ARRIVAL] if params.constant_velocity else []
         for m in [*drivers, *baselines, MAJORITY, CRITICAL_GAP]:
-            o = order_ok.get((r, m))
+            o, op = order_ok.get((r, m)), pair_ok.get((r, m))
             entry[m] = {
-                "crossing_order_accuracy": (o / n_order[r] if n_order[r] else None) if o is not None else None,
+                "crossing_order_accuracy": (op / n_pairs[r] if n_pairs[r] else None) if op is not None else None,
+                "crossing_order_scene_accuracy": (o / n_order[r] if n_order[r] else None) if o is not None else None,
                 "gap_acceptance_accuracy": ga.get(m),
-                "scenes": n_scene[r], "order_scenes": n_order[r], "gap_samples": n_gap,
+                "scenes": n_scene[r], "order_scenes": n_order[r], "order_pairs": n_pairs[r], "gap_samples": n_gap,
             }
         summary[r] = entry
     return EvalResult(curve, pd.DataFrame(rows), done, by_rec, summary)
@@ -373,8 +390,9 @@ class _Recording:
         return st, gt, self._pairs(veh, route, t0, p.horizon)
 
     def _pairs(self, veh: np.ndarray, route: np.ndarray, t0: float, horizon: float):
-        """Observed order of the scene's conflicting pairs: (mask (N, N, Z), obs_first (N, N, Z)), or
-        None when the scene has no such pair. Entry times relative to t0, +inf beyond the horizon."""
+        """Observed order of the scene's conflicting pairs: (mask (N, N, Z), obs_ij, obs_ji (N, N, Z):
+        i (j) entered first, both (N, N, Z): pairs of the mask of which both entered within the
+        horizon), or None when the scene has no such pair. Entry times relative to t0."""
         n_z = self.idx.n_zones
         if not n_z:
             return None
@@ -389,13 +407,25 @@ class _Recording:
         m &= np.triu(np.ones((len(veh), len(veh)), dtype=bool), 1)[..., None]
         if not m.any():
             return None
-        return m, te_h[:, None, :] < te_h[None, :, :], te_h[None, :, :] < te_h[:, None, :]
+        both = m & np.isfinite(te_h)[:, None, :] & np.isfinite(te_h)[None, :, :]
+        return m, te_h[:, None, :] < te_h[None, :, :], te_h[None, :, :] < te_h[:, None, :], both
 
 
-def _order_correct(entry_t: np.ndarray, pairs, horizon: float) -> bool:
-    """entry_t (N, Z) predicted entry times [s after t0]; pairs from `_Recording._pairs`."""
-    m, obs_ij, obs_ji = pairs
+def _pair_hits(entry_t: np.ndarray, pairs, horizon: float) -> np.ndarray:
+    """(N, N, Z) bool: the predicted order of (i, j) in zone z is the observed one. entry_t (N, Z)
+    predicted entry times [s after t0] (beyond the horizon: not entering); pairs from `_Recording._pairs`."""
+    _, obs_ij, obs_ji, _ = pairs
     tp = np.where(entry_t <= horizon, entry_t, np.inf)
     p_ij = tp[:, None, :] < tp[None, :, :]
     p_ji = tp[None, :, :] < tp[:, None, :]
-    return bool(np.all(((p_ij == obs_ij) & (p_ji == obs_ji))[m]))
+    return (p_ij == obs_ij) & (p_ji == obs_ji)
+
+
+def _order_correct(entry_t: np.ndarray, pairs, horizon: float) -> bool:
+    """The scene is correct: every pair of its mask in the observed order."""
+    return bool(np.all(_pair_hits(entry_t, pairs, horizon)[pairs[0]]))
+
+
+def _pairs_correct(entry_t: np.ndarray, pairs, horizon: float) -> int:
+    """How many pairs of which both vehicles entered within the horizon are in the observed order."""
+    return int(_pair_hits(entry_t, pairs, horizon)[pairs[3]].sum())
