@@ -22,6 +22,7 @@ app.add_typer(train_app, name="train")
 
 class AccMethod(str, Enum):
     bc = "bc"
+    rollout = "rollout"
     ppo = "ppo"
     gail = "gail"
 
@@ -139,7 +140,7 @@ def train_gap_cmd(
 def train_acc_cmd(
     labels: Annotated[list[Path], typer.Argument(help="labels folders (from `coop extract-labels`), or folders holding several")],
     output: Annotated[Path, typer.Option("-o", "--output", help="model folder to write")],
-    method: Annotated[AccMethod, typer.Option(help="bc (behaviour cloning), ppo (closed-loop RL pre-training), gail (PPO + GAIL fine-tuning on the labels); ppo/gail need the [rl] extra")] = AccMethod.bc,
+    method: Annotated[AccMethod, typer.Option(help="bc (behaviour cloning), rollout (bc, then a loss over 10 s rollouts along the recordings of --tracks/--map), ppo (closed-loop RL pre-training), gail (PPO + GAIL fine-tuning on the labels); ppo/gail need the [rl] extra")] = AccMethod.bc,
     epochs: Annotated[int, typer.Option(min=1, help="training epochs (bc)")] = 150,
     weight_decay: Annotated[Optional[float], typer.Option(min=0.0, help="bc: AdamW weight decay (default 0: plain Adam)")] = None,
     refit: Annotated[bool, typer.Option(help="bc: after validation, train the saved weights again on all recordings (default off)")] = False,
@@ -153,14 +154,44 @@ def train_acc_cmd(
     checkpoint_every: Annotated[int, typer.Option(min=0, help="ppo/gail: rollouts between checkpoints in OUTPUT/checkpoints (0: none)")] = 10,
     collision_penalty: Annotated[float, typer.Option(min=0.0, help="ppo/gail: reward penalty of a collision at fault (docs/training.md)")] = 100.0,
     violation_penalty: Annotated[float, typer.Option(min=0.0, help="ppo/gail: reward penalty of running a halt line the vehicle could stop at")] = 10.0,
+    tracks: Annotated[Optional[list[Path]], typer.Option("--tracks", help="rollout: associated tracks tables the labels came from (Parquet); repeatable")] = None,
+    map_files: Annotated[Optional[list[Path]], typer.Option("--map", help="rollout: scenario map of each --tracks (one for all, or one per --tracks in order)")] = None,
+    rollout_epochs: Annotated[int, typer.Option(min=1, help="rollout: epochs of the rollout loss after the bc epochs")] = 15,
 ) -> None:
     """Train MLP_acc (acceleration): behaviour cloning on the acceleration samples, or closed-loop
     PPO / GAIL in the multi-agent environment over the maps (docs/training.md)."""
+    if method is AccMethod.rollout:
+        _train_rollout(labels, output, force, epochs, seed, tracks or [], map_files or [], rollout_epochs)
+        return
     if method is not AccMethod.bc:
         _train_rl(method, labels, output, force, init, steps, maps, gap_model, scenes_per_map, checkpoint_every, seed,
                   collision_penalty, violation_penalty)
         return
     _train("acc", labels, output, force, epochs, seed, weight_decay, refit=refit)
+
+
+def _train_rollout(labels: list[Path], output: Path, force: bool, epochs: int, seed: int, tracks: list[Path],
+                   map_files: list[Path], rollout_epochs: int) -> None:
+    from coopcli.map.scenario_io import load_scenario
+    from coopcli.training.rollout_acc import RolloutConfig, train_rollout
+    from coopcli.training.train_mlp import TrainConfig, save_trained
+
+    if not tracks or len(map_files) not in (1, len(tracks)):
+        raise UsageError("--method rollout needs --tracks (repeatable) and --map: one map, or one per --tracks")
+    check_output(output, force)
+    labels = label_folders(labels)
+    maps = [load_scenario(m) for m in map_files]
+    recordings = [(_read_tracks([t]), maps[k if len(maps) > 1 else 0]) for k, t in enumerate(tracks)]
+    cfg = RolloutConfig(epochs=rollout_epochs, seed=seed, bc=TrainConfig(epochs=epochs, seed=seed))
+    with _progress() as prog:
+        task = prog.add_task("train MLP_acc (bc, then rollout)", total=epochs + rollout_epochs, info="")
+        tr = train_rollout(labels, recordings, cfg,
+                           lambda ep, n, loss: prog.update(task, completed=ep, total=n, info=f"loss {loss:.4f}"))
+    save_trained(tr, output)
+    r = tr.meta["rollout"]
+    typer.echo(f"{output}: MLP_acc (rollout, epoch {r['epoch_kept']} kept; 0 = the bc start), validation RMSE@"
+               f"{r['horizon']:g} s {r['val_rmse_end']:.2f} m (bc {r['val_rmse_end_bc']:.2f} m) over {r['egos_val']} "
+               f"rollouts of {len(r['recordings_val'])} recordings")
 
 
 def _train_rl(method: AccMethod, labels: list[Path], output: Path, force: bool, init: Optional[Path], steps: int,
@@ -277,6 +308,7 @@ def _markdown(res, scenario_name: str, tracks: list[Path], models_dir: Path, kno
     """report.md: RMSE at 1..10 s, crossing-order and gap-acceptance accuracy (overall and per
     recording), the paper's figures beside ours; which route mode was used; with `other` (the
     result of the other route mode) both side by side."""
+    from coopcli.evaluation.order_report import crossing_order_md
     from coopcli.evaluation.prediction_eval import PAPER
 
     rm = res.rmse_at_seconds().pivot(index="horizon_s", columns="model", values="rmse_m")
@@ -294,7 +326,7 @@ def _markdown(res, scenario_name: str, tracks: list[Path], models_dir: Path, kno
         lines.append(f"| {h} | " + " | ".join(f"{row[c]:.2f}" for c in cols) + " | "
                      + " | ".join("-" if v is None else f"{v:.1f}" for v in (pl, pi, *od)) + " |")
     lines += ["", "## Crossing order and gap acceptance", "",
-              "| recording | model | crossing order | gap acceptance | scenes | order scenes | gap samples |",
+              "| recording | model | crossing order (per pair) | gap acceptance | scenes | order scenes | gap samples |",
               "|---|---|---|---|---|---|---|"]
     for rec, models in res.summary.items():
         for m, d in models.items():
@@ -302,6 +334,7 @@ def _markdown(res, scenario_name: str, tracks: list[Path], models_dir: Path, kno
                          f"{d['scenes']} | {d['order_scenes']} | {d['gap_samples']} |")
     lines += ["", f"Paper: crossing order correct in {PAPER['inD']['order_accuracy']:.1%} of inD and "
               f"{PAPER['openDD']['order_accuracy']:.1%} of openDD scenes (MLP_gap in both models).", ""]
+    lines += crossing_order_md(res.summary)
     if other is not None:
         lines += _route_modes_md(res, other, known_routes)
     return "\n".join(lines)
@@ -386,8 +419,10 @@ def evaluate_prediction_cmd(
     typer.echo(f"routes: {ROUTE_MODES[known_routes].split(':')[0]}")
     for r in table.to_dict(orient="records"):
         o = summ.get(r["model"], {}).get("crossing_order_accuracy")
+        o_s = summ.get(r["model"], {}).get("crossing_order_scene_accuracy")
         typer.echo(f"{r['model']}: RMSE@2/4/6/8/10 s " + "/".join(f"{r[f'rmse_{t}s']:.1f}" for t in (2, 4, 6, 8, 10))
-                   + f" m, crossing order {_fmt(o)} ({r['n_order_scenes']} scenes)")
+                   + f" m, crossing order {_fmt(o)} per pair ({r['n_order_pairs']} pairs), {_fmt(o_s)} per scene "
+                   f"({r['n_order_scenes']} scenes)")
     base = {m: summ[m][k] for m, k in (("arrival_order", "crossing_order_accuracy"), ("majority_class", "gap_acceptance_accuracy"),
                                          ("critical_gap", "gap_acceptance_accuracy")) if m in summ}
     g = summ.get("learned", {}).get("gap_acceptance_accuracy")
@@ -405,7 +440,7 @@ def evaluate_prediction_cmd(
                        f"mean |v - v_max| {d['mean_abs_v_minus_vmax']:.2f} m/s")
     typer.echo(f"gap acceptance: MLP_gap {_fmt(g)}, majority class {_fmt(base.get('majority_class'))}, critical gap "
                f"{_fmt(base.get('critical_gap'))} ({summ.get('learned', {}).get('gap_samples', 0)} samples); "
-               f"crossing order arrival-order baseline {_fmt(base.get('arrival_order'))}")
+               f"crossing order arrival-order baseline {_fmt(base.get('arrival_order'))} per pair")
     if other is not None:
         osum = other.summary[OVERALL]
         typer.echo(f"{ROUTE_MODES[not known_routes].split(':')[0].split(' (')[0]}: crossing order "
