@@ -170,6 +170,39 @@ def train_acc_cmd(
     _train("acc", labels, output, force, epochs, seed, weight_decay, refit=refit)
 
 
+@train_app.command("route")
+def train_route_cmd(
+    output: Annotated[Path, typer.Option("-o", "--output", help="model folder to write")],
+    tracks: Annotated[list[Path], typer.Option("--tracks", help="associated tracks tables (Parquet, from `coop import-dataset`); repeatable")],
+    map_files: Annotated[list[Path], typer.Option("--map", help="scenario map of each --tracks (one for all, or one per --tracks in order)")],
+    epochs: Annotated[int, typer.Option(min=1, help="training epochs")] = 100,
+    seed: Annotated[int, typer.Option(help="seed of the split and initialization")] = 0,
+    force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
+) -> None:
+    """Train the HDV route classifier (which route of its entry a vehicle drives, from lateral offset,
+    heading, yaw rate and speed profile; `coop evaluate-prediction --route-model`)."""
+    from coopcli.map.scenario_io import load_scenario
+    from coopcli.models.route_choice import save_route_model
+    from coopcli.training.route_training import RouteSamples, RouteTrainConfig, route_samples, train_route_classifier
+
+    if len(map_files) not in (1, len(tracks)):
+        raise UsageError("give one --map for all --tracks, or one per --tracks")
+    check_output(output, force)
+    maps = [load_scenario(m) for m in map_files]
+    smp = RouteSamples.concat([route_samples(_read_tracks([t]), maps[k if len(maps) > 1 else 0], tag=str(k))
+                               for k, t in enumerate(tracks)])
+    with _progress() as prog:
+        task = prog.add_task("train the route classifier", total=epochs, info="")
+        model, meta = train_route_classifier(smp, RouteTrainConfig(epochs=epochs, seed=seed),
+                                             lambda ep, n, loss: prog.update(task, completed=ep, info=f"loss {loss:.4f}"))
+    meta["tracks"] = [str(t) for t in tracks]
+    save_route_model(output, model, meta)
+    v = meta["validation"]
+    typer.echo(f"{output}: route classifier, validation accuracy {_fmt(v['classifier'])} (rule {_fmt(v['rule'])}) on "
+               f"{v['samples']} samples; before the routes part {_fmt(v['classifier_undecided'])} (rule "
+               f"{_fmt(v['rule_undecided'])}) on {v['undecided_samples']}")
+
+
 def _train_rollout(labels: list[Path], output: Path, force: bool, epochs: int, seed: int, tracks: list[Path],
                    map_files: list[Path], rollout_epochs: int) -> None:
     from coopcli.map.scenario_io import load_scenario
@@ -353,6 +386,7 @@ def evaluate_prediction_cmd(
     force: Annotated[bool, typer.Option(help="overwrite an existing output")] = False,
     acc_models: Annotated[Optional[list[str]], typer.Option("--acc", help="NAME=DIR: compare this MLP_acc (with the MLP_gap of --models) instead of `learned`; repeatable (e.g. bc=..., ppo=..., ppo+gail=...); adds closed-loop measures (closed_loop.json)")] = None,
     closed_loop_horizon: Annotated[float, typer.Option(help="closed-loop rollout length [s] (with --acc)")] = 20.0,
+    route_model: Annotated[Optional[Path], typer.Option(help="route classifier folder (`coop train route`): HDVs are predicted on the route it finds most likely instead of the most conflicting one")] = None,
 ) -> None:
     """Prediction RMSE at 1..10 s, crossing-order and gap-acceptance accuracy: learned (MLP_acc + MLP_gap)
     vs IDM + MLP_gap, with constant-velocity, arrival-order, majority-class and critical-gap baselines."""
@@ -372,6 +406,11 @@ def evaluate_prediction_cmd(
     scenario = load_scenario(map_file)
     models_dir = model or DEFAULT_MODELS
     drivers = load_drivers(models_dir)
+    routes = None
+    if route_model is not None:
+        from coopcli.models.route_choice import load_route_model
+
+        routes, _ = load_route_model(route_model)
     if acc_models:
         drivers = _acc_drivers(acc_models, drivers)
     data = _read_tracks(tracks)
@@ -386,14 +425,15 @@ def evaluate_prediction_cmd(
             from coopcli.labels.extract import extract_labels
 
             gap = extract_labels(data, scenario).gap
-        res = evaluate_prediction(data, scenario, drivers, params, on_scene, gap_samples=gap)
+        res = evaluate_prediction(data, scenario, drivers, params, on_scene, gap_samples=gap, route_model=routes)
         other = None
         if both_routes and res.n_scenes:
             from dataclasses import replace
 
             task2 = prog.add_task("evaluate, " + ("assumed" if known_routes else "known") + " routes", total=None, info="")
             other = evaluate_prediction(data, scenario, drivers, replace(params, known_routes=not known_routes),
-                                        lambda d, n: prog.update(task2, completed=d, total=n), gap_samples=gap)
+                                        lambda d, n: prog.update(task2, completed=d, total=n), gap_samples=gap,
+                                        route_model=routes)
     if res.n_scenes == 0:
         raise CoopError("no scene to evaluate in the tracks")
     table = res.table
@@ -408,6 +448,7 @@ def evaluate_prediction_cmd(
     atomic_write_text(output / "summary_by_recording.json", json.dumps(res.summary, indent=2) + "\n")
     doc = {"map": scenario.name, "tracks": [str(t) for t in tracks], "known_routes": known_routes,
            "horizon": horizon, "models": str(models_dir), "results": table.to_dict(orient="records"),
+           "route_model": None if route_model is None else str(route_model),
            "paper": PAPER}
     atomic_write_text(output / "table.json", json.dumps(doc, indent=2, default=float) + "\n")
     atomic_write_text(output / "report.md", _markdown(res, scenario.name, tracks, models_dir, known_routes, other))

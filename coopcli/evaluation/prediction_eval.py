@@ -121,9 +121,11 @@ def _interp(t_all: np.ndarray, a: np.ndarray, tq: np.ndarray) -> np.ndarray:
 def evaluate_prediction(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Mapping[str, DriverModel],
                         params: EvalParams = EvalParams(),
                         on_scene: Callable[[int, int], None] | None = None,
-                        gap_samples: pd.DataFrame | None = None) -> EvalResult:
+                        gap_samples: pd.DataFrame | None = None, route_model=None) -> EvalResult:
     """Evaluate each driver model on every scene of the tracks (see the module docstring).
-    gap_samples: the gap table of `extract_labels` for these tracks (None: extracted here)."""
+    gap_samples: the gap table of `extract_labels` for these tracks (None: extracted here).
+    route_model: a `models.route_choice.RouteChoiceModel` that picks each HDV's route when the
+    routes are unknown (None: the predictor's rule)."""
     if not {"x", "y"} <= set(tracks.columns):
         raise TracksError("tracks table lacks x, y (ground-truth positions)")
     tr = prepare_tracks(tracks, scenario)
@@ -148,7 +150,7 @@ def evaluate_prediction(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: Ma
     done = 0
     tk = np.arange(n_k) * params.dt
     for rid, g, t0s in zip(rec_ids, recs, plans):
-        rec = _Recording(g, events, idx, scenario)
+        rec = _Recording(g, events, idx, scenario, route_model)
         for t0 in t0s:
             scene = rec.scene(t0, params)
             done += 1
@@ -290,15 +292,17 @@ def _scene_times(g: pd.DataFrame, p: EvalParams) -> np.ndarray:
 class _Recording:
     """One recording's tracks as (track, frame) arrays for fast scene building."""
 
-    def __init__(self, g: pd.DataFrame, events: pd.DataFrame, idx: SceneIndex, scenario: ScenarioMap) -> None:
+    def __init__(self, g: pd.DataFrame, events: pd.DataFrame, idx: SceneIndex, scenario: ScenarioMap,
+                 route_model=None) -> None:
         self.idx = idx
+        self.route_model = route_model
         self.t_all = np.unique(g["t"].to_numpy())
         self.tracks = np.array(sorted(g["track_id"].unique()))
         ti = pd.Index(self.tracks).get_indexer(g["track_id"])
         fi = np.searchsorted(self.t_all, g["t"].to_numpy())
         shape = (len(self.tracks), len(self.t_all))
-        self.s, self.v, self.x, self.y = (np.full(shape, np.nan) for _ in range(4))
-        self.s[ti, fi], self.v[ti, fi] = g["s_f"].to_numpy(), g["v_f"].to_numpy()
+        self.s, self.v, self.x, self.y, self.a = (np.full(shape, np.nan) for _ in range(5))
+        self.s[ti, fi], self.v[ti, fi], self.a[ti, fi] = g["s_f"].to_numpy(), g["v_f"].to_numpy(), g["a_f"].to_numpy()
         self.x[ti, fi], self.y[ti, fi] = g["x"].to_numpy(float), g["y"].to_numpy(float)
         meta = g.groupby("track_id").agg(route=("route", "first"), length=("length", "median"),
                                          width=("width", "median"), t_last=("t", "max")).loc[self.tracks]
@@ -331,6 +335,10 @@ class _Recording:
         entries = [r.entry_id for r in scenario.routes]
         # same_entry[a, b]: routes a and b start at one entry (an HDV on a may be on b)
         self.same_entry = np.array([[ea == eb for eb in entries] for ea in entries])
+        if route_model is not None:
+            from coopcli.models.route_choice import RouteGeometry  # noqa: PLC0415
+
+            self.geometry = RouteGeometry(scenario, self.div)
 
     def _present(self, t0: float):
         f = int(np.searchsorted(self.t_all, t0))
@@ -382,12 +390,30 @@ class _Recording:
         n_r = self.idx.n_routes
         if p.known_routes:
             st = make_state(route, self.s[veh, f], self.v[veh, f], n_r, length=self.length[veh], width=self.width[veh])
+        elif self.route_model is not None:
+            st = self._classified_state(veh, f)
         else:
             st = make_state(route, self.s[veh, f], self.v[veh, f], n_r, length=self.length[veh], width=self.width[veh],
                             is_cav=False, candidate_routes=self.same_entry[route])
         tq = t0 + np.arange(int(round(p.horizon / p.dt)) + 1) * p.dt
         gt = np.stack([_interp(self.t_all, self.x[veh], tq), _interp(self.t_all, self.y[veh], tq)], axis=-1)
         return st, gt, self._pairs(veh, route, t0, p.horizon)
+
+    def _classified_state(self, veh: np.ndarray, f: int):
+        """The scene's state with each HDV on the route the classifier picks (`pick_routes`, the
+        rule where it cannot choose), its s carried over to that route (routes of one entry share
+        their start: s_b = s_a + s_off[a, b]), that route its only candidate."""
+        from coopcli.models.route_choice import pick_routes  # noqa: PLC0415
+        from coopcli.prediction.interactions import assumed_routes  # noqa: PLC0415
+
+        route, n_r = self.route[veh], self.idx.n_routes
+        cand = self.same_entry[route]
+        kw = dict(length=self.length[veh], width=self.width[veh], is_cav=False)
+        rule, _ = assumed_routes(self.idx, make_state(route, self.s[veh, f], self.v[veh, f], n_r, candidate_routes=cand, **kw))
+        obs = self.geometry.observe(self.t_all, self.x, self.y, self.v, self.a, self.s, self.route, veh, f)
+        pick = pick_routes(self.route_model, self.geometry, obs, cand, rule)
+        s = self.s[veh, f] + self.s_off[route, pick]
+        return make_state(pick, s, self.v[veh, f], n_r, candidate_routes=np.eye(n_r, dtype=bool)[pick], **kw)
 
     def _pairs(self, veh: np.ndarray, route: np.ndarray, t0: float, horizon: float):
         """Observed order of the scene's conflicting pairs: (mask (N, N, Z), obs_ij, obs_ji (N, N, Z):
