@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/rollout_acc.py [--train-maps main-road,t-junction,roundabout-4]
         [--test-maps right-before-left,roundabout-3,narrowing] [--train 6] [--test 3] [--recording-minutes 2]
-        [--seed 1] [--epochs 150] [--rollout-epochs 15] [--known-routes] [--work DIR]
+        [--seed 1] [--epochs 150] [--rollout-epochs 15] [--stride 5] [--known-routes] [--work DIR]
 
 Synthetic recordings of every map (`bench/synthetic_pipeline.py`'s `prepare_map`: synth-dataset ->
 import -> labels); MLP_gap and both MLP_acc trained on the training recordings of the training
@@ -35,6 +35,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--epochs", type=int, default=150, help="behaviour-cloning epochs (both models)")
     ap.add_argument("--rollout-epochs", type=int, default=15)
+    ap.add_argument("--stride", type=float, default=5.0, help="[s] between the starts of the rollout windows")
     ap.add_argument("--known-routes", action="store_true")
     ap.add_argument("--work", type=Path, default=None)
     args = ap.parse_args()
@@ -69,7 +70,7 @@ def main() -> int:
             return Site(n, pd.read_parquet(work / "tracks" / n / f"{part}.parquet"), load_scenario(REPO / "maps" / f"{n}.json"),
                         work / "labels" / part / n)
 
-        cfg = RolloutConfig(epochs=args.rollout_epochs, bc=TrainConfig(epochs=args.epochs, seed=0))
+        cfg = RolloutConfig(epochs=args.rollout_epochs, stride=args.stride, bc=TrainConfig(epochs=args.epochs, seed=0))
         res = acc_transfer([site(n, "train") for n in tr_names], [site(n, "test") for n in te_names], cfg,
                            params=EvalParams(known_routes=args.known_routes))
     finally:

@@ -46,7 +46,7 @@ def acc_transfer(train: Sequence[Site], test: Sequence[Site], rollout_cfg=None, 
     g = train_gap(dirs, gap_cfg)
     gap = MLPGap(g.net, g.features) if g.features else MLPGap(g.net)
     bc = train_acc(dirs, replace(rollout_cfg.bc, refit=False))
-    ro = train_rollout(dirs, [(s.tracks, s.scenario) for s in train], rollout_cfg)
+    ro = train_rollout(dirs, [(s.tracks, s.scenario) for s in train], rollout_cfg, bc=bc)
     drivers = {"bc": Driver(MLPAcc(bc.net, bc.out_scale), gap), "rollout": Driver(MLPAcc(ro.net, ro.out_scale), gap),
                "idm": Driver(IDM(), gap)}
     rmse = {}

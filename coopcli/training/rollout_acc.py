@@ -204,10 +204,12 @@ def _load_into(net, acc: MLPAcc) -> None:
 
 def train_rollout(label_dirs: Sequence[Path], recordings: Sequence[tuple[pd.DataFrame, ScenarioMap]],
                   cfg: RolloutConfig = RolloutConfig(),
-                  on_epoch: Callable[[int, int, float], None] | None = None) -> Trained:
-    """MLP_acc: behaviour cloning on the labels folders, then the rollout loss on `recordings`
-    ((associated tracks, their map) pairs; the tracks the labels came from)."""
-    bc = train_acc(label_dirs, replace(cfg.bc, refit=False), progress(on_epoch, 0, cfg.bc.epochs + cfg.epochs))
+                  on_epoch: Callable[[int, int, float], None] | None = None, bc: Trained | None = None) -> Trained:
+    """MLP_acc: behaviour cloning on the labels folders (or the given `bc` model of `train_acc`),
+    then the rollout loss on `recordings` ((associated tracks, their map) pairs; the tracks the
+    labels came from)."""
+    if bc is None:
+        bc = train_acc(label_dirs, replace(cfg.bc, refit=False), progress(on_epoch, 0, cfg.bc.epochs + cfg.epochs))
     windows = [w for k, (t, m) in enumerate(recordings) for w in episodes(t, m, cfg, str(k))]
     if not windows:
         raise TrainingError(f"no rollout window of {cfg.horizon:g} s with a vehicle seen throughout")
