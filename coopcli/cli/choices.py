@@ -114,6 +114,7 @@ class UrgencyRows(Choice):
 
 class AccMethod(Choice):
     bc = "bc"
+    rollout = "rollout"
     ppo = "ppo"
     gail = "gail"
 

@@ -54,7 +54,7 @@ def _train(kind: str, labels: list[Path], output: Path, force: bool, epochs: int
     check_inputs(labels, "labels folder")
     check_output(output, force)
     from coopcli.labels.files import label_folders
-    from coopcli.models.train_mlp import TrainConfig, save_trained, train_acc, train_gap
+    from coopcli.training.train_mlp import TrainConfig, save_trained, train_acc, train_gap
 
     folders = label_folders(labels)
     cfg = TrainConfig(epochs=epochs, seed=seed, weight_decay=weight_decay, per_decision=per_decision,
@@ -105,14 +105,87 @@ def train_acc_cmd(
     checkpoint_every: Annotated[int, typer.Option(min=0, help="ppo/gail: rollouts between checkpoints in OUTPUT/checkpoints (0: none)")] = 10,
     collision_penalty: Annotated[float, typer.Option(min=0.0, help="ppo/gail: reward penalty of a collision at fault (docs/training.md)")] = 100.0,
     violation_penalty: Annotated[float, typer.Option(min=0.0, help="ppo/gail: reward penalty of running a halt line the vehicle could stop at")] = 10.0,
+    tracks: Annotated[Optional[list[Path]], typer.Option("--tracks", help="rollout: associated tracks tables the labels came from (Parquet); repeatable; --map gives their scenario map (one for all, or one per --tracks in order)")] = None,
+    rollout_epochs: Annotated[int, typer.Option(min=1, help="rollout: epochs of the rollout loss after the bc epochs")] = 15,
 ) -> None:
-    """Train MLP_acc (acceleration): behaviour cloning on the acceleration samples, or closed-loop
-    PPO / GAIL in the multi-agent environment over the maps (docs/training.md)."""
+    """Train MLP_acc (acceleration): behaviour cloning on the acceleration samples, bc then a loss over
+    10 s rollouts along the recordings (rollout), or closed-loop PPO / GAIL in the multi-agent
+    environment over the maps (docs/training.md)."""
+    if method is AccMethod.rollout:
+        _train_rollout(labels, output, force, epochs, seed, tracks or [], maps or [], rollout_epochs)
+        return
     if method is not AccMethod.bc:
         _train_rl(method, labels, output, force, init, steps, maps, models, scenes_per_map, checkpoint_every, seed,
                   collision_penalty, violation_penalty)
         return
     _train("acc", labels, output, force, epochs, seed, weight_decay, refit=refit)
+
+
+def _tracks_with_maps(tracks: list[Path], maps: list[str]) -> list[tuple[Path, Path]]:
+    """Each tracks table with its scenario map: one map for all, or one per table in order."""
+    map_files = map_paths(maps) if maps else []
+    if not tracks or len(map_files) not in (1, len(tracks)):
+        raise UsageError("give --tracks (repeatable) and --map: one map for all, or one per --tracks", where="--tracks")
+    check_inputs(tracks)
+    return [(t, map_files[k if len(map_files) > 1 else 0]) for k, t in enumerate(tracks)]
+
+
+def _read_recordings(pairs: list[tuple[Path, Path]]):
+    """(tracks table, scenario map) of each pair; each table checked against its map."""
+    from coopcli.labels.tracks import read_tracks_tables
+    from coopcli.map.scenario_io import load_scenario
+
+    maps = {m: load_scenario(m) for m in dict.fromkeys(m for _, m in pairs)}
+    return [(read_tracks_tables([t], maps[m]), maps[m]) for t, m in pairs]
+
+
+def _train_rollout(labels: list[Path], output: Path, force: bool, epochs: int, seed: int, tracks: list[Path],
+                   maps: list[str], rollout_epochs: int) -> None:
+    pairs = _tracks_with_maps(tracks, maps)
+    check_inputs(labels, "labels folder")
+    check_output(output, force)
+    from coopcli.labels.files import label_folders
+    from coopcli.training.rollout_acc import RolloutConfig, train_rollout
+    from coopcli.training.train_mlp import TrainConfig, save_trained
+
+    folders = label_folders(labels)
+    recordings = _read_recordings(pairs)
+    cfg = RolloutConfig(epochs=rollout_epochs, seed=seed, bc=TrainConfig(epochs=epochs, seed=seed))
+    with naming(folders), progress("train MLP_acc (bc, then rollout)", total=epochs + rollout_epochs, unit="epochs") as bar:
+        tr = train_rollout(folders, recordings, cfg, lambda ep, n, loss: bar.update(ep, n, info=f"loss {loss:.4f}"))
+    save_trained(tr, output)
+    r = tr.meta["rollout"]
+    typer.echo(f"{output}: MLP_acc (rollout, epoch {r['epoch_kept']} kept; 0 = the bc start), validation RMSE@"
+               f"{r['horizon']:g} s {r['val_rmse_end']:.2f} m (bc {r['val_rmse_end_bc']:.2f} m) over {r['egos_val']} "
+               f"rollouts of {plural(len(r['recordings_val']), 'recording')}")
+
+
+def train_route_cmd(
+    output: Annotated[Path, output_option("model folder to write")],
+    tracks: Annotated[list[Path], typer.Option("--tracks", help="associated tracks tables (Parquet, from `coop import-dataset`); repeatable")],
+    maps: Annotated[list[str], maps_option("scenario map of each --tracks (one for all, or one per --tracks in order)")],
+    epochs: Annotated[int, typer.Option(min=1, help="training epochs")] = 100,
+    seed: Annotated[int, seed_option("seed of the split and initialization")] = 0,
+    force: Annotated[bool, force_option()] = False,
+) -> None:
+    """Train the HDV route classifier (which route of its entry a vehicle drives, from lateral offset,
+    heading, yaw rate and speed profile; `coop evaluate-prediction --route-model`)."""
+    pairs = _tracks_with_maps(tracks, maps)
+    check_output(output, force)
+    from coopcli.evaluation.report import fmt
+    from coopcli.models.route_choice import save_route_model
+    from coopcli.training.route_training import RouteSamples, RouteTrainConfig, route_samples, train_route_classifier
+
+    smp = RouteSamples.concat([route_samples(t, m, tag=str(k)) for k, (t, m) in enumerate(_read_recordings(pairs))])
+    with progress("train the route classifier", total=epochs, unit="epochs") as bar:
+        model, meta = train_route_classifier(smp, RouteTrainConfig(epochs=epochs, seed=seed),
+                                             lambda ep, n, loss: bar.update(ep, info=f"loss {loss:.4f}"))
+    meta["tracks"] = [str(t) for t in tracks]
+    save_route_model(output, model, meta)
+    v = meta["validation"]
+    typer.echo(f"{output}: route classifier, validation accuracy {fmt(v['classifier'])} (rule {fmt(v['rule'])}) on "
+               f"{v['samples']} samples; before the routes part {fmt(v['classifier_undecided'])} (rule "
+               f"{fmt(v['rule_undecided'])}) on {v['undecided_samples']}")
 
 
 def _train_rl(method: AccMethod, labels: list[Path], output: Path, force: bool, init: Optional[Path], steps: int,
@@ -172,13 +245,14 @@ def evaluate_prediction_cmd(
     force: Annotated[bool, force_option()] = False,
     acc_models: Annotated[Optional[list[str]], typer.Option("--acc", help="NAME=DIR: compare this MLP_acc (with the MLP_gap of --models) instead of `learned`; repeatable (e.g. bc=..., ppo=..., ppo+gail=...); adds closed-loop measures (closed_loop.json)")] = None,
     closed_loop_horizon: Annotated[float, typer.Option(help="closed-loop rollout length [s] (with --acc)")] = 20.0,
+    route_model: Annotated[Optional[Path], typer.Option(help="route classifier folder (`coop train route`): HDVs are predicted on the route it finds most likely instead of the most conflicting one")] = None,
 ) -> None:
     """Prediction RMSE at 1..10 s, crossing-order and gap-acceptance accuracy: learned (MLP_acc + MLP_gap)
     vs IDM + MLP_gap, with constant-velocity, arrival-order, majority-class and critical-gap baselines."""
     tracks = inputs_of(tracks_args, tracks_opt, "tracks tables", "--tracks")
     map_file = one_map(maps)
     models_dir = models or DEFAULT_MODELS
-    check_inputs([*tracks, models_dir])
+    check_inputs([*tracks, models_dir, *([route_model] if route_model else [])])
     check_output(output, force)
     from coopcli.evaluation.prediction_eval import EvalParams
     from coopcli.evaluation.report import EvalRun, closed_loop_lines, summary_lines, write_closed_loop, write_evaluation
@@ -192,17 +266,23 @@ def evaluate_prediction_cmd(
         raise UsageError(str(e), where="--horizon") from None
     scenario = load_scenario(map_file)
     drivers = load_drivers(models_dir)
+    routes = None
+    if route_model is not None:
+        from coopcli.models.route_choice import load_route_model
+
+        routes, _ = load_route_model(route_model)
     if acc_models:
         drivers = acc_drivers(acc_models, drivers)
     data = read_tracks_tables(tracks, scenario)  # each file checked on its own, errors name it
     with naming(tracks):
         with progress("evaluate", unit="scenes") as bar:
-            res, other = evaluate_route_modes(data, scenario, drivers, params, both_routes, bar.stage)
+            res, other = evaluate_route_modes(data, scenario, drivers, params, both_routes, bar.stage, route_model=routes)
         cl = None
         if acc_models:
             with progress("closed loop", unit="scenes") as bar:
                 cl = closed_loop(data, scenario, drivers, params, closed_loop_horizon, bar.stage)
-    run = EvalRun(scenario.name, tuple(str(t) for t in tracks), str(models_dir), known_routes, horizon)
+    run = EvalRun(scenario.name, tuple(str(t) for t in tracks), str(models_dir), known_routes, horizon,
+                  None if route_model is None else str(route_model))
     write_evaluation(res, other, run, output)
     lines = summary_lines(res, other, known_routes, list(drivers))
     if cl is not None:

@@ -51,6 +51,7 @@ def build_app() -> typer.Typer:
         (train, "gap", learn_commands.train_gap_cmd),
         (train, "acc", learn_commands.train_acc_cmd),
         (train, "urgency", planner_commands.train_urgency_cmd),
+        (train, "route", learn_commands.train_route_cmd),
         (root, "evaluate-prediction", learn_commands.evaluate_prediction_cmd),
         (root, "generate-urgency-data", planner_commands.generate_urgency_data_cmd),
         (root, "simulate", sim_commands.simulate_cmd),

@@ -50,7 +50,8 @@ def train_urgency_cmd(
     """Train MLP_urg (HEUR's urgency) on the pairwise target u(x_i) - u(x_j)."""
     check_inputs(data, "urgency data folder")
     check_output(output, force)
-    from coopcli.experiments.urgency_data import UrgencyTrainConfig, read_urgency_data, train_urgency
+    from coopcli.experiments.urgency_data import read_urgency_data
+    from coopcli.training.urgency import UrgencyTrainConfig, train_urgency
     from coopcli.planning.urgency import save_urgency_model
 
     try:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from coopcli.evaluation.plot import plot_rmse_curves
+from coopcli.evaluation.order_report import crossing_order_md
 from coopcli.evaluation.prediction_eval import OVERALL, PAPER, EvalResult
 from coopcli.fileio import atomic_write, atomic_write_text
 
@@ -35,6 +36,7 @@ class EvalRun:
     models: str
     known_routes: bool
     horizon: float
+    route_model: str | None = None  # the route classifier folder (None: the rule)
 
 
 def fmt(x) -> str:
@@ -62,7 +64,8 @@ def write_evaluation(res: EvalResult, other: EvalResult | None, run: EvalRun, ou
     text("summary.json", json.dumps(res.summary[OVERALL], indent=2) + "\n")
     text("summary_by_recording.json", json.dumps(res.summary, indent=2) + "\n")
     doc = {"map": run.map_name, "tracks": list(run.tracks), "known_routes": run.known_routes, "horizon": run.horizon,
-           "models": run.models, "results": res.table.to_dict(orient="records"), "paper": PAPER}
+           "models": run.models, "results": res.table.to_dict(orient="records"), "route_model": run.route_model,
+           "paper": PAPER}
     text("table.json", json.dumps(doc, indent=2, default=float) + "\n")
     text("report.md", evaluation_markdown(res, run, other))
     if other is not None:
@@ -86,14 +89,16 @@ def summary_lines(res: EvalResult, other: EvalResult | None, known_routes: bool,
     lines = [f"routes: {ROUTE_MODES[known_routes].split(':')[0]}"]
     for r in res.table.to_dict(orient="records"):
         o = summ.get(r["model"], {}).get("crossing_order_accuracy")
+        o_s = summ.get(r["model"], {}).get("crossing_order_scene_accuracy")
         lines.append(f"{r['model']}: RMSE@2/4/6/8/10 s " + "/".join(f"{r[f'rmse_{t}s']:.1f}" for t in (2, 4, 6, 8, 10))
-                     + f" m, crossing order {fmt(o)} ({r['n_order_scenes']} scenes)")
+                     + f" m, crossing order {fmt(o)} per pair ({r['n_order_pairs']} pairs), {fmt(o_s)} per scene "
+                     f"({r['n_order_scenes']} scenes)")
     base = {m: summ[m][k] for m, k in (("arrival_order", "crossing_order_accuracy"), ("majority_class", "gap_acceptance_accuracy"),
                                          ("critical_gap", "gap_acceptance_accuracy")) if m in summ}
     g = summ.get("learned", {}).get("gap_acceptance_accuracy")
     lines.append(f"gap acceptance: MLP_gap {fmt(g)}, majority class {fmt(base.get('majority_class'))}, critical gap "
                  f"{fmt(base.get('critical_gap'))} ({summ.get('learned', {}).get('gap_samples', 0)} samples); "
-                 f"crossing order arrival-order baseline {fmt(base.get('arrival_order'))}")
+                 f"crossing order arrival-order baseline {fmt(base.get('arrival_order'))} per pair")
     if other is not None:
         osum = other.summary[OVERALL]
         lines.append(f"{ROUTE_MODES[not known_routes].split(':')[0].split(' (')[0]}: crossing order "
@@ -148,7 +153,7 @@ def evaluation_markdown(res: EvalResult, run: EvalRun, other: EvalResult | None 
         lines.append(f"| {h} | " + " | ".join(f"{row[c]:.2f}" for c in cols) + " | "
                      + " | ".join("-" if v is None else f"{v:.1f}" for v in (pl, pi, *od)) + " |")
     lines += ["", "## Crossing order and gap acceptance", "",
-              "| recording | model | crossing order | gap acceptance | scenes | order scenes | gap samples |",
+              "| recording | model | crossing order (per pair) | gap acceptance | scenes | order scenes | gap samples |",
               "|---|---|---|---|---|---|---|"]
     for rec, models in res.summary.items():
         for m, d in models.items():
@@ -156,6 +161,7 @@ def evaluation_markdown(res: EvalResult, run: EvalRun, other: EvalResult | None 
                          f"{d['scenes']} | {d['order_scenes']} | {d['gap_samples']} |")
     lines += ["", f"Paper: crossing order correct in {PAPER['inD']['order_accuracy']:.1%} of inD and "
               f"{PAPER['openDD']['order_accuracy']:.1%} of openDD scenes (MLP_gap in both models).", ""]
+    lines += crossing_order_md(res.summary)
     if other is not None:
         lines += _route_modes_md(res, other, run.known_routes)
     return "\n".join(lines)

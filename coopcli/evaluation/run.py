@@ -50,10 +50,11 @@ def route_mode_name(known_routes: bool) -> str:
 
 
 def evaluate_route_modes(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: dict[str, Driver], params: EvalParams,
-                         both_routes: bool = False, on_progress: OnProgress | None = None,
+                         both_routes: bool = False, on_progress: OnProgress | None = None, route_model=None,
                          ) -> tuple[EvalResult, EvalResult | None]:
     """The evaluation in `params`' route mode and, with `both_routes`, in the other one as well
-    (the gap samples, which do not depend on the route mode, are extracted once for both). Raises
+    (the gap samples, which do not depend on the route mode, are extracted once for both). route_model:
+    a route classifier (`models.route_choice`) picking each HDV's route (None: the rule). Raises
     CoopError when the tracks give no scene."""
 
     def progress(known_routes: bool) -> Callable[[int, int], None] | None:
@@ -66,14 +67,14 @@ def evaluate_route_modes(tracks: pd.DataFrame, scenario: ScenarioMap, drivers: d
 
         gap = extract_labels(tracks, scenario).gap
     res = evaluate_prediction(tracks, scenario, drivers, params, progress(params.known_routes),
-                              gap_samples=gap)
+                              gap_samples=gap, route_model=route_model)
     if res.n_scenes == 0:
         raise CoopError("no scene to evaluate in the tracks")
     other = None
     if both_routes:
         flip = replace(params, known_routes=not params.known_routes)
         other = evaluate_prediction(tracks, scenario, drivers, flip, progress(flip.known_routes),
-                                    gap_samples=gap)
+                                    gap_samples=gap, route_model=route_model)
     return res, other
 
 

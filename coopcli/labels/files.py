@@ -10,7 +10,7 @@ from pathlib import Path
 def label_folders(paths: Sequence[Path]) -> list[Path]:
     """Labels folders from a list of paths: a folder with gap.parquet is one; any other folder stands
     for every labels folder below it (sorted), so `coop train gap labels/` trains on all maps."""
-    from coopcli.models.train_mlp import TrainingError
+    from coopcli.training.train_mlp import TrainingError
 
     out: list[Path] = []
     for p in paths:

@@ -42,7 +42,7 @@ def test_cli_choices_match_the_library(enum) -> None:
 
 
 def test_projections_and_urgency_rows_are_accepted_by_the_library() -> None:
-    from coopcli.experiments.urgency_data import UrgencyTrainConfig
+    from coopcli.training.urgency import UrgencyTrainConfig
     from coopcli.map.importer import ImportOptions
 
     for p in values(choices.Projection):
