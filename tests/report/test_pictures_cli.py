@@ -62,6 +62,7 @@ TJ = REPO / "maps/t-junction.json"
 OPTIONS = ("--duration", "3", "--dt", "0.05", "--latency", "0.2", "--n-vehicles", "5")
 
 
+@pytest.mark.slow  # ~50-60 s; the short CLI checks of this file run in CI
 def test_render_animates_any_run_of_a_sweep(tmp_path: Path) -> None:
     from PIL import Image
 
