@@ -1,6 +1,7 @@
 """evaluation/gap_reference.py: the reference classifiers beside the per-map MLP_gap verdict."""
 
 import numpy as np
+import pytest
 import pandas as pd
 
 from coopcli.evaluation.gap_reference import cv_reference
@@ -29,7 +30,7 @@ def test_the_fitted_rule_finds_the_critical_gap_that_made_the_labels():
     assert np.mean(pred["critical_gap_fitted"] == g["i_first"]) == 1.0
 
 
-@pytest.mark.slow  # ~50-60 s; the short CLI checks of this file run in CI
+@pytest.mark.slow  # ~60 s of boosted trees; the rule-fit test of this file runs in CI
 def test_boosting_learns_the_rule_out_of_fold_and_gains_from_the_follow_up_flag():
     g = _samples(6000, t_c=6.5, seed=1)
     fold = np.arange(len(g)) % 3
