@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_MAPS = REPO.parent / "shared" / "maps"
+
+
+def one_error_line(res: subprocess.CompletedProcess[str], *fragments: str) -> str:
+    """The one `coop: error: ...` line of a failed command (exit 2), holding every fragment."""
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("coop: error: "), res.stderr
+    for f in fragments:
+        assert f in lines[0], lines[0]
+    return lines[0]
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

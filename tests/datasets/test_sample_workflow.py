@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 
 from tests.datasets.helpers import INTERACTION_SAMPLE, MAPS, REPO
+from tests.conftest import one_error_line
 
 SAMPLE = INTERACTION_SAMPLE.parents[2]  # datasets/interaction-t-junction
 MAP = MAPS / "t-junction.json"
@@ -29,15 +30,6 @@ def coop(*args, cwd: Path) -> subprocess.CompletedProcess[str]:
 def ok(res: subprocess.CompletedProcess[str]) -> str:
     assert res.returncode == 0, (res.returncode, res.stdout, res.stderr)
     return res.stdout
-
-
-def one_error_line(res: subprocess.CompletedProcess[str], *fragments: str) -> str:
-    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
-    lines = [line for line in res.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("coop: error: "), res.stderr
-    for f in fragments:
-        assert f in lines[0], lines[0]
-    return lines[0]
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from coopcli.map.lanelet2_repair import repair_osm, residual_repairs
-from tests.conftest import REPO
+from tests.conftest import REPO, one_error_line
 from tests.map.lanelet2_files import FAULTY, ORIGIN, SPLIT, junction_osm
 
 ORIGIN_ARG = f"{ORIGIN[0]},{ORIGIN[1]}"
@@ -29,15 +29,6 @@ def coop(*args, cwd: Path, code: str | None = None) -> subprocess.CompletedProce
     script = prelude + "import sys\nfrom coopcli.cli.main import main\nsys.argv = ['coop', *sys.argv[1:]]\nmain()\n"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.run([sys.executable, "-c", script, *map(str, args)], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
-
-
-def one_error_line(res: subprocess.CompletedProcess[str], *fragments: str) -> str:
-    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
-    lines = [line for line in res.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("coop: error: "), res.stderr
-    for f in fragments:
-        assert f in lines[0], lines[0]
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
