@@ -160,7 +160,8 @@ def generate_urgency_data(maps: Sequence[Path], out_dir: Path, cfg: UrgencyDataC
 
     if not maps:
         raise UrgencyDataError("no map files")
-    out_dir = Path(out_dir)
+    # absolute: joblib's reused worker processes keep the folder they were started in
+    out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     todo = [r for r in range(cfg.runs) if not (out_dir / PART.format(r)).is_file()]
     keys = tuple(sorted(str(Path(m)) for m in maps))
