@@ -45,7 +45,7 @@ from coopcli.scene.interactions import VALUE_DTYPE, Interactions, build_interact
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.kinematics import ballistic
 from coopcli.scene.state import SceneState
-from coopcli.scene.world import WorldModel
+from coopcli.scene.world import EXIT_MARGIN, WorldModel, leave_at
 
 
 HORIZON = 12.0  # [s] prediction horizon (DESIGN.md)
@@ -319,11 +319,17 @@ def _rollout_numpy(idx: SceneIndex, state: SceneState, inter: Interactions, driv
 def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.ndarray) -> np.ndarray:
     """overlap[b, i, j]: the rectangles of i and j overlap at some sample; s_tnb (T+1, N, B).
 
-    Poses at the nearest 0.25 m sample of the route (SceneIndex.pose_nearest)."""
+    Poses at the nearest 0.25 m sample of the route (SceneIndex.pose_nearest). A vehicle past its
+    leave line (`scene.world.leave_at`, EXIT_MARGIN past its exit) has left the world, as the simulator
+    removes it there: its samples from then on overlap nobody."""
     n_t1, n, b_n = s_tnb.shape
     # x, y, h (N, (T+1) * B): every vehicle at every sample of every candidate
-    x, y, h = idx.pose_nearest(route[:, None], s_tnb.transpose(1, 0, 2).reshape(n, -1))
+    s_flat = s_tnb.transpose(1, 0, 2).reshape(n, -1)
+    x, y, h = idx.pose_nearest(route[:, None], s_flat)
     hit, ia, ib = pair_overlap(x, y, h, state.length, state.width, state.valid)
+    s_exit = idx.s_exit if idx.s_exit is not None else idx.length
+    in_world = s_flat <= leave_at(s_exit[route], idx.length[route], EXIT_MARGIN)[:, None]  # (N, (T+1) * B)
+    hit &= in_world[ia] & in_world[ib]
     pair_hit = hit.reshape(len(ia), n_t1, b_n).any(axis=1)  # (P, B)
     overlap = np.zeros((b_n, n, n), dtype=bool)
     overlap[:, ia, ib] = pair_hit.T
