@@ -10,19 +10,12 @@ import pandas as pd
 import pytest
 
 from coopcli.datasets.importer import ASSOCIATED_COLUMNS
+from tests.conftest import one_error_line as assert_one_error_line  # noqa: F401 (also used by test_bad_input)
 from tests.datasets.helpers import IND_SAMPLE, INTERACTION_SAMPLE, MAPS, OPENDD_OFFSET, OPENDD_SAMPLE, REPO
 
 
 def coop(*args: str | Path, cwd: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "coopcli.cli.main", *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=300)
-
-
-def assert_one_error_line(res: subprocess.CompletedProcess[str], *fragments: str) -> None:
-    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
-    lines = [line for line in res.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("coop: error: "), res.stderr
-    for f in fragments:
-        assert f in lines[0], lines[0]
 
 
 def assert_no_output(folder: Path) -> None:

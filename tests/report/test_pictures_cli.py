@@ -11,6 +11,7 @@ import pytest
 from matplotlib.image import imread
 
 from tests.conftest import REPO
+from tests.conftest import one_error_line as assert_one_error_line
 
 BENDPLATZ = REPO / "maps/real/ind/bendplatz.json"
 
@@ -18,14 +19,6 @@ BENDPLATZ = REPO / "maps/real/ind/bendplatz.json"
 def coop(*args, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "coopcli.cli.main", *map(str, args)], cwd=cwd, capture_output=True,
                           text=True, env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"}, timeout=300)
-
-
-def assert_one_error_line(res: subprocess.CompletedProcess, *words: str) -> None:
-    assert res.returncode == 2, (res.stdout, res.stderr)
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("coop: error: "), res.stderr
-    for w in words:
-        assert w in lines[0], (w, lines[0])
 
 
 @pytest.mark.parametrize("args,words", [
