@@ -13,7 +13,9 @@ enter in either). Settings:
 * cav_only: 100 % CAVs, latency 0 (the CAV-exact target: max <= 0.05 m at 5 s, <= 0.5 m at 12 s,
   order agreement 100 %);
 * cav_only_latency: 100 % CAVs, latency 0.1 s;
-* mixed40: 40 % CAVs, latency 0 (CAV and HDV errors apart; HDVs are another model on purpose).
+* mixed40: 40 % CAVs, latency 0 (CAV and HDV errors apart; HDVs are another model on purpose);
+* cav_only_learned, mixed40_learned: the same with the learned prediction models (`--prediction-models`,
+  default the shipped models/: MLP_acc + MLP_gap): the CAVs must stay exact, the MLPs drive only HDVs.
 
 Also, per planner (fifo, heur, opt; cav_only scenes), the predicted time loss of the chosen set
 against the realised time loss of the same vehicles over the same 12 s (bias = mean(predicted -
@@ -21,7 +23,7 @@ realised) [s], Pearson correlation over scenes).
 
 Prints a table and, as the LAST line, one JSON object
 {"consistency": {"cav_only": {"p95_m_5s", "max_m_12s", "order_agreement"}, "cav_only_latency": {...},
-"mixed40": {"cav_p95_m_5s", "hdv_p95_m_5s"}, "cost_vs_realised": {PLANNER: {"bias_s", "corr"}}}}.
+"mixed40": {"cav_p95_m_5s", "hdv_p95_m_5s"}, "cav_only_learned": {...}, "mixed40_learned": {...}, "cost_vs_realised": {PLANNER: {"bias_s", "corr"}}}}.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import argparse  # noqa: E402
 import glob  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -58,9 +61,11 @@ def held_prediction(planner: HoldPlanner):
     return predict_plan(planner.problem, planner.held.priority, planner.config)
 
 
-def one_scene(m, planner_name: str, share: float, seed: int, latency: float, hold: float) -> dict | None:
+def one_scene(m, planner_name: str, share: float, seed: int, latency: float, hold: float, driver=None) -> dict | None:
     # no new vehicles after the hold: the prediction cannot know them
     cfg = SimConfig(duration=hold + HORIZON, latency=latency, reinsert_until=hold)
+    if driver is not None:  # the planner predicts with this driver model
+        cfg = replace(cfg, prediction_driver=driver)
     hp = HoldPlanner(make_planner(planner_name, planner_config(cfg)), hold)
     run = simulate_run(m, hp, share, seed, cfg)
     pred = held_prediction(hp)
@@ -123,21 +128,28 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--hold", type=float, default=4.0, help="[s] simulated before the plan is held")
     ap.add_argument("--planner", default="opt", help="planner whose plans give the error tables")
+    ap.add_argument("--prediction-models", default=str(ROOT / "models"), help="folder with acc/ and gap/ (learned rows)")
     args = ap.parse_args()
     maps = [load_scenario(p) for p in sorted(glob.glob(args.maps))]
-    settings = {"cav_only": (1.0, 0.0), "cav_only_latency": (1.0, 0.1), "mixed40": (0.4, 0.0)}
+    from coopcli.models.model_files import load_model
+    from coopcli.models.protocol import Driver
+
+    pm = Path(args.prediction_models)
+    learned = Driver(load_model(pm / "acc").model, load_model(pm / "gap").model)
+    settings = {"cav_only": (1.0, 0.0, None), "cav_only_latency": (1.0, 0.1, None), "mixed40": (0.4, 0.0, None),
+                "cav_only_learned": (1.0, 0.0, learned), "mixed40_learned": (0.4, 0.0, learned)}
     res: dict[str, dict] = {}
     losses: dict[str, list[tuple[float, float]]] = {}
     print(f"{len(maps)} maps x {args.seeds} seeds, hold at {args.hold} s, horizon {HORIZON} s")
     print(f"{'setting':18s} {'who':4s} {'t':>5s} {'median m':>9s} {'p95 m':>8s} {'max m':>8s} {'n':>5s}  order")
-    for name, (share, lat) in settings.items():
+    for name, (share, lat, drv) in settings.items():
         planners = ("fifo", "heur", "opt") if name == "cav_only" else (args.planner,)
         errs = {"cav": {t: [] for t in AT}, "hdv": {t: [] for t in AT}}
         orders: list[bool] = []
         for pn in planners:
             for m in maps:
                 for seed in range(args.seeds):
-                    o = one_scene(m, pn, share, seed, lat, args.hold)
+                    o = one_scene(m, pn, share, seed, lat, args.hold, drv)
                     if o is None:
                         continue
                     losses.setdefault(pn, []).append(o["loss"]) if name == "cav_only" else None
@@ -168,13 +180,17 @@ def main() -> None:
     def r(x: float) -> float | None:
         return round(x, 4) if np.isfinite(x) else None
 
-    co, cl, mx = res["cav_only"], res["cav_only_latency"], res["mixed40"]
+    co, cl, mx, col, mxl = (res[k] for k in ("cav_only", "cav_only_latency", "mixed40", "cav_only_learned", "mixed40_learned"))
     print(json.dumps({"consistency": {
         "cav_only": {"p95_m_5s": r(co["errs"]["cav"][5.0]["p95"]), "max_m_12s": r(co["errs"]["cav"][12.0]["max"]),
                      "order_agreement": r(co["order"])},
         "cav_only_latency": {"p95_m_5s": r(cl["errs"]["cav"][5.0]["p95"]), "max_m_12s": r(cl["errs"]["cav"][12.0]["max"]),
                              "order_agreement": r(cl["order"])},
         "mixed40": {"cav_p95_m_5s": r(mx["errs"]["cav"][5.0]["p95"]), "hdv_p95_m_5s": r(mx["errs"]["hdv"][5.0]["p95"])},
+        "cav_only_learned": {"p95_m_5s": r(col["errs"]["cav"][5.0]["p95"]), "max_m_12s": r(col["errs"]["cav"][12.0]["max"]),
+                             "order_agreement": r(col["order"])},
+        "mixed40_learned": {"cav_p95_m_5s": r(mxl["errs"]["cav"][5.0]["p95"]),
+                            "hdv_p95_m_5s": r(mxl["errs"]["hdv"][5.0]["p95"])},
         "cost_vs_realised": cost}}))
 
 

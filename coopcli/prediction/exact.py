@@ -20,10 +20,16 @@ partner's predicted exit, the tightest feasible order).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from coopcli.models.protocol import Driver
+from coopcli.models.gap_acceptance import RuleGapAcceptance
+from coopcli.models.idm import IDM
+from coopcli.models.protocol import Driver, DriverModel
+from coopcli.prediction import rollout_numba
+from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, command
 from coopcli.scene.constraints import pair_rows, t_min_of_exits
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions
@@ -33,7 +39,39 @@ from coopcli.scene.step import Maneuver, StepConsts, VehicleParams, World, new_w
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
 
+GONE = 1e9  # [m] where a learned HDV's command sees a vehicle that left the scene (past every line)
 MAX_PASSES = 4  # rollouts of a candidate at most (pass 1: held until the partner left; then t_min)
+
+
+class LearnedHDVs(NamedTuple):
+    """The HDVs a learned driver moves: external slots of the step whose acceleration is the driver's
+    `rollout_numba.command` in each world's state (what `predict`'s features engine computes for
+    them). on: any; ext (N,) bool the slots it drives; scene, driver, work its records; held / ask
+    (C, N, 1) bool their conflict entries (sets pair only CAVs: none held; ask: the map's rule);
+    s32, v32 (N,) float32 work arrays (the command reads a world's state in float32)."""
+
+    on: bool
+    ext: np.ndarray
+    scene: LearnedScene
+    driver: LearnedDriver
+    work: Scratch
+    held: np.ndarray
+    ask: np.ndarray
+    s32: np.ndarray
+    v32: np.ndarray
+
+
+@njit(cache=True, inline="always")
+def _learned_commands(lrn: LearnedHDVs, w: World) -> None:
+    """w.a_ext of the learned HDVs of every world from its state now."""
+    b_n, n = w.s.shape
+    for b in range(b_n):
+        for i in range(n):  # a vehicle that left the scene is nobody's leader or conflict any more
+            lrn.s32[i] = w.s[b, i] if w.valid[b, i] else GONE
+            lrn.v32[i] = w.v[b, i]
+        for i in range(n):
+            if lrn.ext[i]:
+                w.a_ext[b, i] = command(lrn.scene, lrn.driver, lrn.work, lrn.s32, lrn.v32, lrn.held, lrn.ask, 0, i)[0]
 
 
 def _leave(vp: VehicleParams, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int) -> bool:
@@ -66,10 +104,11 @@ def _hold_dynamic(w: World, vp: VehicleParams, tb: StepTables, man: Maneuver, dy
 
 
 def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-          period: int, dyn: np.ndarray, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
+          period: int, dyn: np.ndarray, lrn: LearnedHDVs, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
           vmax_out: np.ndarray) -> None:
     """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step);
-    records s, v, v_max (B, T+1, N) and a (B, T, N) (contiguous per world)."""
+    records s, v, v_max (B, T+1, N) and a (B, T, N) (contiguous per world). lrn: the HDVs a learned
+    driver moves (their accelerations set before every step)."""
     # arrays as locals (loads hoisted out of the loops)
     w_a = w.a
     w_s = w.s
@@ -101,6 +140,8 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
             mrow[b] = 0 if k < n_keep else b + 1
         if dyn.shape[0]:
             _hold_dynamic(w, vp, tb, man, dyn)
+        if lrn.on:
+            _learned_commands(lrn, w)
         step(tb, vp, c, w, man, mrow, pf, k * c.dt, k)
         for b in range(b_n):
             for i in range(n):
@@ -116,9 +157,10 @@ roll = njit(cache=True)(_roll)
 
 
 def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-               period: int, dyn: np.ndarray, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
+               period: int, dyn: np.ndarray, lrn: LearnedHDVs, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
                vmax_out: np.ndarray) -> None:
-    """`roll` with the numpy reference step (all B worlds as arrays; the loop is over time)."""
+    """`roll` with the numpy reference step (all B worlds as arrays; the loop is over time); the
+    learned HDVs' accelerations by `rollout.NumpyCommands` (lrn.work holds it)."""
     b_n, n = w.s.shape
     gone_v = np.zeros((b_n, n))
     gone = np.zeros((b_n, n), dtype=bool)
@@ -141,6 +183,10 @@ def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
             r, i, j, z = dyn.T
             held = w.s[r - 1, i] - vp.hl[i] <= tb.own_target[vp.route[i], z]
             man.t_min[r[held], j[held], z[held]] = np.inf
+        if lrn.on:
+            s_seen = np.where(w.valid, w.s, GONE).T.astype(np.float32)
+            acc, _ = lrn.work(s_seen, w.v.T.astype(np.float32), lrn.held, lrn.ask)
+            w.a_ext[:] = np.where(lrn.ext, acc.T, 0.0)
         step_numpy(tb, vp, c, w, man, mrow, pf, k * c.dt, k)
         a_out[:, k] = np.where(gone, 0.0, w.a)
         w.s[:] = np.where(gone, w.s + gone_v * c.dt, w.s)
@@ -153,25 +199,32 @@ def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
                 refresh_numpy(tb, vp, w, b)
 
 
-def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver: Driver, cand: np.ndarray,
+def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver: DriverModel, cand: np.ndarray,
                  prev: np.ndarray, prev_t_min: np.ndarray | None, prev_nc: np.ndarray | None, world: WorldModel,
-                 n_t: int, n_keep: int, dt: float, *, compiled: bool = True,
+                 n_t: int, n_keep: int, dt: float, *, compiled: bool = True, learned: bool = False,
                  max_passes: int = MAX_PASSES) -> tuple[np.ndarray, ...]:
     """s, v, v_max (T+1, N, B), a (T, N, B) of the B candidates cand (B, N, N) and the t_min (B, N, Z)
     [s] the CAVs honoured (see the module docstring). prev (N, N): the previous set, with prev_t_min
-    (N, Z) [s] relative to now and prev_nc (N, N), applied for the first n_keep steps."""
+    (N, Z) [s] relative to now and prev_nc (N, N), applied for the first n_keep steps. learned: the
+    HDVs follow driver's own command (`rollout_numba.command`; compiled: a driver it `supports`),
+    external slots of the step; else driver is IDM + rule and the step drives them itself."""
     tb = step_tables(idx)
     b_n, n = cand.shape[0], state.n
     n_z = tb.own_stop.shape[1]
     route = inter.route
     valid = state.valid
     cav = state.is_cav & valid
-    idm, gap = driver.acc.params, driver.gap.params
+    acc_m, gap_m = getattr(driver, "acc", None), getattr(driver, "gap", None)
+    # learned HDVs take no IDM or rule value from here (they are external), only the step's bookkeeping does
+    idm = acc_m.params if type(acc_m) is IDM else IDM().params
+    gap = gap_m.params if type(gap_m) is RuleGapAcceptance else RuleGapAcceptance().params
     hdv = HDVValues(a=idm.a, b=idm.b, T=idm.T, s0=idm.s0, b_max=idm.b_max, stop_margin=idm.stop_margin,
                     speed_factor=1.0, t_c=gap.critical_gap, t_f=gap.follow_up, a_reach=gap.a_reach)
     s_exit = idx.s_exit if idx.s_exit is not None else idx.length
+    ext = ~cav & valid if learned else np.zeros(n, dtype=bool)
     vp = vehicle_params(cav, world.cav, hdv, route, state.length, np.zeros(n, dtype=np.intp),
-                        leave_at(s_exit[route], idx.length[route], world.exit_margin), tb)
+                        leave_at(s_exit[route], idx.length[route], world.exit_margin), tb, external=ext)
+    lrn = _learned_hdvs(idx, state, inter, driver if learned else None, ext, compiled)
     consts = step_consts(world, dt, v_floor=gap.v_floor_major)
     period = max(int(round(world.perception_period / dt)), 1)
     s0 = np.where(valid, np.where(cav, state.s, inter.s0), 0.0).astype(np.float64)
@@ -198,7 +251,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver
         d = dyn_rows
         dyn = np.stack([pos[bb[d]] + 1, ii[d], jj[d], zz[d]], axis=1).astype(np.intp)
         out = (np.empty((k, n_t + 1, n)), np.empty((k, n_t + 1, n)), np.empty((k, n_t, n)), np.empty((k, n_t + 1, n)))
-        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), *out)
+        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, *out)
         return tuple(x.transpose(1, 2, 0) for x in out)  # (T(+1), N, B), the layout of `predict`
 
     def exits(s_tnb: np.ndarray) -> np.ndarray:
@@ -236,6 +289,30 @@ def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver
         t_in[todo] = t_next[todo]
         todo = changed
     return s_o, v_o, vm_o, a_o, t_used
+
+
+def _learned_hdvs(idx: SceneIndex, state: SceneState, inter: Interactions, driver: DriverModel | None,
+                  ext: np.ndarray, compiled: bool) -> LearnedHDVs:
+    """The record of the HDVs driver moves (ext (N,)); driver None: off (the compiled roll still takes
+    records of one type: those of the IDM + rule driver, unused)."""
+    n = state.n
+    hl = (0.5 * state.length).astype(np.float32)
+    front_shift = np.rint(hl / idx.ds).astype(np.intp)
+    ask = np.ascontiguousarray((inter.c_j_prio & ~inter.c_nc).reshape(-1, n, 1))
+    held = np.zeros_like(ask)
+    f32 = np.zeros(n, dtype=np.float32)
+    if compiled:
+        scene = rollout_numba.learned_scene(idx, inter, hl, state.length.astype(np.float32), state.valid, front_shift)
+        drv = rollout_numba.learned_driver(driver if driver is not None else Driver(IDM(), RuleGapAcceptance()))
+        work = rollout_numba.scratch(drv, scene.l_j.shape[0])
+    else:
+        from coopcli.prediction.rollout import NumpyCommands
+
+        scene = drv = None
+        work = NumpyCommands(idx, inter, driver, hl, state.length.astype(np.float32), state.valid, front_shift) \
+            if driver is not None else None
+    return LearnedHDVs(on=driver is not None and bool(ext.any()), ext=ext, scene=scene, driver=drv, work=work,
+                       held=held, ask=ask, s32=f32, v32=f32.copy())
 
 
 def exit_times(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, hl: np.ndarray, s_tnb: np.ndarray,

@@ -151,12 +151,14 @@ def predict(
     inter = build_interactions(idx, state)
     kind = driver_engine(driver, engine)
     t_min_used = None
-    if kind == "step":
+    learned = kind == "features"
+    if kind == "step" or (learned and bool(np.any(state.is_cav & state.valid))):
         from coopcli.prediction.exact import rollout_step
 
+        # with CAVs a learned driver moves the HDVs inside THE step: the CAVs by their controller
         s_out, v_out, vmax_out, a_out, t_min_used = rollout_step(
             idx, state, inter, driver, cand, prev, previous_t_min, previous_nc, world or WorldModel(),
-            n_t, n_keep, dt, compiled=engine != "numpy")
+            n_t, n_keep, dt, compiled=engine != "numpy", learned=learned)
     else:
         f32 = VALUE_DTYPE
         hl = (0.5 * state.length).astype(f32)
@@ -254,6 +256,47 @@ def driver_engine(driver: DriverModel, engine: str = "auto") -> str:
     return kind
 
 
+class NumpyCommands:
+    """The learned driver's command in numpy (the reference of `rollout_numba.command`): the
+    accelerations and v_max (N, B) float32 of all vehicles of B scenes s, v (N, B) float32 under the
+    applied set's entries held / ask (C, N, B or 1) bool (as `features` + the driver model)."""
+
+    def __init__(self, idx: SceneIndex, inter: Interactions, driver: DriverModel, hl: np.ndarray,
+                 length: np.ndarray, valid: np.ndarray, front_shift: np.ndarray) -> None:
+        self.idx, self.inter, self.driver = idx, inter, driver
+        self.hl_c, self.length, self.front_shift = hl[:, None], length, np.reshape(front_shift, (-1, 1))
+        self.valid_c = valid[:, None]
+        self.all_valid = bool(valid.all())
+        self.acc_in = getattr(driver, "acc_inputs", None) or model_inputs(driver, ALL_ACC_INPUTS)
+        self.gap_in = getattr(driver, "gap_inputs", None) or model_inputs(driver, ALL_GAP_INPUTS)
+        self.need_mask = "valid" in self.gap_in  # the gap model skips entries not asked for (MLP_gap)
+
+    def __call__(self, s: np.ndarray, v: np.ndarray, held: np.ndarray, ask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        idx, inter, driver = self.idx, self.inter, self.driver
+        route = inter.route
+        front = s + self.hl_c
+        flat = grid_flat(idx, route, s)
+        lead = leaders(inter, s, v)
+        view = conflict_view(inter, s, v, front)
+        n_grid = idx.grid_xy.shape[1]
+        nz = next_zone(idx, route, front, np.minimum(flat + self.front_shift, (route[:, None] + 1) * n_grid - 1))
+        need = view.open_i & ask if self.need_mask else ask
+        fu = follow_up(lead, front, nz, self.length)
+        accept = driver.accept_gap(gap_features(inter, view, v, front, fu, need, self.gap_in))
+        # stop_entry[c, i, b]: entry c makes i halt (occupied zone, held by the set, or gap refused)
+        stop_entry = view.inside_j | held
+        stop_entry |= ask & ~accept
+        stop_entry &= view.open_i
+        d_hold = halt_distance(inter, view, front)
+        f = acc_features(idx, inter, s, v, front, lead, view, d_hold, stop_entry, nz, self.acc_in, flat)
+        acc = driver.accel(f)
+        if acc.dtype != VALUE_DTYPE:
+            acc = acc.astype(VALUE_DTYPE)
+        if not self.all_valid:
+            acc *= self.valid_c
+        return acc, f.v_max
+
+
 def _rollout_numpy(idx: SceneIndex, state: SceneState, inter: Interactions, driver: DriverModel,
                    s0: np.ndarray, v0: np.ndarray, hl: np.ndarray, length: np.ndarray, front_shift: np.ndarray,
                    held_cand: np.ndarray, ask_cand: np.ndarray, held_prev: np.ndarray, ask_prev: np.ndarray,
@@ -262,8 +305,6 @@ def _rollout_numpy(idx: SceneIndex, state: SceneState, inter: Interactions, driv
     f32 = VALUE_DTYPE
     n = state.n
     b_n = held_cand.shape[2]
-    hl_c = hl[:, None]
-    valid_c = state.valid[:, None]
     # while the previous set applies, all candidates drive alike: roll out one and copy it
     s = s0[:, None]
     v = v0[:, None]
@@ -271,13 +312,8 @@ def _rollout_numpy(idx: SceneIndex, state: SceneState, inter: Interactions, driv
     v_out = np.empty((n_t + 1, n, b_n), dtype=f32)
     vmax_out = np.empty((n_t + 1, n, b_n), dtype=f32)
     a_out = np.empty((n_t, n, b_n), dtype=f32)
-    route = inter.route
-    n_grid = idx.grid_xy.shape[1]
-    acc_in = getattr(driver, "acc_inputs", None) or model_inputs(driver, ALL_ACC_INPUTS)
-    gap_in = getattr(driver, "gap_inputs", None) or model_inputs(driver, ALL_GAP_INPUTS)
-    need_mask = "valid" in gap_in  # the gap model skips entries not asked for (MLP_gap)
+    command = NumpyCommands(idx, inter, driver, hl, length, state.valid, front_shift)
     dt32 = f32(dt)
-    all_valid = bool(state.valid.all())
     for k in range(n_t):
         if k < n_keep:
             held, ask = held_prev, ask_prev
@@ -286,33 +322,15 @@ def _rollout_numpy(idx: SceneIndex, state: SceneState, inter: Interactions, driv
             if s.shape[1] != b_n:
                 s = np.repeat(s, b_n, axis=1)
                 v = np.repeat(v, b_n, axis=1)
-        front = s + hl_c
-        flat = grid_flat(idx, route, s)
-        lead = leaders(inter, s, v)
-        view = conflict_view(inter, s, v, front)
-        nz = next_zone(idx, route, front, np.minimum(flat + front_shift, (route[:, None] + 1) * n_grid - 1))
-        need = view.open_i & ask if need_mask else ask
-        fu = follow_up(lead, front, nz, length)
-        accept = driver.accept_gap(gap_features(inter, view, v, front, fu, need, gap_in))
-        # stop_entry[c, i, b]: entry c makes i halt (occupied zone, held by the set, or gap refused)
-        stop_entry = view.inside_j | held
-        stop_entry |= ask & ~accept
-        stop_entry &= view.open_i
-        d_hold = halt_distance(inter, view, front)
-        f = acc_features(idx, inter, s, v, front, lead, view, d_hold, stop_entry, nz, acc_in, flat)
-        acc = driver.accel(f)
-        if acc.dtype != f32:
-            acc = acc.astype(f32)
-        if not all_valid:
-            acc *= valid_c
-        s_out[k], v_out[k], vmax_out[k], a_out[k] = s, v, f.v_max, acc
+        acc, v_max = command(s, v, held, ask)
+        s_out[k], v_out[k], vmax_out[k], a_out[k] = s, v, v_max, acc
         ds, v = ballistic(v, acc, dt32)  # exact when the vehicle comes to a halt within the step
         s = s + ds
     if s.shape[1] != b_n:  # keep_previous_for covered the whole horizon
         s = np.repeat(s, b_n, axis=1)
         v = np.repeat(v, b_n, axis=1)
     s_out[n_t], v_out[n_t] = s, v
-    vmax_out[n_t] = idx.grid_vmax32.take(grid_flat(idx, route, s))
+    vmax_out[n_t] = idx.grid_vmax32.take(grid_flat(idx, inter.route, s))
     return s_out, v_out, vmax_out, a_out
 
 

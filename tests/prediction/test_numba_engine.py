@@ -1,10 +1,12 @@
 """The compiled engines (`predict(..., engine="numba")`) against their numpy references.
 
 IDM + rule gap acceptance runs the step engine (`scene.step` vs `scene.step_numpy`): bit for bit.
-The other drivers run the features engine (`rollout_numba` vs `_rollout_numpy`): both evaluate the
-MLPs with THE forward pass (`models.mlp_forward`) and integrate in float32, so MLP_acc drivers agree
-bit for bit; IDM runs in float64 in the kernel (numpy: float32 up to its 1 / (2 sqrt(a b))
-factor), so IDM drivers agree to 1e-4 with identical flags.
+The other drivers run the features engine (`rollout_numba` vs `_rollout_numpy`) in scenes of HDVs
+only, and THE step with the HDVs as external slots moved by the driver's command where there are
+CAVs (`rollout_numba.command` vs `rollout.NumpyCommands`): both evaluate the MLPs with THE forward
+pass (`models.mlp_forward`), so MLP_acc drivers agree bit for bit; IDM runs in float64 in the
+kernel (numpy: float32 up to its 1 / (2 sqrt(a b)) factor), so IDM drivers agree to 1e-4 with
+identical flags. The behaviour scenes run twice: as written (CAVs) and with every vehicle an HDV.
 """
 
 from __future__ import annotations
@@ -139,10 +141,13 @@ def _behaviour_cases():
 _CASES = _behaviour_cases()
 
 
-def _run(m, veh, kw, driver, engine):
-    """S.run with the scene index built once per map."""
+def _run(m, veh, kw, driver, engine, hdvs_only=False):
+    """S.run with the scene index built once per map (hdvs_only: every vehicle an HDV)."""
     idx = _INDEX_BY_ID[id(m)]
     kw = dict(kw)
+    if hdvs_only:
+        kw["is_cav"] = [False] * len(veh)
+        kw.pop("nc", None)  # NC lists hold CAVs only
     rid = m.route_index()
     extra = {k: kw.pop(k) for k in ("is_cav", "t_slow", "nc") if k in kw}
     st = make_state([rid[r] for r, _, _ in veh], [s for _, s, _ in veh], [v for _, _, v in veh], len(m.routes), **extra)
@@ -150,12 +155,13 @@ def _run(m, veh, kw, driver, engine):
     return predict(idx, st, sets, driver, engine=engine, **kw)
 
 
+@pytest.mark.parametrize("hdvs_only", [False, True], ids=["as-written", "hdvs-only"])
 @pytest.mark.parametrize("case", _CASES, ids=[c[0] for c in _CASES])
 @pytest.mark.parametrize("drv", sorted(DRIVERS))
-def test_engines_agree_on_the_behaviour_scenes(case, drv):
+def test_engines_agree_on_the_behaviour_scenes(case, drv, hdvs_only):
     _, m, veh, kw = case
-    a = _run(m, veh, kw, DRIVERS[drv], "numba")
-    b = _run(m, veh, kw, DRIVERS[drv], "numpy")
+    a = _run(m, veh, kw, DRIVERS[drv], "numba", hdvs_only)
+    b = _run(m, veh, kw, DRIVERS[drv], "numpy", hdvs_only)
     assert_agree(a, b)
     if bitwise(drv):  # the kernel repeats the numpy arithmetic operation by operation
         assert np.array_equal(a.s, b.s) and np.array_equal(a.v, b.v) and np.array_equal(a.a, b.a)
@@ -217,9 +223,11 @@ class _Custom:
 def test_engine_selection():
     c = _MAPS["crossing"]
     veh = [("main", S.s_before(c, "z0", "main", 40.0), V), ("side", S.s_before(c, "z0", "side", 10.0), 2.0)]
-    generic = _run(c, veh, {}, _Custom(), "numpy")
-    assert generic.t_min is None  # the features loop (IDM + rule through the protocol)
+    generic = _run(c, veh, {}, _Custom(), "numpy", hdvs_only=True)
+    assert generic.t_min is None  # HDVs only: the features loop (IDM + rule through the protocol)
     ref = _run(c, veh, {}, DRIVERS["idm"], "numpy")
+    with_cavs = _run(c, veh, {}, _Custom(), "numpy")
+    assert with_cavs.t_min is not None and np.array_equal(with_cavs.s, ref.s)  # CAVs: THE step, their controller
     for engine in ("auto", "numba"):
         with pytest.raises(ValueError, match="not supported"):
             _run(c, veh, {}, _Custom(), engine)

@@ -4,6 +4,7 @@ step apart (any difference in the CAV controller, the HDV step, perception refre
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +21,13 @@ HOLD = 2.0  # [s]
 HORIZON = 12.0  # [s]
 
 
-def _errors(name: str, planner: str, latency: float, seed: int = 1) -> tuple[np.ndarray, int]:
+def _errors(name: str, planner: str, latency: float, seed: int = 1, driver=None) -> tuple[np.ndarray, int]:
     """Max position error [m] per vehicle over the horizon while on its first trip, and how many
-    pairs the held plan has."""
+    pairs the held plan has (driver: the planner's prediction model, default IDM + rule)."""
     m = load_scenario(MAPS / f"{name}.json")
     cfg = SimConfig(duration=HOLD + HORIZON, latency=latency, reinsert_until=HOLD)
+    if driver is not None:
+        cfg = replace(cfg, prediction_driver=driver)
     hp = HoldPlanner(make_planner(planner, planner_config(cfg)), HOLD)
     run = simulate_run(m, hp, 1.0, seed, cfg)
     pred = predict_plan(hp.problem, hp.held.priority, hp.config)
@@ -48,4 +51,15 @@ def test_a_held_plan_is_simulated_as_predicted(name):
 @pytest.mark.parametrize("name", ["roundabout-4"])
 def test_with_latency_the_previous_maneuver_applies_until_the_plan_is_received(name):
     err, _ = _errors(name, "fifo", 0.1)
+    assert err.max() < 1e-6, err
+
+
+def test_with_the_learned_prediction_models_the_cavs_stay_exact():
+    from coopcli.models.model_files import load_model
+    from coopcli.models.protocol import Driver
+
+    models = MAPS.parent / "models"
+    learned = Driver(load_model(models / "acc").model, load_model(models / "gap").model)
+    err, pairs = _errors("roundabout-4", "opt", 0.0, driver=learned)
+    assert pairs > 0
     assert err.max() < 1e-6, err
