@@ -255,6 +255,26 @@ def check_simulator(name: str) -> None:
             raise SimulatorUnavailableError(f"--simulator sumo needs SUMO: {INSTALL_HINT}")
 
 
+def _replace_table(sub: Any, table: dict, where: str) -> Any:
+    """The dataclass sub with the fields of a settings table replaced; a nested table replaces the
+    fields of that field's own dataclass (`[simulation.hdv] critical_gap = {mean = 5.0, sd = 0.0, ...}`)."""
+    import dataclasses
+
+    fields = {f.name: getattr(sub, f.name) for f in dataclasses.fields(sub)}
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise SweepError(f"unknown {where} setting(s) {', '.join(unknown)} (known: {', '.join(sorted(fields))})")
+    changes = {}
+    for name, value in table.items():
+        if isinstance(value, dict) and dataclasses.is_dataclass(fields[name]):
+            value = _replace_table(fields[name], value, f"{where}.{name}")
+        changes[name] = value
+    try:
+        return dataclasses.replace(sub, **changes)
+    except (TypeError, ValueError) as e:
+        raise SweepError(f"bad {where} setting: {e}") from None
+
+
 def build_sim_config(config_cls: type, options: dict) -> Any:
     """`config_cls(**options)`; an option it lacks is an error naming it.
 
@@ -271,11 +291,7 @@ def build_sim_config(config_cls: type, options: dict) -> Any:
                 sub = defaults[k]
                 if not dataclasses.is_dataclass(sub):
                     raise SweepError(f"SimConfig.{k} is not a table of settings")
-                have = {f.name for f in dataclasses.fields(sub)}
-                unknown = sorted(set(v) - have)
-                if unknown:
-                    raise SweepError(f"unknown {k} setting(s) {', '.join(unknown)} (known: {', '.join(sorted(have))})")
-                v = dataclasses.replace(sub, **v)
+                v = _replace_table(sub, v, k)
             kwargs[k] = v
         else:
             missing.append(k)

@@ -33,6 +33,9 @@ class SimConfig:
     hdv: HDVParams = HDVParams()
     cav: CAVParams = CAVParams()
     prediction_driver: DriverModel | None = field(default=None, compare=False)  # None: IDM + rule gap
+    # diagnostics only (docs/experiments.md, "Why 40 % gains little"): the edge server sees the HDVs'
+    # true routes (the paper's planner, and the default, know only their entry)
+    hdv_routes_known: bool = False
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and self.duration > 0 and self.n_vehicles >= 1):

@@ -220,7 +220,8 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
         # --- planner cycle (the perception regions are refreshed at every cycle)
         if step % period == 0:
             refresh(tb, vp, w, 0)
-            st = observed_state(idx, mt, route, s, v, a, length, width, cav, valid, w.t_slow[0], np.zeros((n, n), dtype=bool))
+            st = observed_state(idx, mt, route, s, v, a, length, width, cav, valid, w.t_slow[0], np.zeros((n, n), dtype=bool),
+                                cfg.hdv_routes_known)
             previous = plan_cycle(pl, PlanningProblem(index=idx, state=st, t=t, previous=previous, driver=driver,
                                                       world=world_model(cfg)),
                                   cfg, trip, cav & valid, cycles, pending, on_cycle)
@@ -387,9 +388,11 @@ def record_collisions(x: np.ndarray, y: np.ndarray, h: np.ndarray, length: np.nd
 
 def observed_state(idx: SceneIndex, mt, route: np.ndarray, s: np.ndarray, v: np.ndarray, a: np.ndarray,
                    length: np.ndarray, width: np.ndarray, cav: np.ndarray, valid: np.ndarray,
-                   t_slow: np.ndarray, nc: np.ndarray) -> SceneState:
-    """The scene as the edge server sees it: CAVs with their routes, HDVs with every route of their entry."""
-    cand_routes = np.where(cav[:, None], np.eye(idx.n_routes, dtype=bool)[route], mt.same_entry[route])
+                   t_slow: np.ndarray, nc: np.ndarray, hdv_routes_known: bool = False) -> SceneState:
+    """The scene as the edge server sees it: CAVs with their routes, HDVs with every route of their
+    entry (hdv_routes_known, a diagnostic: with their true routes too)."""
+    own = np.eye(idx.n_routes, dtype=bool)[route]
+    cand_routes = own if hdv_routes_known else np.where(cav[:, None], own, mt.same_entry[route])
     return SceneState(route=np.where(valid, route, 0), s=np.where(valid, s, 0.0), v=np.where(valid, v, 0.0),
                       a=np.where(valid, a, 0.0), length=length, width=width, is_cav=cav & valid,
                       t_slow=np.where(valid, t_slow, 0.0), candidate_routes=cand_routes, nc=nc, valid=valid.copy())

@@ -114,6 +114,20 @@ def test_planner_and_simulation_tables_reach_the_configs(tmp_path):
     assert build_sim_config(SimConfig, {"planner": {"stop_penalty": 2.0}}).planner.stop_penalty == 2.0
 
 
+def test_a_nested_table_sets_a_drawn_hdv_parameter_and_a_bad_one_is_one_error():
+    from coopcli.experiments.runner import build_sim_config
+    from coopcli.simulation.config import SimConfig
+
+    fixed = {"mean": 5.0, "sd": 0.0, "lo": 5.0, "hi": 5.0}
+    config = build_sim_config(SimConfig, {"hdv": {"critical_gap": fixed, "a": 1.2}, "hdv_routes_known": True})
+    assert (config.hdv.critical_gap.sd, config.hdv.critical_gap.lo, config.hdv.a) == (0.0, 5.0, 1.2)
+    assert config.hdv.time_headway == SimConfig().hdv.time_headway and config.hdv_routes_known
+    with pytest.raises(SweepError, match=r"unknown hdv\.critical_gap setting\(s\) median"):
+        build_sim_config(SimConfig, {"hdv": {"critical_gap": {"median": 5.0}}})
+    with pytest.raises(SweepError, match="bad hdv.critical_gap setting"):
+        build_sim_config(SimConfig, {"hdv": {"critical_gap": {"mean": 9.0}}})  # outside [lo, hi]
+
+
 @pytest.mark.parametrize("text, message", [
     ("[planner]\nswitch_cost = 1.0\n", "unknown [planner] key 'switch_cost'"),
     ("[simulation]\nhorizon = 12.0\n", "unknown [simulation] key 'horizon'"),

@@ -21,15 +21,16 @@ HOLD = 2.0  # [s]
 HORIZON = 12.0  # [s]
 
 
-def _errors(name: str, planner: str, latency: float, seed: int = 1, driver=None) -> tuple[np.ndarray, int]:
+def _errors(name: str, planner: str, latency: float, seed: int = 1, driver=None, share: float = 1.0,
+            base: SimConfig = SimConfig()) -> tuple[np.ndarray, int]:
     """Max position error [m] per vehicle over the horizon while on its first trip, and how many
     pairs the held plan has (driver: the planner's prediction model, default IDM + rule)."""
     m = load_scenario(MAPS / f"{name}.json")
-    cfg = SimConfig(duration=HOLD + HORIZON, latency=latency, reinsert_until=HOLD)
+    cfg = replace(base, duration=HOLD + HORIZON, latency=latency, reinsert_until=HOLD)
     if driver is not None:
         cfg = replace(cfg, prediction_driver=driver)
     hp = HoldPlanner(make_planner(planner, planner_config(cfg)), HOLD)
-    run = simulate_run(m, hp, 1.0, seed, cfg)
+    run = simulate_run(m, hp, share, seed, cfg)
     pred = predict_plan(hp.problem, hp.held.priority, hp.config)
     assert pred.t_min is not None  # the step engine
     idx = scene_index(m)
@@ -63,3 +64,19 @@ def test_with_the_learned_prediction_models_the_cavs_stay_exact():
     err, pairs = _errors("roundabout-4", "opt", 0.0, driver=learned)
     assert pairs > 0
     assert err.max() < 1e-6, err
+
+
+def test_hdvs_that_drive_as_predicted_make_a_mixed_scene_exact():
+    """The simulated HDVs differ from the prediction only by parameters of the same step: with the
+    prediction driver's values (examples/diagnosis_hdv_as_predicted.toml) a 40 % scene is exact."""
+    import tomllib
+
+    from coopcli.experiments.runner import build_sim_config
+
+    toml = MAPS.parent / "examples" / "diagnosis_hdv_as_predicted.toml"
+    base = build_sim_config(SimConfig, tomllib.loads(toml.read_text())["simulation"])
+    for name in ("main-road", "roundabout-4"):
+        err, _ = _errors(name, "opt", 0.0, seed=0, share=0.4, base=base)
+        assert err.max() < 1e-6, (name, err)
+    err, _ = _errors("main-road", "opt", 0.0, seed=0, share=0.4)  # the default humans: another driver
+    assert err.max() > 0.1

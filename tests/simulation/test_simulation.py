@@ -230,3 +230,25 @@ def test_short_approaches_reinsert_and_complete_trips():
     for slot in range(run.trip.shape[1]):
         ks = np.nonzero(run.trip_slot == slot)[0]
         assert np.all(np.isfinite(run.trip_t_end[ks[:-1]]))
+
+
+class _SeenRoutes(Planner):
+    """Records the HDVs' candidate routes the edge server sees (plans nothing)."""
+
+    name = "seen"
+    seen: list = []
+
+    def _plan(self, problem):
+        st = problem.state
+        _SeenRoutes.seen.append((st.candidate_routes[st.valid & ~st.is_cav], st.route[st.valid & ~st.is_cav]))
+        return Plan.empty(st.n)
+
+
+@pytest.mark.parametrize("known", [False, True])
+def test_the_edge_server_sees_hdv_routes_only_in_the_diagnostic_mode(monkeypatch, known):
+    monkeypatch.setitem(planners_mod.PLANNERS, "seen", _SeenRoutes)
+    _SeenRoutes.seen = []
+    simulate_run(MAPS["t-junction"], "seen", 0.4, seed=1, config=SimConfig(duration=2.0, hdv_routes_known=known))
+    cand, route = np.concatenate([c for c, _ in _SeenRoutes.seen]), np.concatenate([r for _, r in _SeenRoutes.seen])
+    own = np.eye(cand.shape[1], dtype=bool)[route]
+    assert np.array_equal(cand, own) == known  # default: every route of the HDV's entry
