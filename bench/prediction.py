@@ -4,8 +4,9 @@ Run on one core:  taskset -c 0 .venv/bin/python bench/prediction.py
 Scene: the shipped main-road intersection (maps/main-road.json; a built-in crossing if missing),
 vehicles queued on all entries (40 % HDVs), B random consistent priority sets over conflicting
 CAV pairs. Drivers: IDM + rule gap acceptance, and MLP_acc + MLP_gap of the paper's size (2 x 16
-tanh, random weights). Every case runs with the default engine ("auto": IDM + rule -> the step
-engine, THE step of the simulator with the CAVs' controller; MLPs -> the features kernel), and the
+tanh, random weights). Every case runs with the default engine ("auto": THE step of the simulator,
+the CAVs by their controller; HDVs by IDM + rule inside the step, or by the MLPs' command as external
+slots of it; scenes of HDVs only would run the features kernel), and the
 small ones (B * N <= 400) with engine="numpy" too; each is warmed up first, so numba's one compile
 (or cache load) per process is not timed. Beside each case the floor measured in the same run: the
 driver's formulas alone over the same B * N * T rows in one batched numpy call (IDM:
