@@ -101,6 +101,8 @@ class RunMetrics:
     collisions_other: int  # cav_hdv + hdv_hdv
     max_cycle_ms: float  # [ms] 0 when the planner ran no cycle
     mean_cycle_ms: float  # [ms] NaN when the planner ran no cycle
+    p50_cycle_ms: float  # [ms] median planner cycle of the run (NaN without cycles)
+    p99_cycle_ms: float  # [ms] 99th percentile of the run's planner cycles (NaN without cycles)
     n_cycles: int
     any_cycle_over_budget: bool
     window_s: float  # [s] run window used for throughput
@@ -155,6 +157,8 @@ def run_metrics(run: SimRun, scenario: ScenarioMap) -> RunMetrics:
         collisions_other=coll[CollisionKind.CAV_HDV] + coll[CollisionKind.HDV_HDV],
         max_cycle_ms=float(cyc.max()) if len(cyc) else 0.0,
         mean_cycle_ms=float(cyc.mean()) if len(cyc) else float("nan"),
+        p50_cycle_ms=float(np.percentile(cyc, 50)) if len(cyc) else float("nan"),
+        p99_cycle_ms=float(np.percentile(cyc, 99)) if len(cyc) else float("nan"),
         n_cycles=int(len(cyc)),
         any_cycle_over_budget=over,
         window_s=window,

@@ -188,7 +188,9 @@ def _sections(ok, long, rt, claims, shares, figures, n_err, n_older):
     if len(rt):
         show = rt.assign(share_over_200ms=(rt["share_over_200ms"] * 100).round(1).astype(str) + " %")
         text = ("max_cycle_ms: the longest planner cycle of any run; mean_max_cycle_ms: the mean over runs of each "
-                "run's longest cycle; share_over_200ms: runs with any cycle over the 200 ms budget. Paper: "
+                "run's longest cycle; p50_cycle_ms / p99_cycle_ms: the median over runs of each run's median / 99th "
+                "percentile cycle, max_p99_cycle_ms the largest run p99; share_over_200ms: runs with any cycle "
+                "over the 200 ms budget. Paper: "
                 + " ".join(PAPER_NOTES[1:3]))
         out.append(("Planner run time and collisions", text, [("per planner", show)], None))
     for kind, path in figures.items():

@@ -152,8 +152,9 @@ def _row(share, planner, m, kind, est, lo, hi, n, mean, base_mean) -> dict:
 
 
 def runtime_table(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per planner: runs, max cycle time [ms] of any run, mean of the per-run max, share of runs with
-    any cycle over 200 ms, collisions between CAVs and others (sums)."""
+    """Per planner: runs, max cycle time [ms] of any run, mean of the per-run max, the median over runs
+    of each run's median cycle and of its 99th percentile, the largest run p99, share of runs with any
+    cycle over 200 ms, collisions between CAVs and others (sums)."""
     df = ok_runs(runs)
     rows = []
     for p in planner_order(df["planner"].unique()):
@@ -164,11 +165,20 @@ def runtime_table(runs: pd.DataFrame) -> pd.DataFrame:
             "runs": len(g),
             "max_cycle_ms": float(g["max_cycle_ms"].max()) if len(g) else np.nan,
             "mean_max_cycle_ms": float(g["max_cycle_ms"].mean()) if len(g) else np.nan,
+            "p50_cycle_ms": _median(g, "p50_cycle_ms"),
+            "p99_cycle_ms": _median(g, "p99_cycle_ms"),
+            "max_p99_cycle_ms": float(g["p99_cycle_ms"].max()) if "p99_cycle_ms" in g and g["p99_cycle_ms"].notna().any() else np.nan,
             "share_over_200ms": float(over.mean()) if len(over) else np.nan,
             "collisions_cav_cav": int(g["collisions_cav_cav"].sum()),
             "collisions_other": int(g["collisions_other"].sum()),
         })
     return pd.DataFrame(rows)
+
+
+def _median(g: pd.DataFrame, col: str) -> float:
+    """Median of a per-run column over the runs that have it (NaN: none; rows of an older store)."""
+    x = g[col].dropna() if col in g else pd.Series(dtype=float)
+    return float(x.median()) if len(x) else np.nan
 
 
 def planner_order(planners, base: str = BASE) -> list[str]:

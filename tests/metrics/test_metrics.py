@@ -190,8 +190,11 @@ def test_planner_cycle_statistics(tjunction):
     assert r.max_cycle_ms == 250.0 and r.n_cycles == 3 and r.any_cycle_over_budget
     r = run_metrics(make_run(run.v, run.trip, cycle_ms=[10.0, 20.0]), tjunction)
     assert r.max_cycle_ms == 20.0 and r.mean_cycle_ms == pytest.approx(15.0) and not r.any_cycle_over_budget
+    r = run_metrics(make_run(run.v, run.trip, cycle_ms=list(range(1, 101))), tjunction)  # 1 .. 100 ms
+    assert r.p50_cycle_ms == pytest.approx(50.5) and r.p99_cycle_ms == pytest.approx(99.01)
     r = run_metrics(run, tjunction)
     assert r.n_cycles == 0 and r.max_cycle_ms == 0.0 and not r.any_cycle_over_budget
+    assert np.isnan(r.p50_cycle_ms) and np.isnan(r.p99_cycle_ms)
 
 
 def test_metrics_are_frozen(tjunction):
