@@ -33,19 +33,22 @@ def settings_of_meta(meta: Any) -> str:
 
 
 def _flat(key: str) -> dict[str, Any]:
-    """settings key -> {'duration': 5.0, 'planner.switching_cost': 0.0, ...} (a model folder by its path)."""
+    """settings key -> {'duration': 5.0, 'planner.switching_cost': 0.0, ...} (a model folder by its path;
+    a table inside a sub-config's field, e.g. a drawn HDV parameter, as one value '{hi=5, lo=5, ...}')."""
     out: dict[str, Any] = {}
 
-    def walk(prefix: str, v: Any) -> None:
+    def walk(prefix: str, v: Any, depth: int) -> None:
         if isinstance(v, dict) and set(v) == {"path", "sha256"}:
             out[prefix] = f"{v['path']} (sha256 {str(v['sha256'])[:8]})"
-        elif isinstance(v, dict):
+        elif isinstance(v, dict) and depth < 2:
             for k in sorted(v):
-                walk(f"{prefix}.{k}" if prefix else k, v[k])
+                walk(f"{prefix}.{k}" if prefix else k, v[k], depth + 1)
+        elif isinstance(v, dict):
+            out[prefix] = "{" + ", ".join(f"{k}={_value(v[k])}" for k in sorted(v)) + "}"
         else:
             out[prefix] = v
 
-    walk("", json.loads(key))
+    walk("", json.loads(key), 0)
     return out
 
 

@@ -384,6 +384,15 @@ def test_other_settings_are_noted_once_per_sweep(tmp_path):
                      "they are kept apart, never pooled: `coop report` writes one report per settings"]
 
 
+def test_a_drawn_parameter_set_in_a_table_is_one_label_value():
+    from coopcli.experiments.settings import describe_settings, settings_key
+
+    fixed = settings_key({"hdv": {"critical_gap": {"mean": 5.0, "sd": 0.0, "lo": 5.0, "hi": 5.0}}, "hdv_routes_known": True})
+    labels = describe_settings([fixed, settings_key({})])
+    assert labels[fixed] == "hdv.critical_gap={hi=5, lo=5, mean=5, sd=0}, hdv_routes_known=true"
+    assert labels[settings_key({})] == "hdv.critical_gap=default, hdv_routes_known=default"
+
+
 def _as_written_before_metrics_version_2(store: Path) -> None:
     """Turn a store into one written before the censored-trip metrics: no metrics_version column and
     the completed-trip figures under the default names (trips_measured for trips_completed)."""
