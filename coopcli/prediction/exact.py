@@ -29,7 +29,8 @@ from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
-from coopcli.scene.step import Maneuver, StepConsts, VehicleParams, World, new_world, refresh_regions, step
+from coopcli.scene.step import (Maneuver, StepConsts, VehicleParams, World, new_world, refresh_regions, share_world,
+                               step_first)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
 
@@ -69,7 +70,8 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
           period: int, dyn: np.ndarray, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
           vmax_out: np.ndarray) -> None:
     """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step);
-    records s, v, v_max (B, T+1, N) and a (B, T, N) (contiguous per world)."""
+    records s, v, v_max (B, T+1, N) and a (B, T, N) (contiguous per world). The B worlds start as one
+    state (`new_world`): while the previous maneuver applies (k < n_keep) they are one world, stepped once."""
     # arrays as locals (loads hoisted out of the loops)
     w_a = w.a
     w_s = w.s
@@ -101,7 +103,11 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
             mrow[b] = 0 if k < n_keep else b + 1
         if dyn.shape[0]:
             _hold_dynamic(w, vp, tb, man, dyn)
-        step(tb, vp, c, w, man, mrow, pf, k * c.dt, k)
+        if k < n_keep:
+            step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, 1)
+            share_world(w, 0)
+        else:
+            step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, b_n)
         for b in range(b_n):
             for i in range(n):
                 a_out[b, k, i] = w_a[b, i]

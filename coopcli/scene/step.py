@@ -443,11 +443,40 @@ def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuv
          pf: np.ndarray, t: float, k: int) -> None:
     """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
     true distance factors, time t [s] at the start of the step, step index k)."""
+    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0])
+
+
+@njit(cache=True)
+def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
+               pf: np.ndarray, t: float, k: int, b_n: int) -> None:
+    """`step` of the first b_n worlds of w only (the others are left as they are)."""
     n = w.s.shape[1]
     scratch = np.empty((5, n))
     iscratch = np.zeros((2, n), dtype=np.intp)
     bscratch = np.zeros((2, n), dtype=np.bool_)
     d_open = np.empty((n, tb.own_stop.shape[1]))
     open_ = np.empty((n, tb.own_stop.shape[1]), dtype=np.bool_)
-    for b in range(w.s.shape[0]):
+    for b in range(b_n):
         _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k, scratch, iscratch, bscratch, d_open, open_)
+
+
+@njit(cache=True)
+def share_world(w: World, src: int) -> None:
+    """Every world of w takes the state of world src (all fields of `World`), in place."""
+    for b in range(w.s.shape[0]):
+        if b == src:
+            continue
+        w.s[b] = w.s[src]
+        w.v[b] = w.v[src]
+        w.a[b] = w.a[src]
+        w.t_slow[b] = w.t_slow[src]
+        w.valid[b] = w.valid[src]
+        w.yields[b] = w.yields[src]
+        w.t_wait[b] = w.t_wait[src]
+        w.release[b] = w.release[src]
+        w.release_until[b] = w.release_until[src]
+        w.region[b] = w.region[src]
+        w.a_buf[b] = w.a_buf[src]
+        w.n_deadlocks[b] = w.n_deadlocks[src]
+        w.a_ext[b] = w.a_ext[src]
+        w.lead[b] = w.lead[src]
