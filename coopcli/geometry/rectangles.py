@@ -94,27 +94,69 @@ def pair_overlap(x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: np.n
     Returns (hit (P, L) bool, ia, ib). Only pairs whose bounding circles touch are tested with
     the separating axis theorem.
     """
-    n = x.shape[0]
+    ia, ib, r2 = _pairs(x.shape[0], length, width, valid, pairs, x.dtype)
+    # near[p, l]: bounding circles of pair p touch at sample l
+    near = _dist2(x, y, ia, ib, slice(None)) <= r2[:, None]
+    hit = np.zeros(near.shape, dtype=bool)
+    p, ll = np.nonzero(near)
+    hit[p, ll] = _sat(x, y, heading, length, width, ia[p], ib[p], ll)
+    return hit, ia, ib
+
+
+def pair_overlap_blocks(x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray,
+                        valid: np.ndarray | None, block: int) -> tuple[np.ndarray, ...]:
+    """`pair_overlap` as the list of hits, for samples that come in blocks of nearby positions
+    (e.g. the B candidates of one time step): L = K * block. Returns (p, l, ia, ib): pair p =
+    (ia[p], ib[p]) overlaps at sample l, for every hit of `pair_overlap` (the same pairs, order
+    by p then l). Only blocks where the pair's bounding boxes over the block come within the
+    bounding circles are tested sample by sample; in the dtype of x, the box gap never exceeds a
+    sample's distance (rounding is monotone), so no hit is lost."""
+    n, n_l = x.shape
+    ia, ib, r2 = _pairs(n, length, width, valid, None, x.dtype)
+    xb, yb = x.reshape(n, n_l // block, block), y.reshape(n, n_l // block, block)
+    x_lo, x_hi, y_lo, y_hi = xb.min(axis=2), xb.max(axis=2), yb.min(axis=2), yb.max(axis=2)
+    zero = np.zeros((), dtype=x.dtype)
+    gx = np.maximum(np.maximum(x_lo[ib] - x_hi[ia], x_lo[ia] - x_hi[ib]), zero)
+    gy = np.maximum(np.maximum(y_lo[ib] - y_hi[ia], y_lo[ia] - y_hi[ib]), zero)
+    gx *= gx
+    gy *= gy
+    gx += gy
+    pk, kk = np.nonzero(gx <= r2[:, None])  # (pair, block) where the circles may touch
+    cols = kk[:, None] * block + np.arange(block)  # (C, block) samples of those blocks
+    near = _dist2(x, y, ia[pk][:, None], ib[pk][:, None], cols) <= r2[pk][:, None]
+    c, o = np.nonzero(near)
+    p, ll = pk[c], cols[c, o]
+    hit = _sat(x, y, heading, length, width, ia[p], ib[p], ll)
+    return p[hit], ll[hit], ia, ib
+
+
+def _pairs(n: int, length: np.ndarray, width: np.ndarray, valid: np.ndarray | None,
+           pairs: tuple[np.ndarray, np.ndarray] | None, dtype) -> tuple[np.ndarray, ...]:
+    """The pairs (ia, ib) to test (default all i < j, both valid) and their squared sums of
+    bounding-circle radii (in dtype)."""
     ia, ib = np.triu_indices(n, k=1) if pairs is None else pairs
     if valid is not None:
         keep = valid[ia] & valid[ib]
         ia, ib = ia[keep], ib[keep]
-    length = np.asarray(length, dtype=float)
-    width = np.asarray(width, dtype=float)
-    radius = 0.5 * np.hypot(length, width)
-    # near[p, l]: bounding circles of pair p touch at sample l
-    dx = x[ib] - x[ia]
+    radius = 0.5 * np.hypot(np.asarray(length, dtype=float), np.asarray(width, dtype=float))
+    return ia, ib, ((radius[ia] + radius[ib]) ** 2).astype(dtype)
+
+
+def _dist2(x: np.ndarray, y: np.ndarray, a, b, cols) -> np.ndarray:
+    """Squared centre distances of rectangles a and b at samples cols (index arrays or a slice)."""
+    dx = x[b, cols] - x[a, cols]
     dx *= dx
-    dy = y[ib] - y[ia]
+    dy = y[b, cols] - y[a, cols]
     dy *= dy
     dx += dy
-    near = dx <= ((radius[ia] + radius[ib]) ** 2).astype(dx.dtype)[:, None]
-    hit = np.zeros(near.shape, dtype=bool)
-    p, ll = np.nonzero(near)
-    if len(p):
-        a, b = ia[p], ib[p]
-        hit[p, ll] = overlap(
-            np.stack([x[a, ll], y[a, ll]], axis=-1), heading[a, ll], length[a], width[a],
-            np.stack([x[b, ll], y[b, ll]], axis=-1), heading[b, ll], length[b], width[b],
-        )
-    return hit, ia, ib
+    return dx
+
+
+def _sat(x, y, heading, length, width, a: np.ndarray, b: np.ndarray, ll: np.ndarray) -> np.ndarray:
+    """`overlap` of rectangles a and b (index arrays) at samples ll."""
+    length = np.asarray(length, dtype=float)
+    width = np.asarray(width, dtype=float)
+    return overlap(
+        np.stack([x[a, ll], y[a, ll]], axis=-1), heading[a, ll], length[a], width[a],
+        np.stack([x[b, ll], y[b, ll]], axis=-1), heading[b, ll], length[b], width[b],
+    )

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from coopcli.geometry.rectangles import pair_overlap
+from coopcli.geometry.rectangles import pair_overlap_blocks
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLPAcc, MLPGap
@@ -326,11 +326,12 @@ def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.n
     # x, y, h (N, (T+1) * B): every vehicle at every sample of every candidate
     s_flat = s_tnb.transpose(1, 0, 2).reshape(n, -1)
     x, y, h = idx.pose_nearest(route[:, None], s_flat)
-    hit, ia, ib = pair_overlap(x, y, h, state.length, state.width, state.valid)
+    p, ll, ia, ib = pair_overlap_blocks(x, y, h, state.length, state.width, state.valid, b_n)  # blocks: one step
     s_exit = idx.s_exit if idx.s_exit is not None else idx.length
     in_world = s_flat <= leave_at(s_exit[route], idx.length[route], EXIT_MARGIN)[:, None]  # (N, (T+1) * B)
-    hit &= in_world[ia] & in_world[ib]
-    pair_hit = hit.reshape(len(ia), n_t1, b_n).any(axis=1)  # (P, B)
+    keep = in_world[ia[p], ll] & in_world[ib[p], ll]
+    pair_hit = np.zeros((len(ia), b_n), dtype=bool)  # (P, B)
+    pair_hit[p[keep], ll[keep] % b_n] = True
     overlap = np.zeros((b_n, n, n), dtype=bool)
     overlap[:, ia, ib] = pair_hit.T
     overlap[:, ib, ia] = pair_hit.T

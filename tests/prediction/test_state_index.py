@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st_
 
-from coopcli.geometry.rectangles import corners, overlap, pairwise_overlap
+from coopcli.geometry.rectangles import corners, overlap, pair_overlap, pair_overlap_blocks, pairwise_overlap
 from coopcli.scene.index import build_scene_index
 from coopcli.scene.state import make_state
 
@@ -93,3 +93,22 @@ def test_pairwise_overlap_is_symmetric_and_masked():
     assert out[0, 0, 1] and out[0, 1, 0] and not out[0, 0, 2] and not out[0].diagonal().any()
     out = pairwise_overlap(center, heading, np.full(3, 4.5), np.full(3, 1.8), valid=np.array([True, False, True]))
     assert not out.any()
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_block_prefilter_finds_every_hit(seed):
+    """pair_overlap_blocks (bounding boxes per block first) reports exactly pair_overlap's hits, also
+    for rectangles at the very edge of their bounding circles (float32, as the predictor's poses)."""
+    rng = np.random.default_rng(seed)
+    n, k, block = 12, 20, 7
+    x = (rng.uniform(0, 30, (n, k, 1)) + rng.normal(0, 2, (n, k, block))).astype(np.float32)
+    y = (rng.uniform(0, 30, (n, k, 1)) + rng.normal(0, 2, (n, k, block))).astype(np.float32)
+    length, width = np.full(n, 4.5), np.full(n, 1.8)
+    x[1], y[1] = x[0] + np.float32(np.hypot(4.5, 1.8)), y[0]  # circles just touching
+    h = rng.uniform(-np.pi, np.pi, (n, k, block)).astype(np.float32)
+    valid = rng.uniform(size=n) < 0.9
+    x, y, h = (a.reshape(n, k * block) for a in (x, y, h))
+    hit, ia, ib = pair_overlap(x, y, h, length, width, valid)
+    p, ll, ja, jb = pair_overlap_blocks(x, y, h, length, width, valid, block)
+    assert np.array_equal(ia, ja) and np.array_equal(ib, jb)
+    assert hit.any() and np.array_equal(np.stack(np.nonzero(hit)), np.stack([p, ll]))
