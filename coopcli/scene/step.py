@@ -307,7 +307,18 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             tc_i = vp_t_c[i]
         else:  # impatience: the critical gap shrinks while waiting, down to t_f (simulation.hdv)
             tc_i = max(vp_t_c[i] - c_impatience * w_t_wait[b, i], min(vp_t_f[i], vp_t_c[i]))
+        # led: the leader is nearer than every halt line i can get, for IDM (g_lead <= g_line below)
+        # and for the deadlock breaker (d_halt > d_lead): then of i's decisions only whether it yields
+        # to someone counts, and the search stops at the first refusal
+        d_first = BIG
         for q in range(tb_n_route_zones[ri]):
+            z = tb_route_zones[ri, q]
+            d_hold = tb_own_hold[ri, z] - front[i]
+            d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front[i])
+        led = has_lead and d_lead[i] < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= d_lead[i] * pf[i]
+        for q in range(tb_n_route_zones[ri]):
+            if led and yields[i]:
+                break
             z = tb_route_zones[ri, q]
             i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
             d_stop_i = i_stop - front[i]
@@ -353,11 +364,13 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                             dl_other = True
                         stop = True
                         yields[i] = True
+                        if led:
+                            break
                 # t < t_min first: the earliest arrival is >= 0, so the sqrt only where a t_min can bind
-                if any_cav and vp_cav[i] and t < t_min[i, z] and t + _earliest(d_stop_i, v[i], c_a_max_cav, tb_v_cap[ri]) < t_min[i, z]:
+                if not led and any_cav and vp_cav[i] and t < t_min[i, z] and t + _earliest(d_stop_i, v[i], c_a_max_cav, tb_v_cap[ri]) < t_min[i, z]:
                     stop = True
                     dl_other = True
-            elif v[i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
+            elif not led and v[i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
                 # standing at the entry: wait for a vehicle in the zone that moves or is further in
                 for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
                     j = vp_ent_j[i, e]
