@@ -181,10 +181,10 @@ def refresh_regions(tb: StepTables, vp: VehicleParams, w: World, b: int) -> None
 @njit(cache=True, inline="always")
 def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, m: int,
                 pf: np.ndarray, b: int, t: float, k: int, scratch: np.ndarray, iscratch: np.ndarray,
-                bscratch: np.ndarray, d_open: np.ndarray, open_: np.ndarray) -> None:
+                bscratch: np.ndarray) -> None:
     """One step of world b (maneuver row m, perceived/true distance factors pf (N,), time t [s],
-    step index k) in place; scratch (5, N) float, iscratch (2, N) int, bscratch (2, N) bool, d_open
-    (N, Z) float, open_ (N, Z) bool: work arrays shared by the worlds of a step (no allocation per world)."""
+    step index k) in place; scratch (5, N) float, iscratch (2, N) int, bscratch (2, N) bool: work arrays
+    shared by the worlds of a step (no allocation per world)."""
     # the tables as locals (loads hoisted out of the loops)
     c_a_max_cav = c.a_max_cav
     c_a_reach_cav = c.a_reach_cav
@@ -284,14 +284,12 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         jl[i] = bj
         w_lead[b, i] = bj if best < 0.5 * BIG else -1
     # --- perception of j: the set u of routes it may still take; the judged speed of humans
+    # (j's distance to a zone's stop line and whether it is before its target are read where a
+    # vehicle in conflict asks: most (j, zone) pairs are never asked)
     any_cav = False
-    n_z = tb_own_stop.shape[1]
     for j in range(n):
         any_cav = any_cav or vp_cav[j]
         u[j] = tb_region_set[route[j], w_region[b, j]]
-        for z in range(n_z):  # j's distance to each zone's stop line, and whether it is still before its target
-            d_open[j, z] = tb_stop_u[u[j], z] - front[j]
-            open_[j, z] = rear[j] <= tb_target_u[u[j], z]
         vf = max(v[j], c_v_floor)
         v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
     # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
@@ -331,11 +329,11 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 tt = 0.0
                 for e in range(vp_ent_lo[i, q] if valid[i] else 0, vp_ent_hi[i, q] if valid[i] else 0):
                     j = vp_ent_j[i, e]
-                    if not (valid[j] and open_[j, z]):
+                    if not (valid[j] and rear[j] <= tb_target_u[u[j], z]):
                         continue  # j has left the zone: not open
                     if nc[i, j] or not tb_conflict_u[ri, u[j], z]:
                         continue  # no conflict (or j on i's NC list)
-                    d_stop_j = d_open[j, z]
+                    d_stop_j = tb_stop_u[u[j], z] - front[j]
                     if d_stop_j <= 0:  # j is inside
                         stop = True
                         dl_other = True
@@ -375,8 +373,8 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
                     j = vp_ent_j[i, e]
                     if valid[i] and valid[j] and tb_conflict_u[ri, u[j], z] and not nc[i, j]:
-                        d_stop_j = d_open[j, z]
-                        inside = d_stop_j <= 0 and open_[j, z]
+                        d_stop_j = tb_stop_u[u[j], z] - front[j]
+                        inside = d_stop_j <= 0 and rear[j] <= tb_target_u[u[j], z]
                         if inside and (v[j] >= V_STAND or d_stop_j < d_stop_i):
                             stop = True
                             dl_other = True
@@ -467,10 +465,8 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     scratch = np.empty((5, n))
     iscratch = np.zeros((2, n), dtype=np.intp)
     bscratch = np.zeros((2, n), dtype=np.bool_)
-    d_open = np.empty((n, tb.own_stop.shape[1]))
-    open_ = np.empty((n, tb.own_stop.shape[1]), dtype=np.bool_)
     for b in range(b_n):
-        _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k, scratch, iscratch, bscratch, d_open, open_)
+        _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k, scratch, iscratch, bscratch)
 
 
 @njit(cache=True)
