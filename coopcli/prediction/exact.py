@@ -35,7 +35,8 @@ from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
-from coopcli.scene.step import Maneuver, StepConsts, VehicleParams, World, new_world, refresh_regions, step
+from coopcli.scene.step import (Maneuver, StepConsts, VehicleParams, World, new_world, refresh_regions, share_world,
+                               step_first)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
 
@@ -62,9 +63,9 @@ class LearnedHDVs(NamedTuple):
 
 
 @njit(cache=True, inline="always")
-def _learned_commands(lrn: LearnedHDVs, w: World) -> None:
-    """w.a_ext of the learned HDVs of every world from its state now."""
-    b_n, n = w.s.shape
+def _learned_commands(lrn: LearnedHDVs, w: World, b_n: int) -> None:
+    """w.a_ext of the learned HDVs of the first b_n worlds from their state now."""
+    n = w.s.shape[1]
     for b in range(b_n):
         for i in range(n):  # a vehicle that left the scene is nobody's leader or conflict any more
             lrn.s32[i] = w.s[b, i] if w.valid[b, i] else GONE
@@ -107,8 +108,9 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
           period: int, dyn: np.ndarray, lrn: LearnedHDVs, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
           vmax_out: np.ndarray) -> None:
     """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step);
-    records s, v, v_max (B, T+1, N) and a (B, T, N) (contiguous per world). lrn: the HDVs a learned
-    driver moves (their accelerations set before every step)."""
+    records s, v, v_max (B, T+1, N) and a (B, T, N) (contiguous per world). The B worlds start as one
+    state (`new_world`): while the previous maneuver applies (k < n_keep) they are one world, stepped once.
+    lrn: the HDVs a learned driver moves (their accelerations set before every step)."""
     # arrays as locals (loads hoisted out of the loops)
     w_a = w.a
     w_s = w.s
@@ -140,9 +142,12 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
             mrow[b] = 0 if k < n_keep else b + 1
         if dyn.shape[0]:
             _hold_dynamic(w, vp, tb, man, dyn)
+        b_step = 1 if k < n_keep else b_n  # worlds stepped: one while they are one world
         if lrn.on:
-            _learned_commands(lrn, w)
-        step(tb, vp, c, w, man, mrow, pf, k * c.dt, k)
+            _learned_commands(lrn, w, b_step)
+        step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, b_step)
+        if k < n_keep:
+            share_world(w, 0)
         for b in range(b_n):
             for i in range(n):
                 a_out[b, k, i] = w_a[b, i]

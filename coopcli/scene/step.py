@@ -181,10 +181,10 @@ def refresh_regions(tb: StepTables, vp: VehicleParams, w: World, b: int) -> None
 @njit(cache=True, inline="always")
 def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, m: int,
                 pf: np.ndarray, b: int, t: float, k: int, scratch: np.ndarray, iscratch: np.ndarray,
-                bscratch: np.ndarray, d_open: np.ndarray, open_: np.ndarray) -> None:
+                bscratch: np.ndarray) -> None:
     """One step of world b (maneuver row m, perceived/true distance factors pf (N,), time t [s],
-    step index k) in place; scratch (5, N) float, iscratch (2, N) int, bscratch (2, N) bool, d_open
-    (N, Z) float, open_ (N, Z) bool: work arrays shared by the worlds of a step (no allocation per world)."""
+    step index k) in place; scratch (5, N) float, iscratch (2, N) int, bscratch (2, N) bool: work arrays
+    shared by the worlds of a step (no allocation per world)."""
     # the tables as locals (loads hoisted out of the loops)
     c_a_max_cav = c.a_max_cav
     c_a_reach_cav = c.a_reach_cav
@@ -284,14 +284,12 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         jl[i] = bj
         w_lead[b, i] = bj if best < 0.5 * BIG else -1
     # --- perception of j: the set u of routes it may still take; the judged speed of humans
+    # (j's distance to a zone's stop line and whether it is before its target are read where a
+    # vehicle in conflict asks: most (j, zone) pairs are never asked)
     any_cav = False
-    n_z = tb_own_stop.shape[1]
     for j in range(n):
         any_cav = any_cav or vp_cav[j]
         u[j] = tb_region_set[route[j], w_region[b, j]]
-        for z in range(n_z):  # j's distance to each zone's stop line, and whether it is still before its target
-            d_open[j, z] = tb_stop_u[u[j], z] - front[j]
-            open_[j, z] = rear[j] <= tb_target_u[u[j], z]
         vf = max(v[j], c_v_floor)
         v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
     # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
@@ -307,7 +305,18 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             tc_i = vp_t_c[i]
         else:  # impatience: the critical gap shrinks while waiting, down to t_f (simulation.hdv)
             tc_i = max(vp_t_c[i] - c_impatience * w_t_wait[b, i], min(vp_t_f[i], vp_t_c[i]))
+        # led: the leader is nearer than every halt line i can get, for IDM (g_lead <= g_line below)
+        # and for the deadlock breaker (d_halt > d_lead): then of i's decisions only whether it yields
+        # to someone counts, and the search stops at the first refusal
+        d_first = BIG
         for q in range(tb_n_route_zones[ri]):
+            z = tb_route_zones[ri, q]
+            d_hold = tb_own_hold[ri, z] - front[i]
+            d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front[i])
+        led = has_lead and d_lead[i] < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= d_lead[i] * pf[i]
+        for q in range(tb_n_route_zones[ri]):
+            if led and yields[i]:
+                break
             z = tb_route_zones[ri, q]
             i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
             d_stop_i = i_stop - front[i]
@@ -320,11 +329,11 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 tt = 0.0
                 for e in range(vp_ent_lo[i, q] if valid[i] else 0, vp_ent_hi[i, q] if valid[i] else 0):
                     j = vp_ent_j[i, e]
-                    if not (valid[j] and open_[j, z]):
+                    if not (valid[j] and rear[j] <= tb_target_u[u[j], z]):
                         continue  # j has left the zone: not open
                     if nc[i, j] or not tb_conflict_u[ri, u[j], z]:
                         continue  # no conflict (or j on i's NC list)
-                    d_stop_j = d_open[j, z]
+                    d_stop_j = tb_stop_u[u[j], z] - front[j]
                     if d_stop_j <= 0:  # j is inside
                         stop = True
                         dl_other = True
@@ -353,17 +362,19 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                             dl_other = True
                         stop = True
                         yields[i] = True
+                        if led:
+                            break
                 # t < t_min first: the earliest arrival is >= 0, so the sqrt only where a t_min can bind
-                if any_cav and vp_cav[i] and t < t_min[i, z] and t + _earliest(d_stop_i, v[i], c_a_max_cav, tb_v_cap[ri]) < t_min[i, z]:
+                if not led and any_cav and vp_cav[i] and t < t_min[i, z] and t + _earliest(d_stop_i, v[i], c_a_max_cav, tb_v_cap[ri]) < t_min[i, z]:
                     stop = True
                     dl_other = True
-            elif v[i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
+            elif not led and v[i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
                 # standing at the entry: wait for a vehicle in the zone that moves or is further in
                 for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
                     j = vp_ent_j[i, e]
                     if valid[i] and valid[j] and tb_conflict_u[ri, u[j], z] and not nc[i, j]:
-                        d_stop_j = d_open[j, z]
-                        inside = d_stop_j <= 0 and open_[j, z]
+                        d_stop_j = tb_stop_u[u[j], z] - front[j]
+                        inside = d_stop_j <= 0 and rear[j] <= tb_target_u[u[j], z]
                         if inside and (v[j] >= V_STAND or d_stop_j < d_stop_i):
                             stop = True
                             dl_other = True
@@ -443,11 +454,38 @@ def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuv
          pf: np.ndarray, t: float, k: int) -> None:
     """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
     true distance factors, time t [s] at the start of the step, step index k)."""
+    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0])
+
+
+@njit(cache=True)
+def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
+               pf: np.ndarray, t: float, k: int, b_n: int) -> None:
+    """`step` of the first b_n worlds of w only (the others are left as they are)."""
     n = w.s.shape[1]
     scratch = np.empty((5, n))
     iscratch = np.zeros((2, n), dtype=np.intp)
     bscratch = np.zeros((2, n), dtype=np.bool_)
-    d_open = np.empty((n, tb.own_stop.shape[1]))
-    open_ = np.empty((n, tb.own_stop.shape[1]), dtype=np.bool_)
+    for b in range(b_n):
+        _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k, scratch, iscratch, bscratch)
+
+
+@njit(cache=True)
+def share_world(w: World, src: int) -> None:
+    """Every world of w takes the state of world src (all fields of `World`), in place."""
     for b in range(w.s.shape[0]):
-        _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k, scratch, iscratch, bscratch, d_open, open_)
+        if b == src:
+            continue
+        w.s[b] = w.s[src]
+        w.v[b] = w.v[src]
+        w.a[b] = w.a[src]
+        w.t_slow[b] = w.t_slow[src]
+        w.valid[b] = w.valid[src]
+        w.yields[b] = w.yields[src]
+        w.t_wait[b] = w.t_wait[src]
+        w.release[b] = w.release[src]
+        w.release_until[b] = w.release_until[src]
+        w.region[b] = w.region[src]
+        w.a_buf[b] = w.a_buf[src]
+        w.n_deadlocks[b] = w.n_deadlocks[src]
+        w.a_ext[b] = w.a_ext[src]
+        w.lead[b] = w.lead[src]
