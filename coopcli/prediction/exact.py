@@ -5,7 +5,8 @@ the controller they run (`WorldModel.cav`) with the constraints the candidate wo
 pairs of the set, the NC lists, and t_min at the yielding CAV's stop line = the prioritized CAV's
 exit time of the zone (what `planning.constraints.constraints_of` sends). HDVs are driven by the same
 step with the prediction driver's IDM and gap-rule parameters on their assumed route (no noise, no
-reaction time). Until the plan is received (`n_keep` steps: the latency) the previous maneuver
+reaction time), or, with a learned driver, as external slots whose acceleration before every step
+is the driver's command in that world's state (`LearnedHDVs`, `rollout_numba.command`). Until the plan is received (`n_keep` steps: the latency) the previous maneuver
 applies. Perception tables are refreshed every planner period and when a vehicle leaves the scene,
 as in the simulator.
 
