@@ -9,7 +9,7 @@ Arithmetic in float32, each unit's sum in input order, tanh exact to 1 ulp (`tan
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from coopcli.compiled import njit
 
 _F32 = np.float32
 

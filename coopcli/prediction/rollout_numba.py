@@ -18,7 +18,7 @@ numpy promotes, e.g. the rule's time terms); IDM runs in float64 (numpy: float32
 1 / (2 sqrt(a b)) factor), so rollouts agree to float rounding, not to the bit.
 
 The kernel is compiled once per process on first use (`cache=True`: later processes load the
-machine code from `__pycache__`); every argument has one fixed dtype, layout and rank, so there is
+machine code from the cache folder of `coopcli.compiled`); every argument has one fixed dtype, layout and rank, so there is
 exactly one specialization.
 """
 
@@ -27,7 +27,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from coopcli.compiled import njit
 
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM, idm_acceleration

@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, vectorize
+from coopcli.compiled import njit, vectorize
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from coopcli.compiled import njit
 
 from coopcli.models.gap_acceptance import reach_time, rule_accepts
 from coopcli.models.idm import idm_acceleration

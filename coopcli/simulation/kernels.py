@@ -4,7 +4,7 @@ rectangle collision test. The vehicle step itself is `coopcli.scene.step`."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from coopcli.compiled import njit
 
 from coopcli.geometry.rectangles import separated
 

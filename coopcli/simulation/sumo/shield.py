@@ -13,7 +13,7 @@ than `emergency` (the CAV's emergency deceleration in SUMO), so the command stay
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from coopcli.compiled import njit
 
 from coopcli.geometry.rectangles import separated
 
