@@ -45,10 +45,17 @@ def train_urgency_cmd(
     seed: Annotated[int, seed_option("seed of the split and initialization")] = 0,
     rows: Annotated[UrgencyRows, typer.Option(help="any: rows with at least one feasible order; both: both feasible")] = UrgencyRows.any,
     note: Annotated[str, typer.Option(help="free text stored in model.json (e.g. what the data is)")] = "",
+    held_out: Annotated[Optional[list[Path]], typer.Option(
+        "--held-out", metavar="<path>",
+        help="urgency data of other runs (e.g. another seed's), only measured: model.json's held_out; repeatable")] = None,
     force: Annotated[bool, force_option()] = False,
 ) -> None:
     """Train MLP_urg (HEUR's urgency) on the pairwise target u(x_i) - u(x_j)."""
-    check_inputs(data, "urgency data folder")
+    held_out = held_out or []
+    check_inputs([*data, *held_out], "urgency data folder")
+    shared = {p.resolve() for p in data} & {p.resolve() for p in held_out}
+    if shared:
+        raise UsageError("held-out data is also training data", path=str(min(shared)), where="coop train urgency")
     check_output(output, force)
     from coopcli.experiments.urgency_data import read_urgency_data
     from coopcli.training.urgency import UrgencyTrainConfig, train_urgency
@@ -60,13 +67,27 @@ def train_urgency_cmd(
         raise UsageError(str(e), where="coop train urgency") from None
     with naming(data):
         df = read_urgency_data(data)
+        held = read_urgency_data(held_out) if held_out else None
         with progress("train MLP_urg", total=epochs, unit="epochs") as bar:
-            net, meta = train_urgency(df, cfg, lambda ep, n, loss: bar.update(ep, info=f"loss {loss:.4f}"))
+            net, meta = train_urgency(df, cfg, lambda ep, n, loss: bar.update(ep, info=f"loss {loss:.4f}"), held)
     meta["data"] = [str(d) for d in data]
+    if held_out:
+        meta["held_out"]["data"] = [str(d) for d in held_out]
     if note:
         meta["data_note"] = note
     save_urgency_model(output, net, meta)
-    v = meta["validation"]
-    acc = v.get("order_accuracy")
-    typer.echo(f"{output}: MLP_urg, validation MSE {v['mse']:.3f} s^2 (zero {v['baseline_mse']:.3f}), "
-               f"order accuracy {acc if acc is None else f'{acc:.3f}'} on {v['rows']} rows")
+    typer.echo(f"{output}: MLP_urg, {_metrics_line('validation', meta['validation'])}")
+    if held_out:
+        h = meta["held_out"]
+        typer.echo(f"{output}: MLP_urg, {_metrics_line('held-out', h)}; "
+                   f"{_metrics_line('both orders feasible:', h['both_feasible'])}")
+
+
+def _metrics_line(name: str, m: dict) -> str:
+    def fmt(x: float | None) -> str:
+        return "n/a" if x is None else f"{x:.3f}"
+
+    if not m:
+        return f"{name} no rows"
+    return (f"{name} MSE {m['mse']:.3f} s^2 (zero {m['baseline_mse']:.3f}), order accuracy {fmt(m['order_accuracy'])} "
+            f"(arrival order {fmt(m['arrival_order_accuracy'])}) on {m['rows']} rows")

@@ -8,7 +8,10 @@ pair in the other: about half the draws, mostly a far vehicle put first), its ti
 of that order, so the label is moved to favour the feasible order by at least
 `infeasible_margin` = 1 s. Inputs normalized with the training mean/std, the target divided by its
 std while training (multiplied back into the last layer, so u is in seconds). Validation split by
-run (runs are correlated). torch is imported inside `train_urgency`.
+run (runs are correlated); `held_out` data (other runs, e.g. another seed's) is only measured.
+Every metric set (`pair_metrics`) carries FIFO's ordering of the same rows beside the model's
+(`arrival_order_accuracy`): the learned urgency is of use to HEUR only where it beats that.
+torch is imported inside `train_urgency`.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from coopcli.models.mlp import MLP
+from coopcli.planning.planners import U_V_FLOOR
 from coopcli.planning.urgency import FEATURE_NAMES
 from coopcli.training.supervised import LoopConfig, fit, mlp_module, to_numpy
 from coopcli.training.train_mlp import TrainingError
@@ -53,13 +57,59 @@ def training_targets(df: pd.DataFrame, cfg: UrgencyTrainConfig) -> tuple[pd.Data
     return df[keep], y[keep]
 
 
+ORDER_CLEAR = 0.1  # [s] rows with |target| at most this have no clear better order: left out of order accuracy
+METRICS_NOTE = ("baseline_mse: predicting u_i - u_j = 0; order_accuracy: sign of u_i - u_j vs the target "
+                f"(rows with |target| > {ORDER_CLEAR} s); arrival_order_accuracy: the same rows ordered by FIFO's rule "
+                "(smaller d_stop / max(v, 0.1 m/s) first, ties: i; d_stop as the feature, capped at 150 m)")
+
+
+def pair_features(df: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """x_i, x_j (R, 4) float: the FEATURE_NAMES columns of i and of j."""
+    return (df[[f"{f}_i" for f in FEATURE_NAMES]].to_numpy(float),
+            df[[f"{f}_j" for f in FEATURE_NAMES]].to_numpy(float))
+
+
+def pair_metrics(net: MLP, xi: np.ndarray, xj: np.ndarray, y: np.ndarray) -> dict:
+    """rows, mse [s^2] of u_i - u_j against the target y (R,) [s], baseline_mse (u_i - u_j = 0),
+    order_accuracy and arrival_order_accuracy on the rows with |y| > ORDER_CLEAR (None: no such row);
+    {} for no rows. i is the lower slot index of each pair (the data draws i < j), so FIFO's tie goes to i."""
+    if len(y) == 0:
+        return {}
+    d = net(xi)[:, 0].astype(float) - net(xj)[:, 0].astype(float)
+    # i_first: FIFO's rule, i arrives at its stop line no later than j
+    i_first = xi[:, 0] / np.maximum(xi[:, 1], U_V_FLOOR) <= xj[:, 0] / np.maximum(xj[:, 1], U_V_FLOOR)
+    clear = np.abs(y) > ORDER_CLEAR
+    truth = y[clear] > 0
+
+    def share(pred: np.ndarray) -> float | None:
+        return float(np.mean(pred == truth)) if clear.any() else None
+
+    return {"rows": int(len(y)), "mse": float(np.mean((d - y) ** 2)), "baseline_mse": float(np.mean(y ** 2)),
+            "order_accuracy": share(d[clear] > 0), "arrival_order_accuracy": share(i_first[clear]),
+            "order_rows": int(clear.sum())}
+
+
+def held_out_metrics(net: MLP, df: pd.DataFrame, cfg: UrgencyTrainConfig = UrgencyTrainConfig()) -> dict:
+    """`pair_metrics` of net on urgency data it was not trained on, the rows and targets chosen as
+    for training (`training_targets`), plus the runs, the data's fingerprint and the same metrics on
+    the rows where both orders are feasible (`both_feasible`: there the target is the time-loss
+    difference itself, not moved toward the one feasible order)."""
+    use, y = training_targets(df, cfg)
+    xi, xj = pair_features(use)
+    both = (use["feasible_ij"] & use["feasible_ji"]).to_numpy(bool)
+    return {**pair_metrics(net, xi, xj, y), "runs": int(use["run"].nunique()), "data_sha256": data_fingerprint(df),
+            "both_feasible": pair_metrics(net, xi[both], xj[both], y[both])}
+
+
 def data_fingerprint(df: pd.DataFrame) -> str:
     return hashlib.sha256(pd.util.hash_pandas_object(df, index=False).values.tobytes()).hexdigest()
 
 
 def train_urgency(df: pd.DataFrame, cfg: UrgencyTrainConfig = UrgencyTrainConfig(),
-                  on_epoch: Callable[[int, int, float], None] | None = None) -> tuple[MLP, dict]:
-    """Fit MLP_urg on the pairwise target; returns the numpy MLP (u in seconds) and metadata."""
+                  on_epoch: Callable[[int, int, float], None] | None = None,
+                  held_out: pd.DataFrame | None = None) -> tuple[MLP, dict]:
+    """Fit MLP_urg on the pairwise target; returns the numpy MLP (u in seconds) and metadata
+    (with `held_out_metrics` of `held_out`, data of other runs, when given)."""
     import torch  # noqa: PLC0415 (training only)
 
     use, y = training_targets(df, cfg)
@@ -70,8 +120,7 @@ def train_urgency(df: pd.DataFrame, cfg: UrgencyTrainConfig = UrgencyTrainConfig
     n_val = max(1, int(round(cfg.val_fraction * len(runs))))
     val_runs = set(rng.choice(runs, n_val, replace=False).tolist())
     is_val = use["run"].isin(val_runs).to_numpy()
-    xi = use[[f"{f}_i" for f in FEATURE_NAMES]].to_numpy(float)
-    xj = use[[f"{f}_j" for f in FEATURE_NAMES]].to_numpy(float)
+    xi, xj = pair_features(use)
     tr = ~is_val
     both = np.concatenate([xi[tr], xj[tr]])
     mean, std = both.mean(axis=0), np.maximum(both.std(axis=0), 1e-6)
@@ -97,15 +146,6 @@ def train_urgency(df: pd.DataFrame, cfg: UrgencyTrainConfig = UrgencyTrainConfig
     bs[-1] = np.zeros_like(bs[-1])  # the output bias cancels in u_i - u_j
     mlp = MLP(tuple(ws), tuple(bs), mean, std)
 
-    def metrics(sel: np.ndarray) -> dict:
-        if not sel.any():
-            return {}
-        d = mlp(xi[sel])[:, 0].astype(float) - mlp(xj[sel])[:, 0].astype(float)
-        clear = np.abs(y[sel]) > 0.1
-        return {"rows": int(sel.sum()), "mse": float(np.mean((d - y[sel]) ** 2)),
-                "baseline_mse": float(np.mean(y[sel] ** 2)),
-                "order_accuracy": float(np.mean(np.sign(d[clear]) == np.sign(y[sel][clear]))) if clear.any() else None}
-
     meta = {
         "training": {"rows_total": int(len(df)), "rows_used": int(len(use)), "runs": int(len(runs)),
                      "val_runs": sorted(int(r) for r in val_runs), "target_scale": scale,
@@ -113,8 +153,10 @@ def train_urgency(df: pd.DataFrame, cfg: UrgencyTrainConfig = UrgencyTrainConfig
                      "batch_size": cfg.batch_size, "seed": cfg.seed,
                      "final_train_loss": fitted.last_loss, "torch": fitted.torch_version,
                      "data_sha256": data_fingerprint(df)},
-        "validation": metrics(is_val), "train_metrics": metrics(tr),
-        "note": "baseline_mse: predicting u_i - u_j = 0; order_accuracy: sign of u_i - u_j vs the target "
-                "(rows with |target| > 0.1 s)",
+        "validation": pair_metrics(mlp, xi[is_val], xj[is_val], y[is_val]),
+        "train_metrics": pair_metrics(mlp, xi[tr], xj[tr], y[tr]),
+        "note": METRICS_NOTE,
     }
+    if held_out is not None:
+        meta["held_out"] = held_out_metrics(mlp, held_out, cfg)
     return mlp, meta

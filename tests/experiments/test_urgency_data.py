@@ -20,7 +20,14 @@ from coopcli.planning.problem import default_prediction_driver
 from coopcli.planning.urgency import load_urgency_model
 from coopcli.scene.index import build_scene_index
 from coopcli.scene.state import make_state
-from coopcli.training.urgency import UrgencyTrainConfig, train_urgency, training_targets
+from coopcli.training.urgency import (
+    UrgencyTrainConfig,
+    held_out_metrics,
+    pair_features,
+    pair_metrics,
+    train_urgency,
+    training_targets,
+)
 from tests.conftest import REPO
 from tests.prediction import scenes as S
 
@@ -87,6 +94,35 @@ def test_pairwise_fit_learns_the_order():
     assert u[0] > u[1]  # the closer one is more urgent
 
 
+def test_arrival_order_baseline_is_fifos_rule():
+    """Targets that favour the earlier arrival (d_stop / max(v, 0.1 m/s)) give the baseline 1, the
+    reversed targets 0; rows with |target| <= 0.1 s count in neither; a tie goes to i (FIFO's lower index)."""
+    df = _synthetic(200)
+    xi, xj = pair_features(df)
+    arr_i, arr_j = xi[:, 0] / np.maximum(xi[:, 1], 0.1), xj[:, 0] / np.maximum(xj[:, 1], 0.1)
+    y = arr_j - arr_i
+    net, _ = train_urgency(df, UrgencyTrainConfig(epochs=1))
+    m = pair_metrics(net, xi, xj, y)
+    assert m["arrival_order_accuracy"] == 1.0 and m["order_rows"] == int(np.sum(np.abs(y) > 0.1))
+    assert pair_metrics(net, xi, xj, -y)["arrival_order_accuracy"] == 0.0
+    tie = pair_metrics(net, xi[:1], xi[:1], np.array([1.0]))
+    assert tie["arrival_order_accuracy"] == 1.0
+    assert pair_metrics(net, xi[:1], xj[:1], np.array([0.05]))["order_accuracy"] is None
+
+
+def test_held_out_data_is_measured_not_trained_on():
+    df, other = _synthetic(400, seed=0), _synthetic(300, seed=1)
+    net, meta = train_urgency(df, UrgencyTrainConfig(epochs=60, seed=0), held_out=other)
+    h = meta["held_out"]
+    assert h == held_out_metrics(net, other)
+    assert h["rows"] == 300 and h["runs"] == 5 and h["order_accuracy"] > 0.9
+    assert h["both_feasible"]["rows"] == 300  # every synthetic row has both orders feasible
+    other.loc[:99, "feasible_ji"] = False
+    assert held_out_metrics(net, other)["both_feasible"]["rows"] == 200
+    _, alone = train_urgency(df, UrgencyTrainConfig(epochs=60, seed=0))
+    assert "held_out" not in alone and alone["training"] == meta["training"]
+
+
 def test_rows_with_one_feasible_order_favour_it():
     df = _synthetic(20)
     df.loc[0, ["feasible_ij", "feasible_ji", "label"]] = [True, False, -3.0]
@@ -111,6 +147,19 @@ def test_cli_generate_and_train(tmp_path):
     assert meta["data_note"] == "test data" and meta["training"]["rows_used"] > 0
     r = cli.invoke(app, ["train", "urgency", str(out), "-o", str(model)])
     assert r.exit_code != 0  # exists without --force
+    held = tmp_path / "held"
+    r = cli.invoke(app, ["generate-urgency-data", "--map", str(REPO / "maps" / "t-*.json"), "--runs", "2",
+                         "--duration", "3", "--seed", "1", "-o", str(held)])
+    assert r.exit_code == 0, r.output
+    r = cli.invoke(app, ["train", "urgency", str(out), "--held-out", str(held), "-o", str(model), "--epochs", "3",
+                         "--force"])
+    assert r.exit_code == 0, r.output
+    assert "held-out MSE" in r.output and "arrival order" in r.output
+    _, meta = load_urgency_model(model)
+    assert meta["held_out"]["data"] == [str(held)] and meta["held_out"]["rows"] > 0
+    r = cli.invoke(app, ["train", "urgency", str(out), "--held-out", str(out), "-o", str(tmp_path / "m2")])
+    assert r.exit_code != 0 and "held-out data is also training data" in str(r.exception)
+    assert not (tmp_path / "m2").exists()
     for cmd in (["generate-urgency-data", "--help"], ["train", "urgency", "--help"]):
         r = cli.invoke(app, cmd)
         assert r.exit_code == 0 and "Usage" in r.output
