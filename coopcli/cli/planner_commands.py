@@ -44,6 +44,8 @@ def train_urgency_cmd(
     epochs: Annotated[int, typer.Option(min=1, help="training epochs")] = 200,
     seed: Annotated[int, seed_option("seed of the split and initialization")] = 0,
     rows: Annotated[UrgencyRows, typer.Option(help="any: rows with at least one feasible order; both: both feasible")] = UrgencyRows.any,
+    infeasible_margin: Annotated[float, typer.Option(
+        help="[s] a row with one feasible order has its target moved to favour it by at least this")] = 1.0,
     note: Annotated[str, typer.Option(help="free text stored in model.json (e.g. what the data is)")] = "",
     held_out: Annotated[Optional[list[Path]], typer.Option(
         "--held-out", metavar="<path>",
@@ -62,7 +64,7 @@ def train_urgency_cmd(
     from coopcli.planning.urgency import save_urgency_model
 
     try:
-        cfg = UrgencyTrainConfig(epochs=epochs, seed=seed, rows=rows.value)
+        cfg = UrgencyTrainConfig(epochs=epochs, seed=seed, rows=rows.value, infeasible_margin=infeasible_margin)
     except ValueError as e:
         raise UsageError(str(e), where="coop train urgency") from None
     with naming(data):

@@ -163,3 +163,12 @@ def test_cli_generate_and_train(tmp_path):
     for cmd in (["generate-urgency-data", "--help"], ["train", "urgency", "--help"]):
         r = cli.invoke(app, cmd)
         assert r.exit_code == 0 and "Usage" in r.output
+
+
+def test_train_urgency_cli_defaults_are_the_configs():
+    from tests.cli.test_help import COMMANDS
+
+    params = {p.name: p.default for p in COMMANDS[("train", "urgency")].params}
+    cfg = UrgencyTrainConfig()
+    assert (params["epochs"], params["seed"], params["rows"].value, params["infeasible_margin"]) == (
+        cfg.epochs, cfg.seed, cfg.rows, cfg.infeasible_margin)
