@@ -11,8 +11,29 @@ from coopcli.scene.state import SceneState
 
 
 def live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
-    """live[i, j, k] (N, N, Kp) bool: CAVs i and j conflict in their k-th shared zone (idx.rp_*)
-    and neither has left it (rear past the target line)."""
+    """live[i, j, k] (N, N, Kp) bool, read-only: CAVs i and j conflict in their k-th shared zone
+    (idx.rp_*) and neither has left it (rear past the target line).
+
+    A planner cycle asks for it many times on one scene (NC lists, committed pairs, every prediction
+    and its constraints): remembered for the last few scenes, keyed on the map's identity and the
+    values of the state's arrays it reads (so a state changed in place is a new key)."""
+    arrays = (st.route, st.s, st.length, st.valid, st.is_cav)
+    key = (tuple(a.dtype.str for a in arrays), st.n, b"".join(np.ascontiguousarray(a).tobytes() for a in arrays))
+    hit = _LIVE.get(key)
+    if hit is None or hit[0] is not idx:
+        if len(_LIVE) >= LIVE_CACHE:
+            _LIVE.pop(next(iter(_LIVE)))
+        hit = (idx, _live_pair_zones(idx, st))
+        hit[1].flags.writeable = False
+        _LIVE[key] = hit
+    return hit[1]
+
+
+LIVE_CACHE = 8  # scenes remembered (oldest dropped first)
+_LIVE: dict[tuple, tuple[SceneIndex, np.ndarray]] = {}
+
+
+def _live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
     cav = st.valid & st.is_cav
     ri, rj = st.route[:, None], st.route[None, :]
     rear = st.s - 0.5 * st.length

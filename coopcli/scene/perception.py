@@ -39,6 +39,15 @@ class MapTables:
 
 
 def map_tables(idx: SceneIndex) -> MapTables:
+    """The MapTables of a map, cached on the SceneIndex (frozen: built once per map; read-only use)."""
+    hit = idx.__dict__.get("_map_tables")
+    if hit is None:
+        hit = _build_map_tables(idx)
+        object.__setattr__(idx, "_map_tables", hit)
+    return hit
+
+
+def _build_map_tables(idx: SceneIndex) -> MapTables:
     n_r, n_z = idx.n_routes, max(idx.n_zones, 1)
     stop = np.full((n_r, n_z), -FAR)
     target = np.full((n_r, n_z), -FAR)

@@ -64,30 +64,50 @@ class HDVValues:
 
 def neighbours(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...]:
     """The step's neighbour lists of vehicles on `route` (N,): lead_j, lead_n, ent_j, ent_lo, ent_hi
-    (see VehicleParams): who can lead whom (shared paths) and who can conflict with whom where."""
+    (see VehicleParams): who can lead whom (shared paths) and who can conflict with whom where.
+    They depend on the map and the routes only: cached per (map tables, routes); read-only use."""
+    key = (id(tb), route.tobytes())
+    hit = _NEIGHBOURS.get(key)
+    if hit is None or hit[0] is not tb:
+        if len(_NEIGHBOURS) >= NEIGHBOURS_CACHE:
+            _NEIGHBOURS.clear()
+        hit = (tb, _neighbour_lists(tb, route))
+        _NEIGHBOURS[key] = hit
+    return hit[1]
+
+
+NEIGHBOURS_CACHE = 256  # route vectors remembered (a run sees a few dozen; the cache is cleared when full)
+_NEIGHBOURS: dict[tuple[int, bytes], tuple[StepTables, tuple[np.ndarray, ...]]] = {}
+
+
+def _padded_rows(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of mask (N, M) bool the column indices of its True entries, ascending, left-aligned
+    in a (N, max(count, 1)) int table padded with 0, and the counts (N,)."""
+    count = mask.sum(axis=1).astype(np.intp)
+    width = max(int(count.max(initial=0)), 1)
+    if mask.shape[1] < width:  # no columns at all
+        return np.zeros((len(mask), width), dtype=np.intp), count
+    order = np.argsort(~mask, axis=1, kind="stable")[:, :width]
+    keep = np.arange(width)[None, :] < count[:, None]
+    return np.where(keep, order, 0).astype(np.intp), count
+
+
+def _neighbour_lists(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...]:
     n = len(route)
     ar = np.arange(n)
     other = ar[:, None] != ar[None, :]
     can_lead = tb.sh_valid[route[:, None], route[None, :]] & other  # (N, N)
-    lead_n = can_lead.sum(axis=1).astype(np.intp)
-    lead_j = np.zeros((n, max(int(lead_n.max(initial=0)), 1)), dtype=np.intp)
+    lead_j, lead_n = _padded_rows(can_lead)
     n_q = tb.route_zones.shape[1]
-    ent_lo = np.zeros((n, n_q), dtype=np.intp)
-    ent_hi = np.zeros((n, n_q), dtype=np.intp)
-    rows = []
-    for i in range(n):
-        lead_j[i, :lead_n[i]] = np.nonzero(can_lead[i])[0]
-        ent: list[int] = []
-        for q in range(tb.n_route_zones[route[i]]):
-            z = tb.route_zones[route[i], q]
-            js = np.nonzero(tb.conflict_any[route[i], route, z] & other[i])[0]
-            ent_lo[i, q] = len(ent)
-            ent += js.tolist()
-            ent_hi[i, q] = len(ent)
-        rows.append(ent)
-    ent_j = np.zeros((n, max(max((len(r) for r in rows), default=0), 1)), dtype=np.intp)
-    for i, r in enumerate(rows):
-        ent_j[i, :len(r)] = r
+    z = tb.route_zones[route]  # (N, Q) zone q of i's route
+    on = np.arange(n_q)[None, :] < tb.n_route_zones[route][:, None]  # (N, Q)
+    # ent[i, q, j]: j may conflict with i in i's q-th zone
+    ent = tb.conflict_any[route[:, None, None], route[None, None, :], z[:, :, None]] & other[:, None, :] & on[..., None]
+    per_q = ent.sum(axis=2).astype(np.intp)  # (N, Q)
+    ent_hi = np.where(on, np.cumsum(per_q, axis=1), 0).astype(np.intp)
+    ent_lo = np.where(on, ent_hi - per_q, 0).astype(np.intp)
+    flat, _ = _padded_rows(ent.reshape(n, n_q * n))
+    ent_j = (flat % max(n, 1)).astype(np.intp)
     return lead_j, lead_n, ent_j, ent_lo, ent_hi
 
 
