@@ -32,7 +32,7 @@ from coopcli.prediction import rollout_numba
 from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, command
 from coopcli.scene.constraints import pair_rows, t_min_of_exits
 from coopcli.scene.index import SceneIndex
-from coopcli.scene.interactions import Interactions
+from coopcli.scene.interactions import Interactions, build_interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
 from coopcli.scene.step import (Maneuver, StepConsts, VehicleParams, World, new_world, refresh_regions, share_world,
@@ -108,7 +108,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
           period: int, dyn: np.ndarray, lrn: LearnedHDVs, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
           vmax_out: np.ndarray) -> None:
     """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step);
-    records s, v, v_max (B, T+1, N) and a (B, T, N) (contiguous per world). The B worlds start as one
+    records s, v, v_max (B, N, T+1) and a (B, N, T) (the layout of `Prediction`). The B worlds start as one
     state (`new_world`): while the previous maneuver applies (k < n_keep) they are one world, stepped once.
     lrn: the HDVs a learned driver moves (their accelerations set before every step)."""
     # arrays as locals (loads hoisted out of the loops)
@@ -129,10 +129,10 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
     for k in range(n_t + 1):
         for b in range(b_n):
             for i in range(n):
-                s_out[b, k, i] = w_s[b, i]
-                v_out[b, k, i] = gone_v[b, i] if gone[b, i] else w_v[b, i]
+                s_out[b, i, k] = w_s[b, i]
+                v_out[b, i, k] = gone_v[b, i] if gone[b, i] else w_v[b, i]
                 gi = min(max(np.rint(w_s[b, i] / tb_ds), 0.0), m_grid - 1.0)
-                vmax_out[b, k, i] = tb_grid_vmax[vp_route[i], int(gi)]
+                vmax_out[b, i, k] = tb_grid_vmax[vp_route[i], int(gi)]
         if k == n_t:
             break
         if k > 0 and k % period == 0:
@@ -150,10 +150,10 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
             share_world(w, 0)
         for b in range(b_n):
             for i in range(n):
-                a_out[b, k, i] = w_a[b, i]
+                a_out[b, i, k] = w_a[b, i]
                 if gone[b, i]:
                     w_s[b, i] += gone_v[b, i] * c.dt  # beyond the scene: on at its leaving speed
-                    a_out[b, k, i] = 0.0
+                    a_out[b, i, k] = 0.0
             if _leave_jit(vp, w, gone, gone_v, b):
                 refresh_regions(tb, vp, w, b)
 
@@ -174,9 +174,9 @@ def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     for b in range(b_n):
         refresh_numpy(tb, vp, w, b)
     for k in range(n_t + 1):
-        s_out[:, k] = w.s
-        v_out[:, k] = np.where(gone, gone_v, w.v)
-        vmax_out[:, k] = tb.grid_vmax[vp.route, np.clip(np.rint(w.s / tb.ds), 0, m_grid - 1).astype(np.intp)]
+        s_out[:, :, k] = w.s
+        v_out[:, :, k] = np.where(gone, gone_v, w.v)
+        vmax_out[:, :, k] = tb.grid_vmax[vp.route, np.clip(np.rint(w.s / tb.ds), 0, m_grid - 1).astype(np.intp)]
         if k == n_t:
             break
         if k > 0 and k % period == 0:
@@ -193,7 +193,7 @@ def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
             acc, _ = lrn.work(s_seen, w.v.T.astype(np.float32), lrn.held, lrn.ask)
             w.a_ext[:] = np.where(lrn.ext, acc.T, 0.0)
         step_numpy(tb, vp, c, w, man, mrow, pf, k * c.dt, k)
-        a_out[:, k] = np.where(gone, 0.0, w.a)
+        a_out[:, :, k] = np.where(gone, 0.0, w.a)
         w.s[:] = np.where(gone, w.s + gone_v * c.dt, w.s)
         leave = w.valid & (w.s > vp.s_leave)
         if leave.any():
@@ -204,19 +204,20 @@ def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
                 refresh_numpy(tb, vp, w, b)
 
 
-def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver: DriverModel, cand: np.ndarray,
+def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route: np.ndarray,
+                 inter: Interactions | None, driver: DriverModel, cand: np.ndarray,
                  prev: np.ndarray, prev_t_min: np.ndarray | None, prev_nc: np.ndarray | None, world: WorldModel,
                  n_t: int, n_keep: int, dt: float, *, compiled: bool = True, learned: bool = False,
                  max_passes: int = MAX_PASSES) -> tuple[np.ndarray, ...]:
     """s, v, v_max (T+1, N, B), a (T, N, B) of the B candidates cand (B, N, N) and the t_min (B, N, Z)
-    [s] the CAVs honoured (see the module docstring). prev (N, N): the previous set, with prev_t_min
+    [s] the CAVs honoured (see the module docstring). route, s0_route (N,): the routes predicted on
+    and the positions on them (`assumed_routes`); inter: the neighbour lists (learned only, else None). prev (N, N): the previous set, with prev_t_min
     (N, Z) [s] relative to now and prev_nc (N, N), applied for the first n_keep steps. learned: the
     HDVs follow driver's own command (`rollout_numba.command`; compiled: a driver it `supports`),
     external slots of the step; else driver is IDM + rule and the step drives them itself."""
     tb = step_tables(idx)
     b_n, n = cand.shape[0], state.n
     n_z = tb.own_stop.shape[1]
-    route = inter.route
     valid = state.valid
     cav = state.is_cav & valid
     acc_m, gap_m = getattr(driver, "acc", None), getattr(driver, "gap", None)
@@ -232,7 +233,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver
     lrn = _learned_hdvs(idx, state, inter, driver if learned else None, ext, compiled)
     consts = step_consts(world, dt, v_floor=gap.v_floor_major)
     period = max(int(round(world.perception_period / dt)), 1)
-    s0 = np.where(valid, np.where(cav, state.s, inter.s0), 0.0).astype(np.float64)
+    s0 = np.where(valid, np.where(cav, state.s, s0_route), 0.0).astype(np.float64)
     v0 = np.where(valid, state.v, 0.0).astype(np.float64)
     a0 = np.where(cav, state.a, 0.0).astype(np.float64)
     nc = state.nc if prev_nc is None else np.asarray(prev_nc, dtype=bool)
@@ -255,9 +256,10 @@ def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver
         pos[sel] = np.arange(k)
         d = dyn_rows
         dyn = np.stack([pos[bb[d]] + 1, ii[d], jj[d], zz[d]], axis=1).astype(np.intp)
-        out = (np.empty((k, n_t + 1, n)), np.empty((k, n_t + 1, n)), np.empty((k, n_t, n)), np.empty((k, n_t + 1, n)))
+        out = (np.empty((k, n, n_t + 1)), np.empty((k, n, n_t + 1)), np.empty((k, n, n_t)), np.empty((k, n, n_t + 1)))
         run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, *out)
-        return tuple(x.transpose(1, 2, 0) for x in out)  # (T(+1), N, B), the layout of `predict`
+        # (T(+1), N, B), the layout of `predict`, as views of (B, N, T(+1)) buffers (Prediction's)
+        return tuple(x.transpose(2, 1, 0) for x in out)
 
     def exits(s_tnb: np.ndarray) -> np.ndarray:
         """(B', N, Z) [s] predicted exit times (rear past the target line; inf: not in the horizon)."""
@@ -296,10 +298,22 @@ def rollout_step(idx: SceneIndex, state: SceneState, inter: Interactions, driver
     return s_o, v_o, vm_o, a_o, t_used
 
 
-def _learned_hdvs(idx: SceneIndex, state: SceneState, inter: Interactions, driver: DriverModel | None,
+def _learned_hdvs(idx: SceneIndex, state: SceneState, inter: Interactions | None, driver: DriverModel | None,
                   ext: np.ndarray, compiled: bool) -> LearnedHDVs:
     """The record of the HDVs driver moves (ext (N,)); driver None: off (the compiled roll still takes
-    records of one type: those of the IDM + rule driver, unused)."""
+    records of one type: those of the IDM + rule driver, unused; built once per map)."""
+    if driver is None:
+        key = "_learned_off_compiled" if compiled else "_learned_off_numpy"
+        hit = idx.__dict__.get(key)
+        if hit is None:
+            hit = _learned_record(idx, state, build_interactions(idx, state), None, ext, compiled)
+            object.__setattr__(idx, key, hit)
+        return hit
+    return _learned_record(idx, state, inter, driver, ext, compiled)
+
+
+def _learned_record(idx: SceneIndex, state: SceneState, inter: Interactions, driver: DriverModel | None,
+                    ext: np.ndarray, compiled: bool) -> LearnedHDVs:
     n = state.n
     hl = (0.5 * state.length).astype(np.float32)
     front_shift = np.rint(hl / idx.ds).astype(np.intp)
@@ -326,7 +340,7 @@ def exit_times(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, hl: np.nda
     (interpolated; 0 if already past at t = 0, inf if not within the horizon or not on its route)."""
     from coopcli.prediction.rollout import _crossings
 
-    _, t_out, _ = _crossings(np.nextafter(idx.rz_target[route].astype(s_tnb.dtype), np.inf), s_tnb - hl[None, :, None], t)
+    _, t_out, _ = _crossings(np.nextafter(idx.rz_target[route].astype(s_tnb.dtype), np.inf), s_tnb, t, -hl)
     zr_valid = idx.rz_valid[route] & valid[:, None]
     zid = idx.rz_zone[route]
     out = np.full((s_tnb.shape[2], len(route), max(n_z, 1)), np.inf)

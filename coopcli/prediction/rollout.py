@@ -29,6 +29,7 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLPAcc, MLPGap
 from coopcli.models.protocol import Driver, DriverModel
+from coopcli.prediction.crossings import first_crossings
 from coopcli.prediction.cost import switching_cost, time_loss, weights
 from coopcli.scene.features import (
     acc_features,
@@ -41,7 +42,7 @@ from coopcli.scene.features import (
     next_zone,
 )
 from coopcli.models.protocol import ALL_ACC_INPUTS, ALL_GAP_INPUTS, model_inputs
-from coopcli.scene.interactions import VALUE_DTYPE, Interactions, build_interactions
+from coopcli.scene.interactions import VALUE_DTYPE, Interactions, assumed_routes, build_interactions, pair_zones
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.kinematics import ballistic
 from coopcli.scene.state import SceneState
@@ -148,16 +149,21 @@ def predict(
     n_t = int(round(horizon / dt))
     n_keep = int(round(keep_previous_for / dt))
     prev = np.zeros((n, n), dtype=bool) if previous_set is None else np.asarray(previous_set, dtype=bool)
-    inter = build_interactions(idx, state)
     kind = driver_engine(driver, engine)
     t_min_used = None
     learned = kind == "features"
-    if kind == "step" or (learned and bool(np.any(state.is_cav & state.valid))):
+    on_step = kind == "step" or (learned and bool(np.any(state.is_cav & state.valid)))
+    # the step engine reads only the routes (IDM + rule: the step drives the HDVs itself); the
+    # learned drivers' command reads the neighbour lists
+    inter = build_interactions(idx, state) if learned else None
+    route, s0 = (inter.route, inter.s0) if inter is not None else assumed_routes(idx, state)
+    pz_zone, pz_valid = (inter.pz_zone, inter.pz_valid) if inter is not None else pair_zones(idx, state, route)
+    if on_step:
         from coopcli.prediction.exact import rollout_step
 
         # with CAVs a learned driver moves the HDVs inside THE step: the CAVs by their controller
         s_out, v_out, vmax_out, a_out, t_min_used = rollout_step(
-            idx, state, inter, driver, cand, prev, previous_t_min, previous_nc, world or WorldModel(),
+            idx, state, route, s0, inter, driver, cand, prev, previous_t_min, previous_nc, world or WorldModel(),
             n_t, n_keep, dt, compiled=engine != "numpy", learned=learned)
     else:
         f32 = VALUE_DTYPE
@@ -188,14 +194,13 @@ def predict(
             s_out, v_out, vmax_out, a_out = _rollout_numpy(
                 idx, state, inter, driver, s0, v0, hl, length, front_shift,
                 held_cand, ask_cand, held_prev, ask_prev, n_t, n_keep, dt)
-    route = inter.route
     t = np.arange(n_t + 1) * dt
 
     def bnt(x: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(x.transpose(2, 1, 0), dtype=np.float64)
 
     overlap = _overlaps(idx, state, route, s_out) if check_collisions else np.zeros((b_n, n, n), dtype=bool)
-    pred = _evaluate(idx, state, inter, cand, t, bnt(s_out), bnt(v_out), bnt(vmax_out), bnt(a_out),
+    pred = _evaluate(idx, state, route, pz_zone, pz_valid, cand, t, bnt(s_out), bnt(v_out), bnt(vmax_out), bnt(a_out),
                      previous_order, overlap, s_out)
     return pred if t_min_used is None else replace(pred, t_min=t_min_used)
 
@@ -356,41 +361,29 @@ def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.n
     return overlap
 
 
-def _crossings(line: np.ndarray, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """First sample index where x (T+1, N, B) reaches line (N, Zr) (T+1 if never), the interpolated
-    time and whether it happens, each (B, N, Zr) [-, s, -]."""
-    n_t1, n, b_n = x.shape
-    line = line.astype(x.dtype)
-    # below[t, i, k, b]: vehicle i is still before line k at sample t (x is non-decreasing in t)
-    e = np.count_nonzero(x[:, :, None, :] < line[None, :, :, None], axis=0)  # (N, Zr, B)
-    hit = e < n_t1
-    e0 = np.maximum(e - 1, 0)
-    e1 = np.minimum(e, n_t1 - 1)
-    ii = np.arange(n)[:, None, None]
-    bb = np.arange(b_n)[None, None, :]
-    x0 = x[e0, ii, bb].astype(float)
-    x1 = x[e1, ii, bb].astype(float)
-    frac = np.clip((line[:, :, None] - x0) / np.maximum(x1 - x0, 1e-9), 0.0, 1.0)
-    dt = t[1] - t[0] if len(t) > 1 else 0.0
-    tt = np.where(e == 0, 0.0, t[e0] + frac * dt)
-    tt = np.where(hit, tt, np.inf)
-    return e.transpose(2, 0, 1), tt.transpose(2, 0, 1), hit.transpose(2, 0, 1)
+def _crossings(line: np.ndarray, x: np.ndarray, t: np.ndarray,
+               shift: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """First sample index where x + shift (x (T+1, N, B), shift (N,)) reaches line (N, Zr) (T+1 if
+    never), the interpolated time and whether it happens, each (B, N, Zr) [-, s, -]
+    (`crossings.first_crossings`; lines and shift in the dtype of x)."""
+    return first_crossings(np.ascontiguousarray(line, dtype=x.dtype), x.transpose(2, 1, 0),
+                           np.ascontiguousarray(shift, dtype=x.dtype), t)
 
 
-def _evaluate(idx: SceneIndex, state: SceneState, inter: Interactions, cand: np.ndarray, t: np.ndarray,
+def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz_zone: np.ndarray, pz_valid: np.ndarray,
+              cand: np.ndarray, t: np.ndarray,
               s: np.ndarray, v: np.ndarray, v_max: np.ndarray, a: np.ndarray,
               previous_order: np.ndarray | None, overlap: np.ndarray, s_tnb: np.ndarray) -> Prediction:
     b_n, n, n_t1 = s.shape
     n_z = idx.n_zones
     hl = 0.5 * state.length
     valid = state.valid
-    route = inter.route
     zr_valid = idx.rz_valid[route] & valid[:, None]  # (N, Zr)
-    hl32 = hl.astype(s_tnb.dtype)[None, :, None]
-    e_in, t_in, hit_in = _crossings(idx.rz_stop[route], s_tnb + hl32, t)
+    hl_x = hl.astype(s_tnb.dtype)
+    e_in, t_in, hit_in = _crossings(idx.rz_stop[route], s_tnb, t, hl_x)
     # the rear must be strictly past the target line
     e_out, t_out, hit_out = _crossings(np.nextafter(idx.rz_target[route].astype(s_tnb.dtype), np.float32(np.inf)),
-                                       s_tnb - hl32, t)
+                                       s_tnb, t, -hl_x)
 
     # scatter (B, N, Zr) -> (B, N, Z)
     zid = idx.rz_zone[route]
@@ -411,7 +404,7 @@ def _evaluate(idx: SceneIndex, state: SceneState, inter: Interactions, cand: np.
     rank = np.argsort(order_in_zone, axis=1, kind="stable")[..., :n_z]
 
     # pair-zone step intervals [e, x): e_i[b, i, j, k] for the k-th zone vehicles i and j share
-    pz = inter.pz_zone
+    pz = pz_zone
     ar = np.arange(n)
     ei = e_idx[:, ar[:, None, None], pz]
     xi = x_idx[:, ar[:, None, None], pz]
@@ -420,7 +413,7 @@ def _evaluate(idx: SceneIndex, state: SceneState, inter: Interactions, cand: np.
     entry_t, exit_t, on_zone = entry_t[..., :n_z], exit_t[..., :n_z], on_zone[:, :n_z]
     entered = np.isfinite(entry_t)
     exited = np.isfinite(exit_t)
-    pv = inter.pz_valid
+    pv = pz_valid
     live = pv & (xi > 0) & (xj > 0)  # zones neither vehicle had left at t = 0
     zone_conflict = np.any(live & (np.maximum(ei, ej) < np.minimum(xi, xj)), axis=-1)
     order = np.any(live & (ei < ej), axis=-1)

@@ -103,6 +103,14 @@ def _pad_rows(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rows.T.copy(), cols.T.copy(), valid.T.copy()
 
 
+def pair_zones(idx: SceneIndex, st: SceneState, route: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """pz_zone, pz_valid (N, N, Kp) of vehicles on `route` (N,): the zone of the k-th conflict of i's
+    and j's routes, and whether it is one (both valid, i != j)."""
+    ok = st.valid[:, None] & st.valid[None, :] & ~np.eye(st.n, dtype=bool)
+    ri, rj = route[:, None], route[None, :]
+    return idx.rp_zone[ri, rj], idx.rp_valid[ri, rj] & ok[..., None]
+
+
 def build_interactions(idx: SceneIndex, st: SceneState) -> Interactions:
     """The neighbour lists of a scene (pure; vectorized over vehicle pairs)."""
     route, s0 = assumed_routes(idx, st)
@@ -111,7 +119,7 @@ def build_interactions(idx: SceneIndex, st: SceneState) -> Interactions:
     ok = st.valid[:, None] & st.valid[None, :] & ~np.eye(n, dtype=bool)
     ri, rj = route[:, None], route[None, :]
     # pz_valid[i, j, k]: k-th zone where vehicle i's and j's routes conflict
-    pz_valid = idx.rp_valid[ri, rj] & ok[..., None]
+    pz_zone, pz_valid = pair_zones(idx, st, route)
     kp = pz_valid.shape[-1]
     # entries of zones that i or j has already left can never matter again: not listed
     gone_i = s0[:, None, None] - hl[:, None, None] > idx.rp_target_a[ri, rj]
@@ -150,7 +158,7 @@ def build_interactions(idx: SceneIndex, st: SceneState) -> Interactions:
         l_off=np.where(lv, idx.sh_off[lg], 0.0)[..., None].astype(VALUE_DTYPE),
         l_half_sum=(hl[lrows] + hl[lcols])[..., None].astype(VALUE_DTYPE),
         l_valid=lv[..., None],
-        pz_zone=idx.rp_zone[ri, rj],
+        pz_zone=pz_zone,
         pz_valid=pz_valid,
         c_chain_gap=chain,
         has_chain=bool(np.any(chain > 0)),
