@@ -8,6 +8,8 @@ Shared by the scene predictor and the simulator.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 
@@ -134,12 +136,20 @@ def _pairs(n: int, length: np.ndarray, width: np.ndarray, valid: np.ndarray | No
            pairs: tuple[np.ndarray, np.ndarray] | None, dtype) -> tuple[np.ndarray, ...]:
     """The pairs (ia, ib) to test (default all i < j, both valid) and their squared sums of
     bounding-circle radii (in dtype)."""
-    ia, ib = np.triu_indices(n, k=1) if pairs is None else pairs
+    ia, ib = _upper_pairs(n) if pairs is None else pairs
     if valid is not None:
         keep = valid[ia] & valid[ib]
         ia, ib = ia[keep], ib[keep]
     radius = 0.5 * np.hypot(np.asarray(length, dtype=float), np.asarray(width, dtype=float))
     return ia, ib, ((radius[ia] + radius[ib]) ** 2).astype(dtype)
+
+
+@lru_cache(maxsize=64)
+def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """np.triu_indices(n, k=1), remembered per n (read-only)."""
+    ia, ib = np.triu_indices(n, k=1)
+    ia.flags.writeable = ib.flags.writeable = False
+    return ia, ib
 
 
 def _dist2(x: np.ndarray, y: np.ndarray, a, b, cols) -> np.ndarray:

@@ -211,8 +211,9 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
                  max_passes: int = MAX_PASSES) -> tuple[np.ndarray, ...]:
     """s, v, v_max (T+1, N, B), a (T, N, B) of the B candidates cand (B, N, N) and the t_min (B, N, Z)
     [s] the CAVs honoured (see the module docstring). route, s0_route (N,): the routes predicted on
-    and the positions on them (`assumed_routes`); inter: the neighbour lists (learned only, else None). prev (N, N): the previous set, with prev_t_min
-    (N, Z) [s] relative to now and prev_nc (N, N), applied for the first n_keep steps. learned: the
+    and the positions on them (`assumed_routes`); inter: the neighbour lists (learned only, else
+    None). prev (N, N): the previous set, with prev_t_min (N, Z) [s] relative to now and prev_nc
+    (N, N), applied for the first n_keep steps. learned: the
     HDVs follow driver's own command (`rollout_numba.command`; compiled: a driver it `supports`),
     external slots of the step; else driver is IDM + rule and the step drives them itself."""
     tb = step_tables(idx)
@@ -248,10 +249,10 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
         pair rows, of candidates in sel) held until the partner has left instead."""
         k = len(sel)
         w = new_world(k, s0, v0, a0, valid, 1, state.t_slow)
-        man = Maneuver(priority=np.concatenate([prev[None], cand[sel]]),
-                       nc=np.ascontiguousarray(np.broadcast_to(state.nc, (k + 1, n, n))),
+        man = Maneuver(priority=np.concatenate([prev[None], cand[sel]]), nc=np.empty((k + 1, n, n), dtype=bool),
                        t_min=np.concatenate([tm_prev[None], t_min]))
         man.nc[0] = nc
+        man.nc[1:] = state.nc
         pos = np.full(b_n, -1, dtype=np.intp)
         pos[sel] = np.arange(k)
         d = dyn_rows
@@ -344,6 +345,6 @@ def exit_times(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, hl: np.nda
     zr_valid = idx.rz_valid[route] & valid[:, None]
     zid = idx.rz_zone[route]
     out = np.full((s_tnb.shape[2], len(route), max(n_z, 1)), np.inf)
-    ii = np.broadcast_to(np.arange(len(route))[:, None], zid.shape)[zr_valid]
+    ii = np.nonzero(zr_valid)[0]  # the vehicle of each valid (vehicle, zone) entry, row-major
     out[:, ii, zid[zr_valid]] = t_out[:, zr_valid]
     return out

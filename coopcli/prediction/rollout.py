@@ -387,7 +387,7 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz_zone: np
 
     # scatter (B, N, Zr) -> (B, N, Z)
     zid = idx.rz_zone[route]
-    ii = np.broadcast_to(np.arange(n)[:, None], zid.shape)[zr_valid]
+    ii = np.nonzero(zr_valid)[0]  # the vehicle of each valid (vehicle, zone) entry, row-major
     zz = zid[zr_valid]
     nzp = max(n_z, 1)  # one dummy zone column when the map has none
     on_zone = np.zeros((n, nzp), dtype=bool)

@@ -17,8 +17,8 @@ def live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
     A planner cycle asks for it many times on one scene (NC lists, committed pairs, every prediction
     and its constraints): remembered for the last few scenes, keyed on the map's identity and the
     values of the state's arrays it reads (so a state changed in place is a new key)."""
-    arrays = (st.route, st.s, st.length, st.valid, st.is_cav)
-    key = (tuple(a.dtype.str for a in arrays), st.n, b"".join(np.ascontiguousarray(a).tobytes() for a in arrays))
+    key = (st.route.dtype.char, st.s.dtype.char, st.length.dtype.char, st.valid.dtype.char, st.is_cav.dtype.char,
+           st.route.tobytes(), st.s.tobytes(), st.length.tobytes(), st.valid.tobytes(), st.is_cav.tobytes())
     hit = _LIVE.get(key)
     if hit is None or hit[0] is not idx:
         if len(_LIVE) >= LIVE_CACHE:

@@ -152,7 +152,9 @@ def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.n
     n = len(s)
 
     def rep(x, dtype=np.float64):
-        return np.array(np.broadcast_to(np.asarray(x, dtype=dtype), (b_n, n)), order="C")
+        out = np.empty((b_n, n), dtype=dtype)
+        out[:] = np.asarray(x, dtype=dtype)
+        return out
 
     return World(s=rep(s), v=rep(v), a=rep(a), t_slow=rep(0.0 if t_slow is None else t_slow),
                  valid=rep(valid, bool), yields=np.zeros((b_n, n), dtype=bool), t_wait=np.zeros((b_n, n)),

@@ -122,7 +122,7 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
     lead_j, lead_n, ent_j, ent_lo, ent_hi = neighbours(tb, np.asarray(route, dtype=np.intp))
 
     def pick(c: float, h) -> np.ndarray:
-        return np.ascontiguousarray(np.where(cav, c, np.broadcast_to(h, (n,))), dtype=np.float64)
+        return np.where(cav, c, h).astype(np.float64, copy=False)
 
     return VehicleParams(
         route=np.ascontiguousarray(route, dtype=np.intp), hl=0.5 * np.asarray(length, dtype=np.float64),
