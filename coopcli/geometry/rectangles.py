@@ -11,6 +11,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 
 def corners(center: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray) -> np.ndarray:
@@ -115,21 +116,52 @@ def pair_overlap_blocks(x: np.ndarray, y: np.ndarray, heading: np.ndarray, lengt
     sample's distance (rounding is monotone), so no hit is lost."""
     n, n_l = x.shape
     ia, ib, r2 = _pairs(n, length, width, valid, None, x.dtype)
-    xb, yb = x.reshape(n, n_l // block, block), y.reshape(n, n_l // block, block)
-    x_lo, x_hi, y_lo, y_hi = xb.min(axis=2), xb.max(axis=2), yb.min(axis=2), yb.max(axis=2)
-    zero = np.zeros((), dtype=x.dtype)
-    gx = np.maximum(np.maximum(x_lo[ib] - x_hi[ia], x_lo[ia] - x_hi[ib]), zero)
-    gy = np.maximum(np.maximum(y_lo[ib] - y_hi[ia], y_lo[ia] - y_hi[ib]), zero)
-    gx *= gx
-    gy *= gy
-    gx += gy
-    pk, kk = np.nonzero(gx <= r2[:, None])  # (pair, block) where the circles may touch
-    cols = kk[:, None] * block + np.arange(block)  # (C, block) samples of those blocks
-    near = _dist2(x, y, ia[pk][:, None], ib[pk][:, None], cols) <= r2[pk][:, None]
-    c, o = np.nonzero(near)
-    p, ll = pk[c], cols[c, o]
+    p, ll = _near_samples(x, y, ia, ib, r2, block)
     hit = _sat(x, y, heading, length, width, ia[p], ib[p], ll)
     return p[hit], ll[hit], ia, ib
+
+
+@njit(cache=True)
+def _near_samples(x: np.ndarray, y: np.ndarray, ia: np.ndarray, ib: np.ndarray, r2: np.ndarray,
+                  block: int) -> tuple[np.ndarray, np.ndarray]:
+    """(p, l): the samples l where pair p's bounding circles touch (squared centre distance <= r2[p]),
+    by p then l, testing only the blocks where the pair's bounding boxes over the block come that
+    close. x, y (N, L) [m], all arithmetic in their dtype (as numpy's would be)."""
+    n, n_l = x.shape
+    n_k = n_l // block
+    x_lo, x_hi = np.empty((n, n_k), dtype=x.dtype), np.empty((n, n_k), dtype=x.dtype)
+    y_lo, y_hi = np.empty((n, n_k), dtype=y.dtype), np.empty((n, n_k), dtype=y.dtype)
+    for i in range(n):
+        for k in range(n_k):
+            x_lo[i, k] = x_hi[i, k] = x[i, k * block]
+            y_lo[i, k] = y_hi[i, k] = y[i, k * block]
+            for o in range(1, block):
+                xv, yv = x[i, k * block + o], y[i, k * block + o]
+                x_lo[i, k], x_hi[i, k] = min(x_lo[i, k], xv), max(x_hi[i, k], xv)
+                y_lo[i, k], y_hi[i, k] = min(y_lo[i, k], yv), max(y_hi[i, k], yv)
+    count = 0
+    for rep in range(2):  # count, then fill
+        if rep:
+            p_out, l_out = np.empty(count, dtype=np.intp), np.empty(count, dtype=np.intp)
+            count = 0
+        for p in range(len(ia)):
+            a, b = ia[p], ib[p]
+            for k in range(n_k):
+                gx = max(x_lo[b, k] - x_hi[a, k], x_lo[a, k] - x_hi[b, k])
+                gy = max(y_lo[b, k] - y_hi[a, k], y_lo[a, k] - y_hi[b, k])
+                # a gap below 0 counts as 0 (gx * 0 keeps the dtype)
+                g2 = (gx * gx if gx > 0 else gx * 0) + (gy * gy if gy > 0 else gy * 0)
+                if not g2 <= r2[p]:
+                    continue
+                for o in range(block):
+                    ll = k * block + o
+                    dx = x[b, ll] - x[a, ll]
+                    dy = y[b, ll] - y[a, ll]
+                    if dx * dx + dy * dy <= r2[p]:
+                        if rep:
+                            p_out[count], l_out[count] = p, ll
+                        count += 1
+    return p_out, l_out
 
 
 def _pairs(n: int, length: np.ndarray, width: np.ndarray, valid: np.ndarray | None,
