@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from coopcli.compiled import njit
 
 
 @njit(cache=True)
