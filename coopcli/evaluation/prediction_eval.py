@@ -388,8 +388,9 @@ class _Recording:
             return None
         route = self.route[veh]
         n_r = self.idx.n_routes
-        if p.known_routes:
-            st = make_state(route, self.s[veh, f], self.v[veh, f], n_r, length=self.length[veh], width=self.width[veh])
+        if p.known_routes:  # recorded humans on their true routes (HDVs: the driver model moves them, not the CAV controller)
+            st = make_state(route, self.s[veh, f], self.v[veh, f], n_r, length=self.length[veh], width=self.width[veh],
+                            is_cav=False)
         elif self.route_model is not None:
             st = self._classified_state(veh, f)
         else:

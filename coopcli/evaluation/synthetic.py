@@ -81,7 +81,7 @@ def synthetic_recording(scenario: ScenarioMap, recording_id: str, *, duration: f
                                   "x": xy[:, 0], "y": xy[:, 1], "heading": h}))
         if k == n_steps:
             break
-        st = make_state(route, s, v, idx.n_routes, length=length)
+        st = make_state(route, s, v, idx.n_routes, length=length, is_cav=False)  # humans: the driver model moves them
         pr = predict(idx, st, np.zeros((1, len(s), len(s)), dtype=bool), driver, horizon=dt, dt=dt,
                      keep_previous_for=0.0, check_collisions=False)
         s, v = pr.s[0, :, 1].copy(), pr.v[0, :, 1].copy()

@@ -30,7 +30,7 @@ def idx():
 
 
 def _roll(idx, route, s, v, acc):
-    st = make_state(np.array(route), np.array(s, float), np.array(v, float), idx.n_routes)
+    st = make_state(np.array(route), np.array(s, float), np.array(v, float), idx.n_routes, is_cav=False)
     pr = predict(idx, st, np.zeros((1, st.n, st.n), dtype=bool), Driver(acc, RuleGapAcceptance()), horizon=6.0,
                  keep_previous_for=0.0, engine="numpy")
     return st, pr
@@ -67,3 +67,23 @@ def test_closed_loop_eval_tells_a_careful_driver_from_a_reckless_one():
     assert reck["collision_rate"] > idm["collision_rate"]
     assert reck["collision_rate"] <= reck["zone_collision_rate"] + reck["overlap_collision_rate"]
     assert 0.0 <= idm["scenes_with_collision_at_t0"] <= 1.0 and idm["horizon_s"] == 10.0
+
+
+def test_the_recorded_vehicles_are_predicted_as_humans(monkeypatch):
+    """Evaluation judges the driver model: no recorded vehicle may be a CAV (CAVs are predicted by
+    their controller, whatever the driver model is)."""
+    import coopcli.evaluation.closed_loop as cl
+    from coopcli.evaluation.synthetic import synthetic_tracks
+    from tests.prediction.scenes import shipped
+
+    m = shipped("main-road")
+    tracks = synthetic_tracks(m, 1, duration=12.0, flow=0.12, seed=3)
+    seen, real = [], cl.predict
+
+    def spy(idx, st, *a, **k):
+        seen.append(st.is_cav.copy())
+        return real(idx, st, *a, **k)
+
+    monkeypatch.setattr(cl, "predict", spy)
+    cl.closed_loop_eval(tracks, m, {"idm": Driver(IDM(), RuleGapAcceptance())}, horizon=4.0)
+    assert seen and not any(x.any() for x in seen)
