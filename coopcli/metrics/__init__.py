@@ -6,11 +6,12 @@ from coopcli.metrics.run_metrics import (
     METRICS_VERSION,
     STOP_SPEED,
     WAIT_SPEED,
+    WALL_CLOCK_FIELDS,
     RunMetrics,
     TripWaits,
     run_metrics,
     trip_waits,
 )
 
-__all__ = ["CRITICAL_PET", "CYCLE_BUDGET_MS", "METRICS_VERSION", "STOP_SPEED", "WAIT_SPEED", "RunMetrics", "TripWaits",
+__all__ = ["CRITICAL_PET", "CYCLE_BUDGET_MS", "METRICS_VERSION", "STOP_SPEED", "WAIT_SPEED", "WALL_CLOCK_FIELDS", "RunMetrics", "TripWaits",
            "run_metrics", "trip_waits"]

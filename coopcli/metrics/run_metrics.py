@@ -53,6 +53,10 @@ CYCLE_BUDGET_MS = 200.0  # [ms] planner cycle budget (5 Hz)
 METRICS_VERSION = 2
 
 
+# the planner's measured run times: wall clock, they differ between any two runs of the same scenario
+WALL_CLOCK_FIELDS = frozenset({"max_cycle_ms", "mean_cycle_ms", "p50_cycle_ms", "p99_cycle_ms", "any_cycle_over_budget"})
+
+
 @dataclass(frozen=True)
 class TripWaits:
     """Per trip (M,): wait_s [s] time below WAIT_SPEED, stopped (fell below STOP_SPEED), is_cav;

@@ -14,15 +14,14 @@ import pytest
 
 from coopcli.experiments import ResultsStore, SweepError, SweepSpec, expand, run_sweep
 from coopcli.experiments.errors import BackendUnavailableError
-from coopcli.metrics import RunMetrics
+from coopcli.metrics import WALL_CLOCK_FIELDS, RunMetrics
 from tests.experiments.fake_runs import fake_run
 from tests.experiments.test_sweep import TJ, small_spec
 
 # 4 runs of the real simulator, about a second each once a worker has compiled the step
 SIM_SPEC = SweepSpec(maps=(TJ,), planners=("none", "fifo"), cav_shares=(0.4,), seeds=(0, 1), duration=10.0)
 # what the simulator decides; the planner's cycle times are wall-clock and differ between any two runs
-WALL_CLOCK = {"max_cycle_ms", "mean_cycle_ms", "any_cycle_over_budget"}
-METRICS = [f for f in RunMetrics.__dataclass_fields__ if f not in WALL_CLOCK]
+METRICS = [f for f in RunMetrics.__dataclass_fields__ if f not in WALL_CLOCK_FIELDS]
 FAKE_SPEC = small_spec(maps=(TJ,))  # 12 stand-in runs
 
 

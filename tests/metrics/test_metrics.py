@@ -184,6 +184,13 @@ def test_collisions_by_kind_counted_once_per_pair(tjunction):
     assert r.collisions_other == 3
 
 
+def test_every_cycle_time_field_is_marked_wall_clock():
+    from coopcli.metrics import WALL_CLOCK_FIELDS, RunMetrics
+
+    fields = set(RunMetrics.__dataclass_fields__)
+    assert WALL_CLOCK_FIELDS <= fields and {f for f in fields if "cycle" in f} - {"n_cycles"} <= WALL_CLOCK_FIELDS
+
+
 def test_planner_cycle_statistics(tjunction):
     run = constant_run()
     r = run_metrics(make_run(run.v, run.trip, cycle_ms=[10.0, 250.0, 30.0]), tjunction)
