@@ -23,7 +23,7 @@ def label_dirs(tmp_path_factory):
     for name, seed in (("main-road", 10), ("roundabout-4", 20)):
         m = shipped(name)
         d = tmp_path_factory.mktemp(name)
-        write_labels(extract_labels(synthetic_tracks(m, 3, duration=25.0, flow=0.15, seed=seed), m), d)
+        write_labels(extract_labels(synthetic_tracks(m, 5, duration=25.0, flow=0.15, seed=seed), m), d)
         out.append(d)
     return out
 
