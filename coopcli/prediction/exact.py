@@ -6,9 +6,9 @@ pairs of the set, the NC lists, and t_min at the yielding CAV's stop line = the 
 exit time of the zone (what `planning.constraints.constraints_of` sends). HDVs are driven by the same
 step with the prediction driver's IDM and gap-rule parameters on their assumed route (no noise, no
 reaction time), or, with a learned driver, as external slots whose acceleration before every step
-is the driver's command in that world's state (`LearnedHDVs`, `rollout_numba.command`). Until the plan is received (`n_keep` steps: the latency) the previous maneuver
-applies. Perception tables are refreshed every planner period and when a vehicle leaves the scene,
-as in the simulator.
+is the driver's command in that world's state (`LearnedHDVs`, `rollout_numba.command`). Until the
+plan is received (`n_keep` steps: the latency) the previous maneuver applies. Perception tables are
+refreshed every planner period and when a vehicle leaves the scene, as in the simulator.
 
 t_min depends on the exit times it produces, so the rollout is repeated: pass 1 applies the t_min
 of the maneuver in force where a yielding CAV keeps exactly its partners of the previous set in a
@@ -214,9 +214,9 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     [s] the CAVs honoured (see the module docstring). route, s0_route (N,): the routes predicted on
     and the positions on them (`assumed_routes`); inter: the neighbour lists (learned only, else
     None). prev (N, N): the previous set, with prev_t_min (N, Z) [s] relative to now and prev_nc
-    (N, N), applied for the first n_keep steps. learned: the
-    HDVs follow driver's own command (`rollout_numba.command`; compiled: a driver it `supports`),
-    external slots of the step; else driver is IDM + rule and the step drives them itself."""
+    (N, N), applied for the first n_keep steps. learned: the HDVs follow the driver's own command
+    (`rollout_numba.command`; compiled: a driver it `supports`) as external slots of the step; else
+    the driver is IDM + rule and the step drives them itself."""
     tb = step_tables(idx)
     b_n, n = cand.shape[0], state.n
     n_z = tb.own_stop.shape[1]
@@ -305,12 +305,8 @@ def _learned_hdvs(idx: SceneIndex, state: SceneState, inter: Interactions | None
     """The record of the HDVs driver moves (ext (N,)); driver None: off (the compiled roll still takes
     records of one type: those of the IDM + rule driver, unused; built once per map)."""
     if driver is None:
-        key = "_learned_off_compiled" if compiled else "_learned_off_numpy"
-        hit = idx.__dict__.get(key)
-        if hit is None:
-            hit = _learned_record(idx, state, build_interactions(idx, state), None, ext, compiled)
-            object.__setattr__(idx, key, hit)
-        return hit
+        return idx.derived("_learned_off_compiled" if compiled else "_learned_off_numpy",
+                           lambda: _learned_record(idx, state, build_interactions(idx, state), None, ext, compiled))
     return _learned_record(idx, state, inter, driver, ext, compiled)
 
 

@@ -370,7 +370,7 @@ def _crossings(line: np.ndarray, x: np.ndarray, t: np.ndarray,
                            np.ascontiguousarray(shift, dtype=x.dtype), t)
 
 
-def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz_zone: np.ndarray, pz_valid: np.ndarray,
+def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndarray, pv: np.ndarray,
               cand: np.ndarray, t: np.ndarray,
               s: np.ndarray, v: np.ndarray, v_max: np.ndarray, a: np.ndarray,
               previous_order: np.ndarray | None, overlap: np.ndarray, s_tnb: np.ndarray) -> Prediction:
@@ -404,7 +404,7 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz_zone: np
     rank = np.argsort(order_in_zone, axis=1, kind="stable")[..., :n_z]
 
     # pair-zone step intervals [e, x): e_i[b, i, j, k] for the k-th zone vehicles i and j share
-    pz = pz_zone
+    # (pz, pv (N, N, Kp): `interactions.pair_zones`)
     ar = np.arange(n)
     ei = e_idx[:, ar[:, None, None], pz]
     xi = x_idx[:, ar[:, None, None], pz]
@@ -413,7 +413,6 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz_zone: np
     entry_t, exit_t, on_zone = entry_t[..., :n_z], exit_t[..., :n_z], on_zone[:, :n_z]
     entered = np.isfinite(entry_t)
     exited = np.isfinite(exit_t)
-    pv = pz_valid
     live = pv & (xi > 0) & (xj > 0)  # zones neither vehicle had left at t = 0
     zone_conflict = np.any(live & (np.maximum(ei, ej) < np.minimum(xi, xj)), axis=-1)
     order = np.any(live & (ei < ej), axis=-1)

@@ -12,12 +12,16 @@ of way over route b in zone z (from the map's priority pairs; a pair without a r
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
 from coopcli.geometry.polyline import project
 from coopcli.map.scenario import ScenarioMap
+
+T = TypeVar("T")
 
 HOLD_CLEARANCE = 6.0  # [m] car length plus stop margin: a zone line closer than this behind the previous
 # zone's target line is held at the previous zone's stop line
@@ -87,11 +91,7 @@ class SceneIndex:
     @property
     def grid_vmax32(self) -> np.ndarray:
         """grid_vmax as float32 (the rollout's dtype), cached."""
-        c = self.__dict__.get("_vmax32")
-        if c is None:
-            c = self.grid_vmax.astype(np.float32)
-            object.__setattr__(self, "_vmax32", c)
-        return c
+        return self.derived("_vmax32", lambda: self.grid_vmax.astype(np.float32))
 
     @property
     def n_routes(self) -> int:
@@ -108,18 +108,26 @@ class SceneIndex:
         i0 = x.astype(np.intp)
         return i0, x - i0
 
+    def derived(self, name: str, build: Callable[[], T]) -> T:
+        """A value that depends on this (frozen) index only: built by build() on first use and kept
+        on the index under name (the map tables, the step's tables, ...); read-only use."""
+        hit = self.__dict__.get(name)
+        if hit is None:
+            hit = build()
+            object.__setattr__(self, name, hit)
+        return hit
+
     def collision_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y, heading (R, Mc) float32 on a COLLISION_DS grid (cached), extended straight beyond
         each route's end by COLLISION_EXTEND."""
-        c = self.__dict__.get("_cgrid")
-        if c is None:
-            n_r, m = self.grid_heading.shape
-            mc = int(np.ceil((self.length.max() + COLLISION_EXTEND) / COLLISION_DS)) + 1
-            sg = np.broadcast_to(np.arange(mc) * COLLISION_DS, (n_r, mc))
-            x, y, h = self.pose_xyh(np.arange(n_r)[:, None], sg)
-            c = (x.astype(np.float32), y.astype(np.float32), h.astype(np.float32))
-            object.__setattr__(self, "_cgrid", c)
-        return c
+        return self.derived("_cgrid", self._collision_grid)
+
+    def _collision_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n_r, m = self.grid_heading.shape
+        mc = int(np.ceil((self.length.max() + COLLISION_EXTEND) / COLLISION_DS)) + 1
+        sg = np.broadcast_to(np.arange(mc) * COLLISION_DS, (n_r, mc))
+        x, y, h = self.pose_xyh(np.arange(n_r)[:, None], sg)
+        return x.astype(np.float32), y.astype(np.float32), h.astype(np.float32)
 
     def pose_nearest(self, route: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y, heading (float32) at the nearest COLLISION_DS sample of (route, s): within

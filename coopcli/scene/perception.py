@@ -40,11 +40,7 @@ class MapTables:
 
 def map_tables(idx: SceneIndex) -> MapTables:
     """The MapTables of a map, cached on the SceneIndex (frozen: built once per map; read-only use)."""
-    hit = idx.__dict__.get("_map_tables")
-    if hit is None:
-        hit = _build_map_tables(idx)
-        object.__setattr__(idx, "_map_tables", hit)
-    return hit
+    return idx.derived("_map_tables", lambda: _build_map_tables(idx))
 
 
 def _build_map_tables(idx: SceneIndex) -> MapTables:
@@ -161,11 +157,7 @@ class StepTables(NamedTuple):
 
 def step_tables(idx: SceneIndex) -> StepTables:
     """The StepTables of a map, cached on the SceneIndex (built once per map)."""
-    hit = idx.__dict__.get("_step_tables")
-    if hit is None:
-        hit = _build_step_tables(idx, map_tables(idx))
-        object.__setattr__(idx, "_step_tables", hit)
-    return hit
+    return idx.derived("_step_tables", lambda: _build_step_tables(idx, map_tables(idx)))
 
 
 def _build_step_tables(idx: SceneIndex, mt: MapTables) -> StepTables:
