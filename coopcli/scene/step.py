@@ -41,6 +41,10 @@ from coopcli.scene.perception import StepTables
 
 BIG = 1e9  # [m] "no obstacle" in masked minima
 V_STAND = 0.1  # [m/s] a vehicle slower than this is standing (deadlock breaker)
+# The deadlock breaker counts a vehicle j that yields as standing too (a wait for it can be circular),
+# but only while j can still stop before its stop line at its comfortable deceleration b: a released
+# vehicle ignores such j, and a fast j that is only about to yield could not stop for it (this
+# released a CAV into a CAV at 12 m/s on main-road, seed 3: a CAV-CAV collision under heur).
 # A vehicle that braked hard for a zone can come to stand with its front a little past the stop
 # line; it has not entered the zone and must not start into it while another vehicle is in it
 # (before this, both of two vehicles just past their lines counted as inside and went: openDD rdb5).
@@ -356,7 +360,7 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                     else:
                         acc = _accepts(d_stop_j * pf[i], v_judge[j], t_reach, t_need)
                     if not acc:
-                        if v[j] < V_STAND or yields_prev[j]:
+                        if v[j] < V_STAND or (yields_prev[j] and v[j] * v[j] <= 2.0 * vp_b[j] * d_stop_j):
                             if release[i]:
                                 continue  # deadlock breaker: i goes, waiting vehicles wait
                             dl_stand = True

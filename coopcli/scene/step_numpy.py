@@ -83,7 +83,9 @@ def step_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
         t_arr_j = earliest_arrival(d_stop_j, v[..., None], c.a_reach_cav, tb.v_cap[route][None, :, None])
         accept = np.where(cav[None, :, None, None], t_arr_j[:, None] >= tt[:, :, None], accept)
     pick = (release[:, None, :] & ~release[:, :, None])[..., None]  # everyone waits for the breaker's pick
-    standing = ((v < V_STAND) | yields_prev)[:, None, :, None]
+    # j counts as standing when it stands, or yields and can still stop before its line at b (step.V_STAND)
+    can_stop = v[..., None] ** 2 <= 2.0 * vp.b[None, :, None] * d_stop_j  # (B, N, Z)
+    standing = ((v < V_STAND)[..., None] | (yields_prev[..., None] & can_stop))[:, None]
     refuse = ask & ~pick & ~accept & ~(release[:, :, None, None] & standing)
     stop_in = np.any(open_ & (inside_j[:, None] | pick), axis=2)  # (B, N, Z)
     edge = ~before_i & (v < V_STAND)[..., None] & (d_stop_i >= -ENTRY_SLACK) & (rear[..., None] <= i_target)

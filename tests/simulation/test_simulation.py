@@ -194,6 +194,16 @@ def test_right_before_left_all_cavs_without_planner_does_not_deadlock(seed):
     assert len(r.coll_t) == 0 and r.n_deadlocks > 0
 
 
+def test_the_deadlock_breaker_never_releases_a_vehicle_into_one_that_cannot_stop():
+    # main-road, seed 3, 5 vehicles, heur: a CAV stood at its line waiting for a CAV that approached at
+    # 12 m/s and was about to yield; the breaker released the standing one and the other, 9 m before
+    # its line, could not stop: a CAV-CAV collision at 70, 80 and 90 % CAVs
+    cfg = SimConfig(duration=60.0, n_vehicles=5)
+    for share in (0.7, 0.8):
+        run = simulate_run(MAPS["main-road"], "heur", share, 3, cfg)
+        assert len(run.coll_t) == 0 and run.n_deadlocks > 0
+
+
 def test_dense_sampling_falls_back_to_standing_queues():
     from coopcli.simulation.scenario_sampling import gap_ok, sample_scenario
     from coopcli.simulation.simulate import route_exits, scene_index
