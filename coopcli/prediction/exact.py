@@ -6,7 +6,7 @@ pairs of the set, the NC lists, and t_min at the yielding CAV's stop line = the 
 exit time of the zone (what `planning.constraints.constraints_of` sends). HDVs are driven by the same
 step with the prediction driver's IDM and gap-rule parameters on their assumed route (no noise, no
 reaction time), or, with a learned driver, as external slots whose acceleration before every step
-is the driver's command in that world's state (`LearnedHDVs`, `rollout_numba.command`). Until the
+is the driver's command in that world's state (`LearnedHDVs`, `rollout_numba.commands`). Until the
 plan is received (`n_keep` steps: the latency) the previous maneuver applies. Perception tables are
 refreshed every planner period and when a vehicle leaves the scene, as in the simulator.
 
@@ -30,7 +30,7 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver, DriverModel
 from coopcli.prediction import rollout_numba
-from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, command
+from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, commands
 from coopcli.scene.constraints import pair_rows, t_min_of_exits
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions, build_interactions
@@ -47,10 +47,10 @@ MAX_PASSES = 4  # rollouts of a candidate at most (pass 1: held until the partne
 
 class LearnedHDVs(NamedTuple):
     """The HDVs a learned driver moves: external slots of the step whose acceleration is the driver's
-    `rollout_numba.command` in each world's state (what `predict`'s features engine computes for
+    `rollout_numba.commands` in each world's state (what `predict`'s features engine computes for
     them). on: any; ext (N,) bool the slots it drives; scene, driver, work its records; held / ask
     (C, N, 1) bool their conflict entries (sets pair only CAVs: none held; ask: the map's rule);
-    s32, v32 (N,) float32 work arrays (the command reads a world's state in float32)."""
+    s32, v32, a32, vm32 (N,) float32 work arrays (the command reads a world's state in float32)."""
 
     on: bool
     ext: np.ndarray
@@ -61,19 +61,23 @@ class LearnedHDVs(NamedTuple):
     ask: np.ndarray
     s32: np.ndarray
     v32: np.ndarray
+    a32: np.ndarray
+    vm32: np.ndarray
 
 
 @njit(cache=True, inline="always")
 def _learned_commands(lrn: LearnedHDVs, w: World, b_n: int) -> None:
     """w.a_ext of the learned HDVs of the first b_n worlds from their state now."""
     n = w.s.shape[1]
+    s32, v32, a32, ext = lrn.s32, lrn.v32, lrn.a32, lrn.ext
     for b in range(b_n):
         for i in range(n):  # a vehicle that left the scene is nobody's leader or conflict any more
-            lrn.s32[i] = w.s[b, i] if w.valid[b, i] else GONE
-            lrn.v32[i] = w.v[b, i]
+            s32[i] = w.s[b, i] if w.valid[b, i] else GONE
+            v32[i] = w.v[b, i]
+        commands(lrn.scene, lrn.driver, lrn.work, s32, v32, lrn.held, lrn.ask, 0, ext, a32, lrn.vm32)
         for i in range(n):
-            if lrn.ext[i]:
-                w.a_ext[b, i] = command(lrn.scene, lrn.driver, lrn.work, lrn.s32, lrn.v32, lrn.held, lrn.ask, 0, i)[0]
+            if ext[i]:
+                w.a_ext[b, i] = a32[i]
 
 
 def _leave(vp: VehicleParams, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int) -> bool:
@@ -92,7 +96,7 @@ def _leave(vp: VehicleParams, w: World, gone: np.ndarray, gone_v: np.ndarray, b:
 _leave_jit = njit(cache=True, inline="always")(_leave)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _hold_dynamic(w: World, vp: VehicleParams, tb: StepTables, man: Maneuver, dyn: np.ndarray) -> None:
     """Pass 1: t_min = +inf at (row, j, z) while a partner i of the pair (row, i, j, z) has not left
     zone z (rear past its target line), -inf after. dyn (P, 4) int rows sorted by (row, j, z)."""
@@ -215,7 +219,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     and the positions on them (`assumed_routes`); inter: the neighbour lists (learned only, else
     None). prev (N, N): the previous set, with prev_t_min (N, Z) [s] relative to now and prev_nc
     (N, N), applied for the first n_keep steps. learned: the HDVs follow the driver's own command
-    (`rollout_numba.command`; compiled: a driver it `supports`) as external slots of the step; else
+    (`rollout_numba.commands`; compiled: a driver it `supports`) as external slots of the step; else
     the driver is IDM + rule and the step drives them itself."""
     tb = step_tables(idx)
     b_n, n = cand.shape[0], state.n
@@ -329,7 +333,7 @@ def _learned_record(idx: SceneIndex, state: SceneState, inter: Interactions, dri
         work = NumpyCommands(idx, inter, driver, hl, state.length.astype(np.float32), state.valid, front_shift) \
             if driver is not None else None
     return LearnedHDVs(on=driver is not None and bool(ext.any()), ext=ext, scene=scene, driver=drv, work=work,
-                       held=held, ask=ask, s32=f32, v32=f32.copy())
+                       held=held, ask=ask, s32=f32, v32=f32.copy(), a32=f32.copy(), vm32=f32.copy())
 
 
 def exit_times(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, hl: np.ndarray, s_tnb: np.ndarray,

@@ -262,7 +262,7 @@ def driver_engine(driver: DriverModel, engine: str = "auto") -> str:
 
 
 class NumpyCommands:
-    """The learned driver's command in numpy (the reference of `rollout_numba.command`): the
+    """The learned driver's command in numpy (the reference of `rollout_numba.commands`): the
     accelerations and v_max (N, B) float32 of all vehicles of B scenes s, v (N, B) float32 under the
     applied set's entries held / ask (C, N, B or 1) bool (as `features` + the driver model)."""
 

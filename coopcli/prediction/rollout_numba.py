@@ -141,7 +141,7 @@ class LearnedDriver(NamedTuple):
 
 
 class Scratch(NamedTuple):
-    """Work arrays of `command` (allocated once per rollout): xa (9,), xg (4 or 5,) the models'
+    """Work arrays of `commands` (allocated once per rollout): xa (9,), xg (4 or 5,) the models'
     inputs, buf (2, width) and y (1,) the forward pass's, gl (L,) the leader candidates' gaps."""
 
     xa: np.ndarray
@@ -254,10 +254,13 @@ def _grid_flat(s_i, route_i, m, grid_max, inv_ds, ds_weak):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def command(sc, dr, w, s, v, held, ask, col, i):
-    """(acceleration [m/s^2], v_max [m/s]) of vehicle i, float32: the driver's command in the
-    scene s, v (N,) float32 (as `features` + the driver model compute it), held / ask (C, N, K)
-    bool the applied set's entries of column col. sc: LearnedScene, dr: LearnedDriver, w: Scratch."""
+def commands(sc, dr, w, s, v, held, ask, col, which, acc, vmax):
+    """acc (acceleration [m/s^2]) and vmax (v_max [m/s]) (N,) float32 of the vehicles which (N,) bool
+    (the others' are left as they are): the driver's command in the scene s, v (N,) float32 (as
+    `features` + the driver model compute it), held / ask (C, N, K) bool the applied set's entries of
+    column col. sc: LearnedScene, dr: LearnedDriver, w: Scratch. One call for all vehicles: the
+    records' arrays are bound once (bound per vehicle, their reference counting cost ~40 % of a
+    learned rollout)."""
     big = _F32(_BIG)
     half_big = _F32(0.5 * _BIG)
     zero = _F32(0.0)
@@ -269,151 +272,186 @@ def command(sc, dr, w, s, v, held, ask, col, i):
     acc_p = dr.acc_p
     xa, xg, gl = w.xa, w.xg, w.gl
     c_j, c_stop_i, c_target_i, c_stop_j_c, c_pass_j = sc.c_j, sc.c_stop_i, sc.c_target_i, sc.c_stop_j_c, sc.c_pass_j
-    s_i = s[i]
-    v_i = v[i]
-    front = s_i + sc.hl[i]
-    flat = _grid_flat(s_i, sc.route[i], sc.m, sc.grid_max, sc.inv_ds, sc.ds_weak)
-    vmax_i = sc.vmax_tab[flat]
-    # leader: the nearest candidate on i's path ahead (features.leaders)
-    gap = zero
-    for ll in range(n_l):
-        g = _lead_gap(s_i, s[sc.l_j[ll, i]], sc.l_lo[ll, i], sc.l_hi[ll, i], sc.l_off[ll, i], sc.l_half_sum[ll, i])
-        gl[ll] = g
-        if ll == 0 or g < gap:
-            gap = g
-    v_lead = zero
-    for ll in range(n_l):
-        vj = v[sc.l_j[ll, i]]
-        if gl[ll] == gap and vj > v_lead:
-            v_lead = vj
-    has_lead = gap < half_big
-    # next zone ahead of the front bumper (features.next_zone)
-    flat_f = flat + sc.front_shift[i]
-    row_end = (sc.route[i] + 1) * sc.m - 1
-    if flat_f > row_end:
-        flat_f = row_end
-    nz_s = sc.nz_stop_tab[flat_f]
-    nz_t = sc.nz_target_tab[flat_f]
-    has_next = sc.nz_valid_tab[flat_f]
-    # follow-up: the leader occupies i's next zone (features.follow_up)
-    rear = front + gap
-    fu = (rear <= nz_t) and (rear >= nz_s - sc.length[i])
-    if gap_mode == GAP_RULE:
-        # t_need - v / a_reach (float64 as in numpy: the bool follow-up promotes it)
-        t_need = gap_p[0] - (gap_p[0] - gap_p[1]) * (1.0 if fu else 0.0)
-        c_rule = t_need - np.float64(v_i * _F32(1.0 / gap_p[3]))
-    else:
-        c_rule = 0.0
-    # conflict entries: halt decision (rollout) and the closest conflicting vehicle (acc_features)
-    d_h = zero
-    d_conf = zero
-    v_conf = zero
-    for c in range(n_c):
-        j = c_j[c, i]
-        sj = s[j]
-        d_stop_i = c_stop_i[c, i] - front
-        d_stop_j = c_stop_j_c[c, i] - sj
-        not_passed = sj <= c_pass_j[c, i]
-        open_i = (d_stop_i > zero) and not_passed
-        stop = False
-        if open_i:
-            inside_j = (d_stop_j <= zero) and not_passed
-            stop = inside_j or held[c, i, col]
-            if not stop and ask[c, i, col]:
-                if gap_mode == GAP_RULE:
-                    q = (d_stop_i if d_stop_i > zero else zero) * _F32(2.0 * gap_p[3])
-                    q = q + v_i * v_i
-                    q = _F32(np.sqrt(q))
-                    q = q * _F32(1.0 / gap_p[3])
-                    q = _F32(np.float64(q) + c_rule)
-                    vj = v[j]
-                    vf = _F32(gap_p[2])
-                    q = q * (vj if vj > vf else vf)
-                    accept = d_stop_j >= q
-                else:
-                    xg[0] = c_target_i[c, i] - front
-                    xg[1] = v_i
-                    xg[2] = d_stop_j if d_stop_j < cap else cap
-                    xg[3] = v[j]
-                    if xg.shape[0] > 4:  # the follow-up input (GAP_INPUT_SETS["follow-up"])
-                        xg[4] = _F32(1.0) if fu else zero
-                    _forward(xg, dr.gap_w, dr.gap_b, dr.gap_n, w.buf, w.y)
-                    logit = w.y[0]
-                    accept = (logit > zero) and (d_stop_j > zero)
-                stop = not accept
-        # halt distance (features.halt_distance)
-        if sc.has_chain:
-            d_hold = sc.c_hold_i[c, i] - front
-            if d_hold <= zero:
-                d_hold = d_hold + sc.c_chain_gap[c, i]
+    dr_acc_b = dr.acc_b
+    dr_acc_mode = dr.acc_mode
+    dr_acc_n = dr.acc_n
+    dr_acc_w = dr.acc_w
+    dr_gap_b = dr.gap_b
+    dr_gap_n = dr.gap_n
+    dr_gap_w = dr.gap_w
+    sc_c_chain_gap = sc.c_chain_gap
+    sc_c_hold_i = sc.c_hold_i
+    sc_dh_tab = sc.dh_tab
+    sc_ds_weak = sc.ds_weak
+    sc_front_shift = sc.front_shift
+    sc_grid_max = sc.grid_max
+    sc_has_chain = sc.has_chain
+    sc_hl = sc.hl
+    sc_inv_ds = sc.inv_ds
+    sc_l_half_sum = sc.l_half_sum
+    sc_l_hi = sc.l_hi
+    sc_l_j = sc.l_j
+    sc_l_lo = sc.l_lo
+    sc_l_off = sc.l_off
+    sc_length = sc.length
+    sc_m = sc.m
+    sc_nz_stop_tab = sc.nz_stop_tab
+    sc_nz_target_tab = sc.nz_target_tab
+    sc_nz_valid_tab = sc.nz_valid_tab
+    sc_route = sc.route
+    sc_valid = sc.valid
+    sc_vmax_tab = sc.vmax_tab
+    w_buf = w.buf
+    w_y = w.y
+    for i in range(s.shape[0]):
+        if not which[i]:
+            continue
+        s_i = s[i]
+        v_i = v[i]
+        front = s_i + sc_hl[i]
+        flat = _grid_flat(s_i, sc_route[i], sc_m, sc_grid_max, sc_inv_ds, sc_ds_weak)
+        vmax_i = sc_vmax_tab[flat]
+        # leader: the nearest candidate on i's path ahead (features.leaders)
+        gap = zero
+        for ll in range(n_l):
+            g = _lead_gap(s_i, s[sc_l_j[ll, i]], sc_l_lo[ll, i], sc_l_hi[ll, i], sc_l_off[ll, i], sc_l_half_sum[ll, i])
+            gl[ll] = g
+            if ll == 0 or g < gap:
+                gap = g
+        v_lead = zero
+        for ll in range(n_l):
+            vj = v[sc_l_j[ll, i]]
+            if gl[ll] == gap and vj > v_lead:
+                v_lead = vj
+        has_lead = gap < half_big
+        # next zone ahead of the front bumper (features.next_zone)
+        flat_f = flat + sc_front_shift[i]
+        row_end = (sc_route[i] + 1) * sc_m - 1
+        if flat_f > row_end:
+            flat_f = row_end
+        nz_s = sc_nz_stop_tab[flat_f]
+        nz_t = sc_nz_target_tab[flat_f]
+        has_next = sc_nz_valid_tab[flat_f]
+        # follow-up: the leader occupies i's next zone (features.follow_up)
+        rear = front + gap
+        fu = (rear <= nz_t) and (rear >= nz_s - sc_length[i])
+        if gap_mode == GAP_RULE:
+            # t_need - v / a_reach (float64 as in numpy: the bool follow-up promotes it)
+            t_need = gap_p[0] - (gap_p[0] - gap_p[1]) * (1.0 if fu else 0.0)
+            c_rule = t_need - np.float64(v_i * _F32(1.0 / gap_p[3]))
         else:
-            d_hold = d_stop_i
-        if not stop:
-            d_hold = d_hold + big
-        if c == 0 or d_hold < d_h:
-            d_h = d_hold
-        if dr.acc_mode == ACC_MLP:
-            live = (c_target_i[c, i] > front) and not_passed
-            if live:
-                dj = d_stop_j if d_stop_j > zero else zero
+            c_rule = 0.0
+        # conflict entries: halt decision (rollout) and the closest conflicting vehicle (acc_features)
+        d_h = zero
+        d_conf = zero
+        v_conf = zero
+        for c in range(n_c):
+            j = c_j[c, i]
+            sj = s[j]
+            d_stop_i = c_stop_i[c, i] - front
+            d_stop_j = c_stop_j_c[c, i] - sj
+            not_passed = sj <= c_pass_j[c, i]
+            open_i = (d_stop_i > zero) and not_passed
+            stop = False
+            if open_i:
+                inside_j = (d_stop_j <= zero) and not_passed
+                stop = inside_j or held[c, i, col]
+                if not stop and ask[c, i, col]:
+                    if gap_mode == GAP_RULE:
+                        q = (d_stop_i if d_stop_i > zero else zero) * _F32(2.0 * gap_p[3])
+                        q = q + v_i * v_i
+                        q = _F32(np.sqrt(q))
+                        q = q * _F32(1.0 / gap_p[3])
+                        q = _F32(np.float64(q) + c_rule)
+                        vj = v[j]
+                        vf = _F32(gap_p[2])
+                        q = q * (vj if vj > vf else vf)
+                        accept = d_stop_j >= q
+                    else:
+                        xg[0] = c_target_i[c, i] - front
+                        xg[1] = v_i
+                        xg[2] = d_stop_j if d_stop_j < cap else cap
+                        xg[3] = v[j]
+                        if xg.shape[0] > 4:  # the follow-up input (GAP_INPUT_SETS["follow-up"])
+                            xg[4] = _F32(1.0) if fu else zero
+                        _forward(xg, dr_gap_w, dr_gap_b, dr_gap_n, w_buf, w_y)
+                        logit = w_y[0]
+                        accept = (logit > zero) and (d_stop_j > zero)
+                    stop = not accept
+            # halt distance (features.halt_distance)
+            if sc_has_chain:
+                d_hold = sc_c_hold_i[c, i] - front
+                if d_hold <= zero:
+                    d_hold = d_hold + sc_c_chain_gap[c, i]
             else:
-                dj = big
-            if c == 0 or dj < d_conf:
-                d_conf = dj
-    if dr.acc_mode == ACC_IDM:
-        d_line = d_h + _F32(acc_p[3] - acc_p[6])
-        gg = d_line if d_line < gap else gap
-        vl = v_lead if gap <= d_line else zero
-        a = _F32(_idm(v_i, vmax_i, gg, vl, acc_p[0], acc_p[1], acc_p[2], acc_p[3], acc_p[5], acc_p[4]))
-    else:
-        has_conf = d_conf < half_big
-        if has_conf:
-            for c in range(n_c):
-                sj = s[c_j[c, i]]
-                if (c_target_i[c, i] > front) and (sj <= c_pass_j[c, i]):
-                    d_stop_j = c_stop_j_c[c, i] - sj
+                d_hold = d_stop_i
+            if not stop:
+                d_hold = d_hold + big
+            if c == 0 or d_hold < d_h:
+                d_h = d_hold
+            if dr_acc_mode == ACC_MLP:
+                live = (c_target_i[c, i] > front) and not_passed
+                if live:
                     dj = d_stop_j if d_stop_j > zero else zero
                 else:
                     dj = big
-                if dj == d_conf and v[c_j[c, i]] > v_conf:
-                    v_conf = v[c_j[c, i]]
+                if c == 0 or dj < d_conf:
+                    d_conf = dj
+        if dr_acc_mode == ACC_IDM:
+            d_line = d_h + _F32(acc_p[3] - acc_p[6])
+            gg = d_line if d_line < gap else gap
+            vl = v_lead if gap <= d_line else zero
+            a = _F32(_idm(v_i, vmax_i, gg, vl, acc_p[0], acc_p[1], acc_p[2], acc_p[3], acc_p[5], acc_p[4]))
         else:
-            d_conf = zero
-        must = d_h < half_big
-        d_next = nz_s - front
-        ahead = has_next and (d_next > zero)
-        if must:
-            d_stop = d_h
-        else:
-            d_stop = d_next
-        xa[0] = (d_stop if d_stop < cap else cap) if (must or ahead) else cap
-        xa[1] = v_i
-        xa[2] = vmax_i
-        xa[3] = _F32(sc.dh_tab[flat])
-        xa[4] = (gap if gap < cap else cap) if has_lead else cap
-        xa[5] = v_lead if has_lead else vmax_i
-        xa[6] = _F32(1.0) if must else zero
-        xa[7] = v_conf
-        xa[8] = (d_conf if d_conf < cap else cap) if has_conf else cap
-        _forward(xa, dr.acc_w, dr.acc_b, dr.acc_n, w.buf, w.y)
-        a = w.y[0]
-        if acc_p[0] != 1.0:
-            a = a * _F32(acc_p[0])
-        a_hi = _F32(acc_p[1])
-        a_lo = _F32(-acc_p[2])
-        a = a if a < a_hi else a_hi
-        a = a if a > a_lo else a_lo
-    if not sc.valid[i]:
-        a = a * zero
-    return a, vmax_i
+            has_conf = d_conf < half_big
+            if has_conf:
+                for c in range(n_c):
+                    sj = s[c_j[c, i]]
+                    if (c_target_i[c, i] > front) and (sj <= c_pass_j[c, i]):
+                        d_stop_j = c_stop_j_c[c, i] - sj
+                        dj = d_stop_j if d_stop_j > zero else zero
+                    else:
+                        dj = big
+                    if dj == d_conf and v[c_j[c, i]] > v_conf:
+                        v_conf = v[c_j[c, i]]
+            else:
+                d_conf = zero
+            must = d_h < half_big
+            d_next = nz_s - front
+            ahead = has_next and (d_next > zero)
+            if must:
+                d_stop = d_h
+            else:
+                d_stop = d_next
+            xa[0] = (d_stop if d_stop < cap else cap) if (must or ahead) else cap
+            xa[1] = v_i
+            xa[2] = vmax_i
+            xa[3] = _F32(sc_dh_tab[flat])
+            xa[4] = (gap if gap < cap else cap) if has_lead else cap
+            xa[5] = v_lead if has_lead else vmax_i
+            xa[6] = _F32(1.0) if must else zero
+            xa[7] = v_conf
+            xa[8] = (d_conf if d_conf < cap else cap) if has_conf else cap
+            _forward(xa, dr_acc_w, dr_acc_b, dr_acc_n, w_buf, w_y)
+            a = w_y[0]
+            if acc_p[0] != 1.0:
+                a = a * _F32(acc_p[0])
+            a_hi = _F32(acc_p[1])
+            a_lo = _F32(-acc_p[2])
+            a = a if a < a_hi else a_hi
+            a = a if a > a_lo else a_lo
+        if not sc_valid[i]:
+            a = a * zero
+        acc[i] = a
+        vmax[i] = vmax_i
 
 
 @njit(cache=True, error_model="numpy")
 def _kernel(sc, dr, w, s0, v0, held_c, ask_c, held_p, ask_p, n_t, n_keep, dt, s_out, v_out, vmax_out, a_out):
     """The time loop of `predict`. Segment 0: the first n_keep steps once with the previous set
     (all candidates drive alike; written to every column); segment 1 + b: the remaining steps of
-    candidate b from that state. Per step: every vehicle's `command` from the state, then the
-    ballistic update of all."""
+    candidate b from that state. Per step: every vehicle's command (`commands`) from the state, then
+    the ballistic update of all."""
     n = s0.shape[0]
     b_n = held_c.shape[2]
     dt32 = _F32(dt)
@@ -423,6 +461,7 @@ def _kernel(sc, dr, w, s0, v0, held_c, ask_c, held_p, ask_p, n_t, n_keep, dt, s_
     v_keep = v0.copy()
     acc = np.empty(n, dtype=np.float32)
     vmax = np.empty(n, dtype=np.float32)
+    everyone = np.ones(n, dtype=np.bool_)
     k_shared = min(n_keep, n_t)
     for seg in range(b_n + 1):
         if seg == 0:
@@ -432,8 +471,7 @@ def _kernel(sc, dr, w, s0, v0, held_c, ask_c, held_p, ask_p, n_t, n_keep, dt, s_
             s[:] = s_keep
             v[:] = v_keep
         for k in range(k_lo, k_hi):
-            for i in range(n):
-                acc[i], vmax[i] = command(sc, dr, w, s, v, held, ask, col, i)
+            commands(sc, dr, w, s, v, held, ask, col, everyone, acc, vmax)
             # outputs at sample k (segment 0: for every candidate)
             b_lo, b_hi = (0, b_n) if seg == 0 else (col, col + 1)
             for i in range(n):

@@ -59,7 +59,8 @@ class VehicleParams(NamedTuple):
     to reach the line), lag (int) reaction time in steps (HDVs), s_leave [m] centre arc length past
     which the vehicle has left the scene, known (bool): its yielding is known, so it counts for the
     deadlock breaker (False for the HDVs SUMO drives), external (bool): driven from outside, it applies
-    `World.a_ext` instead of its own command (perception, decisions and integration as for an HDV).
+    `World.a_ext` instead of its own command (perception and integration as for an HDV; unless known,
+    its decisions and own command are not computed: they count for nobody, a_buf holds 0).
     Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j (N, L) the vehicles that can lead i (first lead_n[i]);
     ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
     those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending)."""
@@ -297,6 +298,9 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
     # nothing stops it)
     for i in range(n):
+        if vp_external[i] and not vp_known[i]:
+            d_halt[i] = BIG  # its decisions count for nobody and it applies a_ext: not computed
+            continue
         ri = route[i]
         has_lead = d_lead[i] < 0.5 * BIG
         rear_lead = front[i] + d_lead[i]
@@ -420,7 +424,8 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         m_grid = tb_grid_vmax.shape[1]
         gi = min(max(np.rint(s[i] / tb_ds), 0.0), m_grid - 1.0)
         v0 = vp_speed_factor[i] * tb_grid_vmax[ri, int(gi)]
-        a_buf[row, i] = _idm(v[i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], vp_s0[i], vp_b_max[i])
+        own = not vp_external[i] or vp_known[i]  # an unknown external slot's own command is not computed
+        a_buf[row, i] = _idm(v[i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], vp_s0[i], vp_b_max[i]) if own else 0.0
     for i in range(n):
         if vp_external[i]:
             ai = w_a_ext[b, i]
@@ -459,7 +464,7 @@ def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuv
     step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined into the callers' time loops: a call would copy every record
 def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
                pf: np.ndarray, t: float, k: int, b_n: int) -> None:
     """`step` of the first b_n worlds of w only (the others are left as they are)."""
@@ -471,7 +476,7 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
         _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k, scratch, iscratch, bscratch)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def share_world(w: World, src: int) -> None:
     """Every world of w takes the state of world src (all fields of `World`), in place."""
     for b in range(w.s.shape[0]):

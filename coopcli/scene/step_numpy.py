@@ -121,7 +121,8 @@ def step_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     m_grid = tb.grid_vmax.shape[1]
     v0 = vp.speed_factor * tb.grid_vmax[route, np.clip(np.rint(s / tb.ds), 0, m_grid - 1).astype(np.intp)]
     n_buf = w.a_buf.shape[1]
-    w.a_buf[:, k % n_buf] = idm_acceleration(v, v0, gap, vl, vp.a, vp.b, vp.T, vp.s0, vp.b_max)
+    own = ~vp.external | vp.known  # an unknown external slot's own command is not computed
+    w.a_buf[:, k % n_buf] = np.where(own, idm_acceleration(v, v0, gap, vl, vp.a, vp.b, vp.T, vp.s0, vp.b_max), 0.0)
     a_hdv = w.a_buf[:, (k - vp.lag) % n_buf, ar]
     a_cmd = w.a_buf[:, k % n_buf]
     da = c.jerk_max * c.dt
