@@ -181,13 +181,20 @@ def refresh_regions(tb: StepTables, vp: VehicleParams, w: World, b: int) -> None
         w.region[b, j] = 2 * k + at
 
 
-@njit(cache=True, inline="always")
-def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, m: int,
-                pf: np.ndarray, b: int, t: float, k: int, scratch: np.ndarray, iscratch: np.ndarray,
-                bscratch: np.ndarray) -> None:
-    """One step of world b (maneuver row m, perceived/true distance factors pf (N,), time t [s],
-    step index k) in place; scratch (5, N) float, iscratch (2, N) int, bscratch (2, N) bool: work arrays
-    shared by the worlds of a step (no allocation per world)."""
+@njit(cache=True)
+def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
+         pf: np.ndarray, t: float, k: int) -> None:
+    """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
+    true distance factors, time t [s] at the start of the step, step index k)."""
+    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0])
+
+
+@njit(cache=True, inline="always")  # inlined into the callers' time loops: a call would copy every record
+def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
+               pf: np.ndarray, t: float, k: int, b_n: int) -> None:
+    """`step` of the first b_n worlds of w only (the others are left as they are). The records' arrays
+    are bound once per step and the worlds' rows indexed in place, never taken as views (bound or
+    viewed per world, their reference counting cost ~20 % of a step)."""
     # the tables as locals (loads hoisted out of the loops)
     c_a_max_cav = c.a_max_cav
     c_a_reach_cav = c.a_reach_cav
@@ -202,6 +209,9 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     c_slow_speed = c.slow_speed
     c_v_floor = c.v_floor
     c_v_ref = c.v_ref
+    man_priority = man.priority
+    man_nc = man.nc
+    man_t_min = man.t_min
     w_a = w.a
     w_a_buf = w.a_buf
     w_a_ext = w.a_ext
@@ -255,225 +265,204 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     vp_t_c = vp.t_c
     vp_t_f = vp.t_f
     n = w_s.shape[1]
-    s, v, valid, route, hl = w_s[b], w_v[b], w_valid[b], vp_route, vp_hl
-    priority, nc, t_min = man.priority[m], man.nc[m], man.t_min[m]
-    release, yields_prev = w_release[b], w_yields[b]
-    front, rear = scratch[3], scratch[4]  # (no arrays allocated per world and step)
-    for i in range(n):
-        front[i] = s[i] + hl[i]
-        rear[i] = s[i] - hl[i]
-    # --- leaders on the true routes: the nearest vehicle ahead on i's path (shared stretches)
-    d_lead, v_judge, d_halt = scratch[0], scratch[1], scratch[2]
-    jl, u = iscratch[0], iscratch[1]
-    stuck, yields = bscratch[0], bscratch[1]
-    for i in range(n):
-        stuck[i] = False
-        yields[i] = False
-    for i in range(n):
-        best = BIG
-        bj = 0
-        ri = route[i]
-        for e in range(vp_lead_n[i]):  # ascending j: the first minimum as over all vehicles
-            j = vp_lead_j[i, e]
-            rj = route[j]
-            if valid[i] and valid[j] and (tb_sh_lo[ri, rj] - hl[j] <= s[j]) and (s[j] <= tb_sh_hi[ri, rj] + hl[j]):
-                pos = s[j] + tb_sh_off[ri, rj]
-                if pos > s[i]:
-                    g = pos - s[i] - hl[i] - hl[j]
-                    if g < best:
-                        best = g
-                        bj = j
-        d_lead[i] = best
-        jl[i] = bj
-        w_lead[b, i] = bj if best < 0.5 * BIG else -1
-    # --- perception of j: the set u of routes it may still take; the judged speed of humans
-    # (j's distance to a zone's stop line and whether it is before its target are read where a
-    # vehicle in conflict asks: most (j, zone) pairs are never asked)
-    any_cav = False
-    for j in range(n):
-        any_cav = any_cav or vp_cav[j]
-        u[j] = tb_region_set[route[j], w_region[b, j]]
-        vf = max(v[j], c_v_floor)
-        v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
-    # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
-    # nothing stops it)
-    for i in range(n):
-        if vp_external[i] and not vp_known[i]:
-            d_halt[i] = BIG  # its decisions count for nobody and it applies a_ext: not computed
-            continue
-        ri = route[i]
-        has_lead = d_lead[i] < 0.5 * BIG
-        rear_lead = front[i] + d_lead[i]
-        vmin_i = BIG
-        dl_stand = False
-        dl_other = False
-        if vp_cav[i] or c_impatience == 0.0:
-            tc_i = vp_t_c[i]
-        else:  # impatience: the critical gap shrinks while waiting, down to t_f (simulation.hdv)
-            tc_i = max(vp_t_c[i] - c_impatience * w_t_wait[b, i], min(vp_t_f[i], vp_t_c[i]))
-        # led: the leader is nearer than every halt line i can get, for IDM (g_lead <= g_line below)
-        # and for the deadlock breaker (d_halt > d_lead): then of i's decisions only whether it yields
-        # to someone counts, and the search stops at the first refusal
-        d_first = BIG
-        for q in range(tb_n_route_zones[ri]):
-            z = tb_route_zones[ri, q]
-            d_hold = tb_own_hold[ri, z] - front[i]
-            d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front[i])
-        led = has_lead and d_lead[i] < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= d_lead[i] * pf[i]
-        for q in range(tb_n_route_zones[ri]):
-            if led and yields[i]:
-                break
-            z = tb_route_zones[ri, q]
-            i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
-            d_stop_i = i_stop - front[i]
-            before = d_stop_i > 0
-            stop = False
-            if before:
-                fu = has_lead and (rear_lead <= i_target) and (rear_lead >= i_stop - vp_length[i])
-                t_need = vp_t_f[i] if fu else tc_i
-                t_reach = -1.0  # computed when the first vehicle with right of way asks for it (a sqrt)
-                tt = 0.0
-                for e in range(vp_ent_lo[i, q] if valid[i] else 0, vp_ent_hi[i, q] if valid[i] else 0):
-                    j = vp_ent_j[i, e]
-                    if not (valid[j] and rear[j] <= tb_target_u[u[j], z]):
-                        continue  # j has left the zone: not open
-                    if nc[i, j] or not tb_conflict_u[ri, u[j], z]:
-                        continue  # no conflict (or j on i's NC list)
-                    d_stop_j = tb_stop_u[u[j], z] - front[j]
-                    if d_stop_j <= 0:  # j is inside
-                        stop = True
-                        dl_other = True
-                        continue
-                    if release[j] and not release[i]:
-                        stop = True  # everyone in conflict with the breaker's pick waits for it (no gap)
-                        dl_other = True
-                        continue
-                    rule = (tb_prio_u[ri, u[j], z] and not priority[i, j]) or priority[j, i]
-                    if not rule:
-                        continue
-                    if t_reach < 0.0:
-                        t_reach = _reach(v[i], d_stop_i, vp_a_reach[i])
-                        tt = t_reach + t_need
-                    if vp_cav[i]:
-                        # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
-                        acc = _earliest(d_stop_j, v[j], c_a_reach_cav, tb_v_cap[route[j]]) >= tt
-                    else:
-                        acc = _accepts(d_stop_j * pf[i], v_judge[j], t_reach, t_need)
-                    if not acc:
-                        if v[j] < V_STAND or yields_prev[j]:
-                            if release[i]:
-                                continue  # deadlock breaker: i goes, waiting vehicles wait
-                            dl_stand = True
-                        else:
-                            dl_other = True
-                        stop = True
-                        yields[i] = True
-                        if led:
-                            break
-                # t < t_min first: the earliest arrival is >= 0, so the sqrt only where a t_min can bind
-                if not led and any_cav and vp_cav[i] and t < t_min[i, z] and t + _earliest(d_stop_i, v[i], c_a_max_cav, tb_v_cap[ri]) < t_min[i, z]:
-                    stop = True
-                    dl_other = True
-            elif not led and v[i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
-                # standing at the entry: wait for a vehicle in the zone that moves or is further in
-                for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
-                    j = vp_ent_j[i, e]
-                    if valid[i] and valid[j] and tb_conflict_u[ri, u[j], z] and not nc[i, j]:
+    route, hl = vp_route, vp_hl
+    # work arrays shared by the worlds of the step
+    front, rear, d_lead, v_judge, d_halt = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    jl, u = np.zeros(n, dtype=np.intp), np.zeros(n, dtype=np.intp)
+    stuck, yields = np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
+    for b in range(b_n):
+        m = mrow[b]  # the world's maneuver row
+        for i in range(n):
+            front[i] = w_s[b, i] + hl[i]
+            rear[i] = w_s[b, i] - hl[i]
+        # --- leaders on the true routes: the nearest vehicle ahead on i's path (shared stretches)
+        for i in range(n):
+            stuck[i] = False
+            yields[i] = False
+        for i in range(n):
+            best = BIG
+            bj = 0
+            ri = route[i]
+            for e in range(vp_lead_n[i]):  # ascending j: the first minimum as over all vehicles
+                j = vp_lead_j[i, e]
+                rj = route[j]
+                if w_valid[b, i] and w_valid[b, j] and (tb_sh_lo[ri, rj] - hl[j] <= w_s[b, j]) and (w_s[b, j] <= tb_sh_hi[ri, rj] + hl[j]):
+                    pos = w_s[b, j] + tb_sh_off[ri, rj]
+                    if pos > w_s[b, i]:
+                        g = pos - w_s[b, i] - hl[i] - hl[j]
+                        if g < best:
+                            best = g
+                            bj = j
+            d_lead[i] = best
+            jl[i] = bj
+            w_lead[b, i] = bj if best < 0.5 * BIG else -1
+        # --- perception of j: the set u of routes it may still take; the judged speed of humans
+        # (j's distance to a zone's stop line and whether it is before its target are read where a
+        # vehicle in conflict asks: most (j, zone) pairs are never asked)
+        any_cav = False
+        for j in range(n):
+            any_cav = any_cav or vp_cav[j]
+            u[j] = tb_region_set[route[j], w_region[b, j]]
+            vf = max(w_v[b, j], c_v_floor)
+            v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
+        # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
+        # nothing stops it)
+        for i in range(n):
+            if vp_external[i] and not vp_known[i]:
+                d_halt[i] = BIG  # its decisions count for nobody and it applies a_ext: not computed
+                continue
+            ri = route[i]
+            has_lead = d_lead[i] < 0.5 * BIG
+            rear_lead = front[i] + d_lead[i]
+            vmin_i = BIG
+            dl_stand = False
+            dl_other = False
+            if vp_cav[i] or c_impatience == 0.0:
+                tc_i = vp_t_c[i]
+            else:  # impatience: the critical gap shrinks while waiting, down to t_f (simulation.hdv)
+                tc_i = max(vp_t_c[i] - c_impatience * w_t_wait[b, i], min(vp_t_f[i], vp_t_c[i]))
+            # led: the leader is nearer than every halt line i can get, for IDM (g_lead <= g_line below)
+            # and for the deadlock breaker (d_halt > d_lead): then of i's decisions only whether it yields
+            # to someone counts, and the search stops at the first refusal
+            d_first = BIG
+            for q in range(tb_n_route_zones[ri]):
+                z = tb_route_zones[ri, q]
+                d_hold = tb_own_hold[ri, z] - front[i]
+                d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front[i])
+            led = has_lead and d_lead[i] < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= d_lead[i] * pf[b, i]
+            for q in range(tb_n_route_zones[ri]):
+                if led and yields[i]:
+                    break
+                z = tb_route_zones[ri, q]
+                i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
+                d_stop_i = i_stop - front[i]
+                before = d_stop_i > 0
+                stop = False
+                if before:
+                    fu = has_lead and (rear_lead <= i_target) and (rear_lead >= i_stop - vp_length[i])
+                    t_need = vp_t_f[i] if fu else tc_i
+                    t_reach = -1.0  # computed when the first vehicle with right of way asks for it (a sqrt)
+                    tt = 0.0
+                    for e in range(vp_ent_lo[i, q] if w_valid[b, i] else 0, vp_ent_hi[i, q] if w_valid[b, i] else 0):
+                        j = vp_ent_j[i, e]
+                        if not (w_valid[b, j] and rear[j] <= tb_target_u[u[j], z]):
+                            continue  # j has left the zone: not open
+                        if man_nc[m, i, j] or not tb_conflict_u[ri, u[j], z]:
+                            continue  # no conflict (or j on i's NC list)
                         d_stop_j = tb_stop_u[u[j], z] - front[j]
-                        inside = d_stop_j <= 0 and rear[j] <= tb_target_u[u[j], z]
-                        if inside and (v[j] >= V_STAND or d_stop_j < d_stop_i):
+                        if d_stop_j <= 0:  # j is inside
                             stop = True
                             dl_other = True
-            if stop:
-                d_hold = tb_own_hold[ri, z] - front[i]
-                d_line = d_hold if d_hold > 0 else d_stop_i
-                if d_line < vmin_i:
-                    vmin_i = d_line
-        d_halt[i] = vmin_i
-        stuck[i] = dl_stand and not dl_other
-    for i in range(n):
-        yields[i] = yields[i] and vp_known[i]
-    # --- deadlock breaker: standing at its halt line only for standing vehicles it yields to
-    any_release = False
-    kbest = -1
-    wbest = -1.0
-    for i in range(n):
-        waiting = valid[i] and v[i] < V_STAND and d_halt[i] <= c_deadlock_line and d_halt[i] <= d_lead[i] and yields[i]
-        w_t_wait[b, i] = w_t_wait[b, i] + c_dt if waiting else 0.0
-        stuck[i] = stuck[i] and waiting
-        any_release = any_release or release[i]
-        if stuck[i] and w_t_wait[b, i] > wbest:
-            wbest = w_t_wait[b, i]
-            kbest = i
-    if kbest >= 0 and not any_release and wbest > c_deadlock_wait:
-        release[kbest] = True  # the longest wait; ties: the lowest slot
-        w_release_until[b, kbest] = t + c_deadlock_release
-        w_n_deadlocks[b] += 1
-    # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
-    a_buf = w_a_buf[b]
-    n_buf = a_buf.shape[0]
-    row = k % n_buf
-    da = c_jerk_max * c_dt
-    for i in range(n):
-        ri = route[i]
-        g_line = d_halt[i] + (vp_s0[i] - vp_stop_margin[i])
-        g_lead = d_lead[i] * pf[i]
-        use_line = g_line < g_lead
-        gap = g_line if use_line else g_lead
-        vl = 0.0 if (use_line or not d_lead[i] < 0.5 * BIG) else v[jl[i]]
-        m_grid = tb_grid_vmax.shape[1]
-        gi = min(max(np.rint(s[i] / tb_ds), 0.0), m_grid - 1.0)
-        v0 = vp_speed_factor[i] * tb_grid_vmax[ri, int(gi)]
-        own = not vp_external[i] or vp_known[i]  # an unknown external slot's own command is not computed
-        a_buf[row, i] = _idm(v[i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], vp_s0[i], vp_b_max[i]) if own else 0.0
-    for i in range(n):
-        if vp_external[i]:
-            ai = w_a_ext[b, i]
-        elif vp_cav[i]:
-            x = min(max(a_buf[row, i], w_a[b, i] - da), w_a[b, i] + da)
-            ai = min(max(x, -c_b_max_cav), c_a_max_cav)
-        else:
-            ai = a_buf[(k - vp_lag[i]) % n_buf, i]
-        ai = ai * (1.0 if valid[i] else 0.0)
-        w_a[b, i] = ai
-        d_s, vn = _ballistic(v[i], ai, c_dt)
-        sn = s[i] + d_s
-        w_t_slow[b, i] = w_t_slow[b, i] + c_dt if vn < c_slow_speed else 0.0
-        if valid[i]:
-            s[i] = sn
-            v[i] = vn
-        else:
-            v[i] = 0.0
-    # --- the breaker's pick goes until its front is over the stop line of its last zone
-    for i in range(n):
-        if release[i]:
-            past_all = True
-            for q in range(tb_n_route_zones[route[i]]):
-                if not (s[i] + hl[i] >= tb_own_stop[route[i], tb_route_zones[route[i], q]]):
-                    past_all = False
-            release[i] = (not past_all) and (t < w_release_until[b, i]) and valid[i]
-    for i in range(n):
-        yields_prev[i] = yields[i]
-
-
-@njit(cache=True)
-def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
-         pf: np.ndarray, t: float, k: int) -> None:
-    """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
-    true distance factors, time t [s] at the start of the step, step index k)."""
-    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0])
-
-
-@njit(cache=True, inline="always")  # inlined into the callers' time loops: a call would copy every record
-def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
-               pf: np.ndarray, t: float, k: int, b_n: int) -> None:
-    """`step` of the first b_n worlds of w only (the others are left as they are)."""
-    n = w.s.shape[1]
-    scratch = np.empty((5, n))
-    iscratch = np.zeros((2, n), dtype=np.intp)
-    bscratch = np.zeros((2, n), dtype=np.bool_)
-    for b in range(b_n):
-        _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k, scratch, iscratch, bscratch)
+                            continue
+                        if w_release[b, j] and not w_release[b, i]:
+                            stop = True  # everyone in conflict with the breaker's pick waits for it (no gap)
+                            dl_other = True
+                            continue
+                        rule = (tb_prio_u[ri, u[j], z] and not man_priority[m, i, j]) or man_priority[m, j, i]
+                        if not rule:
+                            continue
+                        if t_reach < 0.0:
+                            t_reach = _reach(w_v[b, i], d_stop_i, vp_a_reach[i])
+                            tt = t_reach + t_need
+                        if vp_cav[i]:
+                            # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
+                            acc = _earliest(d_stop_j, w_v[b, j], c_a_reach_cav, tb_v_cap[route[j]]) >= tt
+                        else:
+                            acc = _accepts(d_stop_j * pf[b, i], v_judge[j], t_reach, t_need)
+                        if not acc:
+                            if w_v[b, j] < V_STAND or w_yields[b, j]:
+                                if w_release[b, i]:
+                                    continue  # deadlock breaker: i goes, waiting vehicles wait
+                                dl_stand = True
+                            else:
+                                dl_other = True
+                            stop = True
+                            yields[i] = True
+                            if led:
+                                break
+                    # t < t_min first: the earliest arrival is >= 0, so the sqrt only where a t_min can bind
+                    if not led and any_cav and vp_cav[i] and t < man_t_min[m, i, z] and t + _earliest(d_stop_i, w_v[b, i], c_a_max_cav, tb_v_cap[ri]) < man_t_min[m, i, z]:
+                        stop = True
+                        dl_other = True
+                elif not led and w_v[b, i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
+                    # standing at the entry: wait for a vehicle in the zone that moves or is further in
+                    for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
+                        j = vp_ent_j[i, e]
+                        if w_valid[b, i] and w_valid[b, j] and tb_conflict_u[ri, u[j], z] and not man_nc[m, i, j]:
+                            d_stop_j = tb_stop_u[u[j], z] - front[j]
+                            inside = d_stop_j <= 0 and rear[j] <= tb_target_u[u[j], z]
+                            if inside and (w_v[b, j] >= V_STAND or d_stop_j < d_stop_i):
+                                stop = True
+                                dl_other = True
+                if stop:
+                    d_hold = tb_own_hold[ri, z] - front[i]
+                    d_line = d_hold if d_hold > 0 else d_stop_i
+                    if d_line < vmin_i:
+                        vmin_i = d_line
+            d_halt[i] = vmin_i
+            stuck[i] = dl_stand and not dl_other
+        for i in range(n):
+            yields[i] = yields[i] and vp_known[i]
+        # --- deadlock breaker: standing at its halt line only for standing vehicles it yields to
+        any_release = False
+        kbest = -1
+        wbest = -1.0
+        for i in range(n):
+            waiting = w_valid[b, i] and w_v[b, i] < V_STAND and d_halt[i] <= c_deadlock_line and d_halt[i] <= d_lead[i] and yields[i]
+            w_t_wait[b, i] = w_t_wait[b, i] + c_dt if waiting else 0.0
+            stuck[i] = stuck[i] and waiting
+            any_release = any_release or w_release[b, i]
+            if stuck[i] and w_t_wait[b, i] > wbest:
+                wbest = w_t_wait[b, i]
+                kbest = i
+        if kbest >= 0 and not any_release and wbest > c_deadlock_wait:
+            w_release[b, kbest] = True  # the longest wait; ties: the lowest slot
+            w_release_until[b, kbest] = t + c_deadlock_release
+            w_n_deadlocks[b] += 1
+        # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
+        n_buf = w_a_buf.shape[1]
+        row = k % n_buf
+        da = c_jerk_max * c_dt
+        for i in range(n):
+            ri = route[i]
+            g_line = d_halt[i] + (vp_s0[i] - vp_stop_margin[i])
+            g_lead = d_lead[i] * pf[b, i]
+            use_line = g_line < g_lead
+            gap = g_line if use_line else g_lead
+            vl = 0.0 if (use_line or not d_lead[i] < 0.5 * BIG) else w_v[b, jl[i]]
+            m_grid = tb_grid_vmax.shape[1]
+            gi = min(max(np.rint(w_s[b, i] / tb_ds), 0.0), m_grid - 1.0)
+            v0 = vp_speed_factor[i] * tb_grid_vmax[ri, int(gi)]
+            own = not vp_external[i] or vp_known[i]  # an unknown external slot's own command is not computed
+            w_a_buf[b, row, i] = _idm(w_v[b, i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], vp_s0[i], vp_b_max[i]) if own else 0.0
+        for i in range(n):
+            if vp_external[i]:
+                ai = w_a_ext[b, i]
+            elif vp_cav[i]:
+                x = min(max(w_a_buf[b, row, i], w_a[b, i] - da), w_a[b, i] + da)
+                ai = min(max(x, -c_b_max_cav), c_a_max_cav)
+            else:
+                ai = w_a_buf[b, (k - vp_lag[i]) % n_buf, i]
+            ai = ai * (1.0 if w_valid[b, i] else 0.0)
+            w_a[b, i] = ai
+            d_s, vn = _ballistic(w_v[b, i], ai, c_dt)
+            sn = w_s[b, i] + d_s
+            w_t_slow[b, i] = w_t_slow[b, i] + c_dt if vn < c_slow_speed else 0.0
+            if w_valid[b, i]:
+                w_s[b, i] = sn
+                w_v[b, i] = vn
+            else:
+                w_v[b, i] = 0.0
+        # --- the breaker's pick goes until its front is over the stop line of its last zone
+        for i in range(n):
+            if w_release[b, i]:
+                past_all = True
+                for q in range(tb_n_route_zones[route[i]]):
+                    if not (w_s[b, i] + hl[i] >= tb_own_stop[route[i], tb_route_zones[route[i], q]]):
+                        past_all = False
+                w_release[b, i] = (not past_all) and (t < w_release_until[b, i]) and w_valid[b, i]
+        for i in range(n):
+            w_yields[b, i] = yields[i]
 
 
 @njit(cache=True, inline="always")
