@@ -63,7 +63,8 @@ class VehicleParams(NamedTuple):
     its decisions and own command are not computed: they count for nobody, a_buf holds 0).
     Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j (N, L) the vehicles that can lead i (first lead_n[i]);
     ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
-    those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending)."""
+    those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending); asked_z (N, A) the
+    zones in which some vehicle's entries read j (first asked_n[j])."""
 
     route: np.ndarray
     hl: np.ndarray
@@ -88,6 +89,8 @@ class VehicleParams(NamedTuple):
     ent_j: np.ndarray
     ent_lo: np.ndarray
     ent_hi: np.ndarray
+    asked_z: np.ndarray
+    asked_n: np.ndarray
 
 
 class StepConsts(NamedTuple):
@@ -245,6 +248,8 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     vp_T = vp.T
     vp_a = vp.a
     vp_a_reach = vp.a_reach
+    vp_asked_n = vp.asked_n
+    vp_asked_z = vp.asked_z
     vp_b = vp.b
     vp_b_max = vp.b_max
     vp_cav = vp.cav
@@ -268,6 +273,7 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     route, hl = vp_route, vp_hl
     # work arrays shared by the worlds of the step
     front, rear, d_lead, v_judge, d_halt = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    d_open = np.empty((n, tb_target_u.shape[1]))
     jl, u = np.zeros(n, dtype=np.intp), np.zeros(n, dtype=np.intp)
     stuck, yields = np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
     for b in range(b_n):
@@ -296,13 +302,17 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
             d_lead[i] = best
             jl[i] = bj
             w_lead[b, i] = bj if best < 0.5 * BIG else -1
-        # --- perception of j: the set u of routes it may still take; the judged speed of humans
-        # (j's distance to a zone's stop line and whether it is before its target are read where a
-        # vehicle in conflict asks: most (j, zone) pairs are never asked)
+        # --- perception of j: the set u of routes it may still take, and d_open[j, z] its front's
+        # distance to the stop line of zone z while it has not left z (NaN: left, or no vehicle), in
+        # the zones where others' entries read it (they read each many times); the judged speed of humans
         any_cav = False
         for j in range(n):
             any_cav = any_cav or vp_cav[j]
-            u[j] = tb_region_set[route[j], w_region[b, j]]
+            uj = tb_region_set[route[j], w_region[b, j]]
+            u[j] = uj
+            for a in range(vp_asked_n[j]):
+                z = vp_asked_z[j, a]
+                d_open[j, z] = tb_stop_u[uj, z] - front[j] if (w_valid[b, j] and rear[j] <= tb_target_u[uj, z]) else np.nan
             vf = max(w_v[b, j], c_v_floor)
             v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
         # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
@@ -345,11 +355,11 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
                     tt = 0.0
                     for e in range(vp_ent_lo[i, q] if w_valid[b, i] else 0, vp_ent_hi[i, q] if w_valid[b, i] else 0):
                         j = vp_ent_j[i, e]
-                        if not (w_valid[b, j] and rear[j] <= tb_target_u[u[j], z]):
+                        d_stop_j = d_open[j, z]
+                        if not d_stop_j == d_stop_j:
                             continue  # j has left the zone: not open
                         if man_nc[m, i, j] or not tb_conflict_u[ri, u[j], z]:
                             continue  # no conflict (or j on i's NC list)
-                        d_stop_j = tb_stop_u[u[j], z] - front[j]
                         if d_stop_j <= 0:  # j is inside
                             stop = True
                             dl_other = True

@@ -63,8 +63,8 @@ class HDVValues:
 
 
 def neighbours(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The step's neighbour lists of vehicles on `route` (N,): lead_j, lead_n, ent_j, ent_lo, ent_hi
-    (see VehicleParams): who can lead whom (shared paths) and who can conflict with whom where.
+    """The step's neighbour lists of vehicles on `route` (N,): lead_j, lead_n, ent_j, ent_lo, ent_hi,
+    asked_z, asked_n (see VehicleParams): who can lead whom (shared paths) and who can conflict with whom where.
     They depend on the map and the routes only: cached per (map tables, routes); read-only use."""
     key = (id(tb), route.tobytes())
     hit = _NEIGHBOURS.get(key)
@@ -108,7 +108,11 @@ def _neighbour_lists(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...
     ent_lo = np.where(on, ent_hi - per_q, 0).astype(np.intp)
     flat, _ = _padded_rows(ent.reshape(n, n_q * n))
     ent_j = (flat % max(n, 1)).astype(np.intp)
-    return lead_j, lead_n, ent_j, ent_lo, ent_hi
+    asked = np.zeros((n, tb.target_u.shape[1]), dtype=bool)  # asked[j, z]: some vehicle's entries read j in z
+    ii, qq, jj = np.nonzero(ent)
+    asked[jj, z[ii, qq]] = True
+    asked_z, asked_n = _padded_rows(asked)
+    return lead_j, lead_n, ent_j, ent_lo, ent_hi, asked_z, asked_n
 
 
 def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.ndarray, length: np.ndarray,
@@ -119,7 +123,7 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
     vehicle's decisions are not what it does), with the neighbour lists of the routes on map tb."""
     n = len(route)
     ext = np.zeros(n, dtype=bool) if external is None else np.ascontiguousarray(external, dtype=bool)
-    lead_j, lead_n, ent_j, ent_lo, ent_hi = neighbours(tb, np.asarray(route, dtype=np.intp))
+    lead_j, lead_n, ent_j, ent_lo, ent_hi, asked_z, asked_n = neighbours(tb, np.asarray(route, dtype=np.intp))
 
     def pick(c: float, h) -> np.ndarray:
         return np.where(cav, c, h).astype(np.float64, copy=False)
@@ -133,7 +137,7 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
         a_reach=pick(cp.a_reach, hdv.a_reach), lag=np.where(cav, 0, lag).astype(np.intp),
         s_leave=np.ascontiguousarray(s_leave, dtype=np.float64),
         known=~ext if known is None else np.ascontiguousarray(known, dtype=bool), external=ext,
-        lead_j=lead_j, lead_n=lead_n, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi)
+        lead_j=lead_j, lead_n=lead_n, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi, asked_z=asked_z, asked_n=asked_n)
 
 
 def step_consts(world: WorldModel, dt: float, *, v_floor: float, impatience: float = 0.0, gap_weight: float = 0.0,
