@@ -36,8 +36,8 @@ from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions, build_interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
-from coopcli.scene.step import (Maneuver, StepConsts, VehicleParams, World, new_world, refresh_regions, share_world,
-                               step_first)
+from coopcli.scene.step import (Maneuver, StepConsts, VehicleParams, World, new_work, new_world, refresh_regions,
+                               share_world, step_first)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
 
@@ -129,6 +129,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
     gone_v = np.zeros((b_n, n))
     gone = np.zeros((b_n, n), dtype=np.bool_)
     m_grid = tb_grid_vmax.shape[1]
+    work = new_work(n, tb.target_u.shape[1])
     for b in range(b_n):
         refresh_regions(tb, vp, w, b)
     for k in range(n_t + 1):
@@ -150,7 +151,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
         b_step = 1 if k < n_keep else b_n  # worlds stepped: one while they are one world
         if lrn.on:
             _learned_commands(lrn, w, b_step)
-        step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, b_step)
+        step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, b_step, work)
         if k < n_keep:
             share_world(w, 0)
         for b in range(b_n):

@@ -150,6 +150,31 @@ class Maneuver(NamedTuple):
     t_min: np.ndarray
 
 
+class StepWork(NamedTuple):
+    """The step's work arrays (N,): front, rear, d_lead, v_judge, d_halt [m, m/s], jl, u (int),
+    stuck, yields (bool); d_open (N, Z) [m]. Their values carry nothing from one step to the next."""
+
+    front: np.ndarray
+    rear: np.ndarray
+    d_lead: np.ndarray
+    v_judge: np.ndarray
+    d_halt: np.ndarray
+    jl: np.ndarray
+    u: np.ndarray
+    stuck: np.ndarray
+    yields: np.ndarray
+    d_open: np.ndarray
+
+
+@njit(cache=True)
+def new_work(n: int, n_z: int) -> StepWork:
+    """Work arrays of a step of N vehicles on a map of n_z zones."""
+    return StepWork(front=np.empty(n), rear=np.empty(n), d_lead=np.empty(n), v_judge=np.empty(n),
+                    d_halt=np.empty(n), jl=np.zeros(n, dtype=np.intp), u=np.zeros(n, dtype=np.intp),
+                    stuck=np.zeros(n, dtype=np.bool_), yields=np.zeros(n, dtype=np.bool_),
+                    d_open=np.empty((n, n_z)))
+
+
 def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.ndarray, n_buf: int = 1,
               t_slow: np.ndarray | None = None) -> World:
     """B copies of one scene's state (N,) (nobody waiting, no breaker pick)."""
@@ -189,13 +214,14 @@ def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuv
          pf: np.ndarray, t: float, k: int) -> None:
     """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
     true distance factors, time t [s] at the start of the step, step index k)."""
-    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0])
+    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0], new_work(w.s.shape[1], tb.target_u.shape[1]))
 
 
 @njit(cache=True, inline="always")  # inlined into the callers' time loops: a call would copy every record
 def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
-               pf: np.ndarray, t: float, k: int, b_n: int) -> None:
-    """`step` of the first b_n worlds of w only (the others are left as they are). The records' arrays
+               pf: np.ndarray, t: float, k: int, b_n: int, work: StepWork) -> None:
+    """`step` of the first b_n worlds of w only (the others are left as they are); work: the step's
+    work arrays (`new_work`; a caller stepping often allocates them once). The records' arrays
     are bound once per step and the worlds' rows indexed in place, never taken as views (bound or
     viewed per world, their reference counting cost ~20 % of a step)."""
     # the tables as locals (loads hoisted out of the loops)
@@ -272,10 +298,8 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     n = w_s.shape[1]
     route, hl = vp_route, vp_hl
     # work arrays shared by the worlds of the step
-    front, rear, d_lead, v_judge, d_halt = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    d_open = np.empty((n, tb_target_u.shape[1]))
-    jl, u = np.zeros(n, dtype=np.intp), np.zeros(n, dtype=np.intp)
-    stuck, yields = np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
+    front, rear, d_lead, v_judge, d_halt = work.front, work.rear, work.d_lead, work.v_judge, work.d_halt
+    d_open, jl, u, stuck, yields = work.d_open, work.jl, work.u, work.stuck, work.yields
     for b in range(b_n):
         m = mrow[b]  # the world's maneuver row
         for i in range(n):
