@@ -36,8 +36,8 @@ from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions, build_interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
-from coopcli.scene.step import (Maneuver, StepConsts, VehicleParams, World, new_work, new_world, refresh_regions,
-                               share_world, step_first)
+from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, new_work, new_world,
+                               refresh_regions, share_world, step_first)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
 
@@ -110,12 +110,13 @@ def _hold_dynamic(w: World, vp: VehicleParams, tb: StepTables, man: Maneuver, dy
 
 
 def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-          period: int, dyn: np.ndarray, lrn: LearnedHDVs, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
-          vmax_out: np.ndarray) -> None:
+          period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, s_out: np.ndarray, v_out: np.ndarray,
+          a_out: np.ndarray, vmax_out: np.ndarray) -> None:
     """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step);
     records s, v, v_max (B, N, T+1) and a (B, N, T) (the layout of `Prediction`). The B worlds start as one
     state (`new_world`): while the previous maneuver applies (k < n_keep) they are one world, stepped once.
-    lrn: the HDVs a learned driver moves (their accelerations set before every step)."""
+    lrn: the HDVs a learned driver moves (their accelerations set before every step); watch: the t_min
+    decisions recorded (`scene.step.TMinWatch`, worlds as candidates)."""
     # arrays as locals (loads hoisted out of the loops)
     w_a = w.a
     w_s = w.s
@@ -151,7 +152,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
         b_step = 1 if k < n_keep else b_n  # worlds stepped: one while they are one world
         if lrn.on:
             _learned_commands(lrn, w, b_step)
-        step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, b_step, work)
+        step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, b_step, work, watch)
         if k < n_keep:
             share_world(w, 0)
         for b in range(b_n):
@@ -168,10 +169,11 @@ roll = njit(cache=True)(_roll)
 
 
 def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-               period: int, dyn: np.ndarray, lrn: LearnedHDVs, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
-               vmax_out: np.ndarray) -> None:
+               period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, s_out: np.ndarray, v_out: np.ndarray,
+               a_out: np.ndarray, vmax_out: np.ndarray) -> None:
     """`roll` with the numpy reference step (all B worlds as arrays; the loop is over time); the
-    learned HDVs' accelerations by `rollout.NumpyCommands` (lrn.work holds it)."""
+    learned HDVs' accelerations by `rollout.NumpyCommands` (lrn.work holds it); watch: unused (the
+    numpy step records nothing)."""
     b_n, n = w.s.shape
     gone_v = np.zeros((b_n, n))
     gone = np.zeros((b_n, n), dtype=bool)
@@ -264,9 +266,21 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
         d = dyn_rows
         dyn = np.stack([pos[bb[d]] + 1, ii[d], jj[d], zz[d]], axis=1).astype(np.intp)
         out = (np.empty((k, n, n_t + 1)), np.empty((k, n, n_t + 1)), np.empty((k, n, n_t)), np.empty((k, n, n_t + 1)))
-        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, *out)
+        watched = np.zeros((k, n, n_z), dtype=bool)
+        mine = pos[bb] >= 0  # the pair rows of candidates in sel
+        watched[pos[bb[mine]], jj[mine], zz[mine]] = True
+        watch = TMinWatch(on=compiled, watched=watched, lo=np.full((k, n, n_z), -np.inf), hi=np.full((k, n, n_z), np.inf))
+        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, watch, *out)
         # (T(+1), N, B), the layout of `predict`, as views of (B, N, T(+1)) buffers (Prediction's)
-        return tuple(x.transpose(2, 1, 0) for x in out)
+        return (*(x.transpose(2, 1, 0) for x in out), watch)
+
+    def same_rollout(watch: TMinWatch, t_new: np.ndarray) -> np.ndarray:
+        """(B',) bool: t_new (B', N, Z) gives every t_min decision of the pass just rolled (watch) as it was,
+        so a pass with it would roll out exactly the same (compiled only: the numpy step records nothing)."""
+        if not watch.on:
+            return np.zeros(len(t_new), dtype=bool)
+        ok = ((watch.lo == -np.inf) | (t_new > watch.lo)) & (t_new <= watch.hi)
+        return np.all(ok | ~watch.watched, axis=(1, 2))
 
     def exits(s_tnb: np.ndarray) -> np.ndarray:
         """(B', N, Z) [s] predicted exit times (rear past the target line; inf: not in the horizon)."""
@@ -283,23 +297,29 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     guess = ~fresh[key]
     t_in[bb[guess], jj[guess], zz[guess]] = tm_prev[jj[guess], zz[guess]]
     everyone = np.arange(b_n)
-    s_o, v_o, a_o, vm_o = one_pass(everyone, t_in, dyn_rows)
+    s_o, v_o, a_o, vm_o, watch = one_pass(everyone, t_in, dyn_rows)
     t_used = t_in.copy()
     t_next = t_min_of_exits(bb, ii, jj, zz, exits(s_o), b_n, n, n_z)
     held = np.zeros(b_n, dtype=bool)
     held[bb[dyn_rows]] = True
-    todo = everyone[held | np.any(t_next != t_in, axis=(1, 2))]
+    # a candidate whose decisions t_next leaves as they were is done: the next pass would roll out the
+    # same and find the same exits (it converged, with t_next as the t_min used)
+    done = same_rollout(watch, t_next) if max_passes > 1 else np.zeros(b_n, dtype=bool)
+    t_used[done] = t_next[done]
+    todo = everyone[~done & (held | np.any(t_next != t_in, axis=(1, 2)))]
     t_in = t_next
-    for _ in range(max_passes - 1):
+    for p in range(2, max_passes + 1):
         if not len(todo):
             break
-        s_k, v_k, a_k, vm_k = one_pass(todo, t_in[todo], np.zeros(0, dtype=np.intp))
+        s_k, v_k, a_k, vm_k, watch = one_pass(todo, t_in[todo], np.zeros(0, dtype=np.intp))
         s_o[..., todo], v_o[..., todo], a_o[..., todo], vm_o[..., todo] = s_k, v_k, a_k, vm_k
         t_used[todo] = t_in[todo]
         e = np.full((b_n, n, n_z), np.inf)
         e[todo] = exits(s_k)
         t_next = t_min_of_exits(bb, ii, jj, zz, e, b_n, n, n_z)
-        changed = todo[np.any(t_next[todo] != t_in[todo], axis=(1, 2))]
+        done = same_rollout(watch, t_next[todo]) if p < max_passes else np.zeros(len(todo), dtype=bool)
+        t_used[todo[done]] = t_next[todo[done]]
+        changed = todo[~done & np.any(t_next[todo] != t_in[todo], axis=(1, 2))]
         t_in[todo] = t_next[todo]
         todo = changed
     return s_o, v_o, vm_o, a_o, t_used

@@ -150,6 +150,25 @@ class Maneuver(NamedTuple):
     t_min: np.ndarray
 
 
+class TMinWatch(NamedTuple):
+    """Where a rollout's t_min halt decisions would flip (the predictor's fixed point, `prediction.exact`):
+    for world b, CAV i, zone z with watched[b, i, z], the step compares its earliest arrival thr = t +
+    earliest_time(a_max) with the t_min in force; lo [s] is the latest thr below it (the CAV halted),
+    hi [s] the earliest at or above it (it went on). Any other t_min a' with lo < a' <= hi (lo = -inf:
+    no halt) gives the same decisions, hence the same rollout. on False: nothing recorded (1-sized arrays)."""
+
+    on: bool
+    watched: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@njit(cache=True)
+def no_watch() -> TMinWatch:
+    """A TMinWatch that records nothing."""
+    return TMinWatch(False, np.zeros((1, 1, 1), dtype=np.bool_), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)))
+
+
 class StepWork(NamedTuple):
     """The step's work arrays (N,): front, rear, d_lead, v_judge, d_halt [m, m/s], jl, u (int),
     stuck, yields (bool); d_open (N, Z) [m]. Their values carry nothing from one step to the next."""
@@ -214,14 +233,16 @@ def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuv
          pf: np.ndarray, t: float, k: int) -> None:
     """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
     true distance factors, time t [s] at the start of the step, step index k)."""
-    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0], new_work(w.s.shape[1], tb.target_u.shape[1]))
+    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0], new_work(w.s.shape[1], tb.target_u.shape[1]),
+               no_watch())
 
 
 @njit(cache=True, inline="always")  # inlined into the callers' time loops: a call would copy every record
 def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
-               pf: np.ndarray, t: float, k: int, b_n: int, work: StepWork) -> None:
+               pf: np.ndarray, t: float, k: int, b_n: int, work: StepWork, watch: TMinWatch) -> None:
     """`step` of the first b_n worlds of w only (the others are left as they are); work: the step's
-    work arrays (`new_work`; a caller stepping often allocates them once). The records' arrays
+    work arrays (`new_work`; a caller stepping often allocates them once); watch: the t_min decisions
+    to record (`TMinWatch`). The records' arrays
     are bound once per step and the worlds' rows indexed in place, never taken as views (bound or
     viewed per world, their reference counting cost ~20 % of a step)."""
     # the tables as locals (loads hoisted out of the loops)
@@ -241,6 +262,10 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     man_priority = man.priority
     man_nc = man.nc
     man_t_min = man.t_min
+    watch_on = watch.on
+    watch_watched = watch.watched
+    watch_lo = watch.lo
+    watch_hi = watch.hi
     w_a = w.a
     w_a_buf = w.a_buf
     w_a_ext = w.a_ext
@@ -414,10 +439,19 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
                             yields[i] = True
                             if led:
                                 break
-                    # t < t_min first: the earliest arrival is >= 0, so the sqrt only where a t_min can bind
-                    if not led and any_cav and vp_cav[i] and t < man_t_min[m, i, z] and t + _earliest(d_stop_i, w_v[b, i], c_a_max_cav, tb_v_cap[ri]) < man_t_min[m, i, z]:
-                        stop = True
-                        dl_other = True
+                    if not led and any_cav and vp_cav[i]:
+                        tm = man_t_min[m, i, z]
+                        watched = watch_on and watch_watched[b, i, z]
+                        # the earliest arrival is >= 0: the sqrt only where a t_min can bind (t < t_min) or is watched
+                        if watched or t < tm:
+                            thr = t + _earliest(d_stop_i, w_v[b, i], c_a_max_cav, tb_v_cap[ri])
+                            if thr < tm:
+                                stop = True
+                                dl_other = True
+                                if watched:
+                                    watch_lo[b, i, z] = max(watch_lo[b, i, z], thr)
+                            elif watched:
+                                watch_hi[b, i, z] = min(watch_hi[b, i, z], thr)
                 elif not led and w_v[b, i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
                     # standing at the entry: wait for a vehicle in the zone that moves or is further in
                     for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):

@@ -192,6 +192,38 @@ def test_engines_agree_on_random_scenes(name, drv):
             assert np.array_equal(a.s, b.s) and np.array_equal(a.v, b.v) and np.array_equal(a.a, b.a)
 
 
+@pytest.mark.parametrize("name", ["main-road", "t-junction", "roundabout-4"])
+def test_a_pass_whose_t_min_decisions_stay_is_skipped_exactly(name, monkeypatch):
+    """The compiled step engine skips the next pass of a candidate whose new t_min leave every t_min
+    decision of the pass as it was (`scene.step.TMinWatch`: it would roll out the same); the numpy
+    reference rolls every pass. Same rollouts and t_min, on scenes whose previous plan's t_min drifted
+    a little (as the simulator's next cycle sees them), and the compiled engine rolled fewer worlds."""
+    from coopcli.prediction import exact
+
+    worlds = {"numba": 0, "numpy": 0}
+
+    def counted(run, key):
+        def wrapped(tb, vp, c, w, *rest):
+            worlds[key] += w.s.shape[0]
+            return run(tb, vp, c, w, *rest)
+        return wrapped
+
+    rng = np.random.default_rng(3)
+    cases = []
+    for seed in SEEDS:
+        idx, st, sets, kw = _random_case(name, seed)
+        first = predict(idx, st, kw["previous_set"][None], DRIVERS["idm"], horizon=12.0)
+        tm = first.t_min[0] + rng.normal(0.0, 1e-3, first.t_min[0].shape)  # -inf stays -inf
+        cases.append((idx, st, sets, dict(kw, previous_t_min=tm)))
+    monkeypatch.setattr(exact, "roll", counted(exact.roll, "numba"))
+    monkeypatch.setattr(exact, "roll_numpy", counted(exact.roll_numpy, "numpy"))
+    for idx, st, sets, kw in cases:
+        a, b = both_engines(idx, st, sets, DRIVERS["idm"], **kw)
+        for f in ("s", "v", "a", "t_min"):
+            assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    assert worlds["numba"] < worlds["numpy"]
+
+
 def test_invalid_slots_and_a_general_idm_exponent():
     m = _MAPS["crossing"]
     idx = _INDEX["crossing"]
