@@ -14,9 +14,13 @@ t_min depends on the exit times it produces, so the rollout is repeated: pass 1 
 of the maneuver in force where a yielding CAV keeps exactly its partners of the previous set in a
 zone (what the previous prediction found), and holds it at its line until its partner has left the
 zone elsewhere; every further pass uses the exit times of the pass before as t_min (only candidates
-whose t_min changed, or that held a CAV, are rolled out again), at most `max_passes` times. The t_min a pass *used* is returned with it: the plan sends exactly those, so the
-CAVs reproduce the final pass whether or not the iteration converged (converged: t_min equals the
-partner's predicted exit, the tightest feasible order).
+whose t_min changed, or that held a CAV, are rolled out again), at most `max_passes` times. A
+candidate whose new t_min leave every t_min decision of its pass as it was (`scene.step.TMinWatch`,
+compiled roll only) is done: the next pass would roll out the same and find the same exits, so it
+has converged with the new t_min, bit for bit what that pass would return. The t_min a pass *used*
+is returned with it: the plan sends exactly those, so the CAVs reproduce the final pass whether or
+not the iteration converged (converged: t_min equals the partner's predicted exit, the tightest
+feasible order).
 """
 
 from __future__ import annotations
