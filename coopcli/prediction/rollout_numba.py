@@ -352,11 +352,20 @@ def commands(sc, dr, w, s, v, held, ask, col, which, acc, vmax):
             d_stop_j = c_stop_j_c[c, i] - sj
             not_passed = sj <= c_pass_j[c, i]
             open_i = (d_stop_i > zero) and not_passed
+            # halt distance (features.halt_distance)
+            if sc_has_chain:
+                d_hold = sc_c_hold_i[c, i] - front
+                if d_hold <= zero:
+                    d_hold = d_hold + sc_c_chain_gap[c, i]
+            else:
+                d_hold = d_stop_i
             stop = False
             if open_i:
                 inside_j = (d_stop_j <= zero) and not_passed
                 stop = inside_j or held[c, i, col]
-                if not stop and ask[c, i, col]:
+                # the gap decision only where it can set the nearest halt line: a halt at or before this
+                # one (d_h <= d_hold) leaves d_h as it is either way
+                if not stop and ask[c, i, col] and (c == 0 or d_hold < d_h):
                     if gap_mode == GAP_RULE:
                         q = (d_stop_i if d_stop_i > zero else zero) * _F32(2.0 * gap_p[3])
                         q = q + v_i * v_i
@@ -378,13 +387,6 @@ def commands(sc, dr, w, s, v, held, ask, col, which, acc, vmax):
                         logit = w_y[0]
                         accept = (logit > zero) and (d_stop_j > zero)
                     stop = not accept
-            # halt distance (features.halt_distance)
-            if sc_has_chain:
-                d_hold = sc_c_hold_i[c, i] - front
-                if d_hold <= zero:
-                    d_hold = d_hold + sc_c_chain_gap[c, i]
-            else:
-                d_hold = d_stop_i
             if not stop:
                 d_hold = d_hold + big
             if c == 0 or d_hold < d_h:
