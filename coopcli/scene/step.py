@@ -395,6 +395,11 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
                 z = tb_route_zones[ri, q]
                 i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
                 d_stop_i = i_stop - front[i]
+                d_hold = tb_own_hold[ri, z] - front[i]
+                d_line = d_hold if d_hold > 0 else d_stop_i
+                moving = w_v[b, i] >= V_STAND
+                if moving and yields[i] and vmin_i <= d_line:
+                    continue  # it yields and halts no farther already: the zone changes nothing (the breaker counts standing vehicles only)
                 before = d_stop_i > 0
                 stop = False
                 if before:
@@ -437,8 +442,8 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
                                 dl_other = True
                             stop = True
                             yields[i] = True
-                            if led:
-                                break
+                            if led or moving:
+                                break  # the zone's other entries change nothing any more
                     if not led and any_cav and vp_cav[i]:
                         tm = man_t_min[m, i, z]
                         watched = watch_on and watch_watched[b, i, z]
@@ -462,11 +467,8 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
                             if inside and (w_v[b, j] >= V_STAND or d_stop_j < d_stop_i):
                                 stop = True
                                 dl_other = True
-                if stop:
-                    d_hold = tb_own_hold[ri, z] - front[i]
-                    d_line = d_hold if d_hold > 0 else d_stop_i
-                    if d_line < vmin_i:
-                        vmin_i = d_line
+                if stop and d_line < vmin_i:
+                    vmin_i = d_line
             d_halt[i] = vmin_i
             stuck[i] = dl_stand and not dl_other
         for i in range(n):
