@@ -444,7 +444,8 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
                             yields[i] = True
                             if led or moving:
                                 break  # the zone's other entries change nothing any more
-                    if not led and any_cav and vp_cav[i]:
+                    # a t_min halt of a moving CAV that halts here or nearer already changes nothing
+                    if not led and any_cav and vp_cav[i] and not (moving and (stop or vmin_i <= d_line)):
                         tm = man_t_min[m, i, z]
                         watched = watch_on and watch_watched[b, i, z]
                         # the earliest arrival is >= 0: the sqrt only where a t_min can bind (t < t_min) or is watched
