@@ -6,7 +6,7 @@ pairs of the set, the NC lists, and t_min at the yielding CAV's stop line = the 
 exit time of the zone (what `planning.constraints.constraints_of` sends). HDVs are driven by the same
 step with the prediction driver's IDM and gap-rule parameters on their assumed route (no noise, no
 reaction time), or, with a learned driver, as external slots whose acceleration before every step
-is the driver's command in that world's state (`LearnedHDVs`, `rollout_numba.command`). Until the
+is the driver's command in that world's state (`LearnedHDVs`, `rollout_numba.commands`). Until the
 plan is received (`n_keep` steps: the latency) the previous maneuver applies. Perception tables are
 refreshed every planner period and when a vehicle leaves the scene, as in the simulator.
 
@@ -14,9 +14,13 @@ t_min depends on the exit times it produces, so the rollout is repeated: pass 1 
 of the maneuver in force where a yielding CAV keeps exactly its partners of the previous set in a
 zone (what the previous prediction found), and holds it at its line until its partner has left the
 zone elsewhere; every further pass uses the exit times of the pass before as t_min (only candidates
-whose t_min changed, or that held a CAV, are rolled out again), at most `max_passes` times. The t_min a pass *used* is returned with it: the plan sends exactly those, so the
-CAVs reproduce the final pass whether or not the iteration converged (converged: t_min equals the
-partner's predicted exit, the tightest feasible order).
+whose t_min changed, or that held a CAV, are rolled out again), at most `max_passes` times. A
+candidate whose new t_min leave every t_min decision of its pass as it was (`scene.step.TMinWatch`,
+compiled roll only) is done: the next pass would roll out the same and find the same exits, so it
+has converged with the new t_min, bit for bit what that pass would return. The t_min a pass *used*
+is returned with it: the plan sends exactly those, so the CAVs reproduce the final pass whether or
+not the iteration converged (converged: t_min equals the partner's predicted exit, the tightest
+feasible order).
 """
 
 from __future__ import annotations
@@ -30,14 +34,14 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver, DriverModel
 from coopcli.prediction import rollout_numba
-from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, command
+from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, commands
 from coopcli.scene.constraints import pair_rows, t_min_of_exits
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions, build_interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
-from coopcli.scene.step import (Maneuver, StepConsts, VehicleParams, World, new_world, refresh_regions, share_world,
-                               step_first)
+from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, new_work, new_world,
+                               refresh_regions, share_world, step_first)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
 
@@ -47,10 +51,10 @@ MAX_PASSES = 4  # rollouts of a candidate at most (pass 1: held until the partne
 
 class LearnedHDVs(NamedTuple):
     """The HDVs a learned driver moves: external slots of the step whose acceleration is the driver's
-    `rollout_numba.command` in each world's state (what `predict`'s features engine computes for
+    `rollout_numba.commands` in each world's state (what `predict`'s features engine computes for
     them). on: any; ext (N,) bool the slots it drives; scene, driver, work its records; held / ask
     (C, N, 1) bool their conflict entries (sets pair only CAVs: none held; ask: the map's rule);
-    s32, v32 (N,) float32 work arrays (the command reads a world's state in float32)."""
+    s32, v32, a32, vm32 (N,) float32 work arrays (the command reads a world's state in float32)."""
 
     on: bool
     ext: np.ndarray
@@ -61,19 +65,23 @@ class LearnedHDVs(NamedTuple):
     ask: np.ndarray
     s32: np.ndarray
     v32: np.ndarray
+    a32: np.ndarray
+    vm32: np.ndarray
 
 
 @njit(cache=True, inline="always")
 def _learned_commands(lrn: LearnedHDVs, w: World, b_n: int) -> None:
     """w.a_ext of the learned HDVs of the first b_n worlds from their state now."""
     n = w.s.shape[1]
+    s32, v32, a32, ext = lrn.s32, lrn.v32, lrn.a32, lrn.ext
     for b in range(b_n):
         for i in range(n):  # a vehicle that left the scene is nobody's leader or conflict any more
-            lrn.s32[i] = w.s[b, i] if w.valid[b, i] else GONE
-            lrn.v32[i] = w.v[b, i]
+            s32[i] = w.s[b, i] if w.valid[b, i] else GONE
+            v32[i] = w.v[b, i]
+        commands(lrn.scene, lrn.driver, lrn.work, s32, v32, lrn.held, lrn.ask, 0, ext, a32, lrn.vm32)
         for i in range(n):
-            if lrn.ext[i]:
-                w.a_ext[b, i] = command(lrn.scene, lrn.driver, lrn.work, lrn.s32, lrn.v32, lrn.held, lrn.ask, 0, i)[0]
+            if ext[i]:
+                w.a_ext[b, i] = a32[i]
 
 
 def _leave(vp: VehicleParams, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int) -> bool:
@@ -92,7 +100,7 @@ def _leave(vp: VehicleParams, w: World, gone: np.ndarray, gone_v: np.ndarray, b:
 _leave_jit = njit(cache=True, inline="always")(_leave)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _hold_dynamic(w: World, vp: VehicleParams, tb: StepTables, man: Maneuver, dyn: np.ndarray) -> None:
     """Pass 1: t_min = +inf at (row, j, z) while a partner i of the pair (row, i, j, z) has not left
     zone z (rear past its target line), -inf after. dyn (P, 4) int rows sorted by (row, j, z)."""
@@ -106,12 +114,13 @@ def _hold_dynamic(w: World, vp: VehicleParams, tb: StepTables, man: Maneuver, dy
 
 
 def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-          period: int, dyn: np.ndarray, lrn: LearnedHDVs, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
-          vmax_out: np.ndarray) -> None:
+          period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, s_out: np.ndarray, v_out: np.ndarray,
+          a_out: np.ndarray, vmax_out: np.ndarray) -> None:
     """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step);
     records s, v, v_max (B, N, T+1) and a (B, N, T) (the layout of `Prediction`). The B worlds start as one
     state (`new_world`): while the previous maneuver applies (k < n_keep) they are one world, stepped once.
-    lrn: the HDVs a learned driver moves (their accelerations set before every step)."""
+    lrn: the HDVs a learned driver moves (their accelerations set before every step); watch: the t_min
+    decisions recorded (`scene.step.TMinWatch`, worlds as candidates)."""
     # arrays as locals (loads hoisted out of the loops)
     w_a = w.a
     w_s = w.s
@@ -125,6 +134,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
     gone_v = np.zeros((b_n, n))
     gone = np.zeros((b_n, n), dtype=np.bool_)
     m_grid = tb_grid_vmax.shape[1]
+    work = new_work(n, tb.target_u.shape[1])
     for b in range(b_n):
         refresh_regions(tb, vp, w, b)
     for k in range(n_t + 1):
@@ -146,7 +156,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
         b_step = 1 if k < n_keep else b_n  # worlds stepped: one while they are one world
         if lrn.on:
             _learned_commands(lrn, w, b_step)
-        step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, b_step)
+        step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, b_step, work, watch)
         if k < n_keep:
             share_world(w, 0)
         for b in range(b_n):
@@ -163,10 +173,11 @@ roll = njit(cache=True)(_roll)
 
 
 def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-               period: int, dyn: np.ndarray, lrn: LearnedHDVs, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray,
-               vmax_out: np.ndarray) -> None:
+               period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, s_out: np.ndarray, v_out: np.ndarray,
+               a_out: np.ndarray, vmax_out: np.ndarray) -> None:
     """`roll` with the numpy reference step (all B worlds as arrays; the loop is over time); the
-    learned HDVs' accelerations by `rollout.NumpyCommands` (lrn.work holds it)."""
+    learned HDVs' accelerations by `rollout.NumpyCommands` (lrn.work holds it); watch: unused (the
+    numpy step records nothing)."""
     b_n, n = w.s.shape
     gone_v = np.zeros((b_n, n))
     gone = np.zeros((b_n, n), dtype=bool)
@@ -215,7 +226,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     and the positions on them (`assumed_routes`); inter: the neighbour lists (learned only, else
     None). prev (N, N): the previous set, with prev_t_min (N, Z) [s] relative to now and prev_nc
     (N, N), applied for the first n_keep steps. learned: the HDVs follow the driver's own command
-    (`rollout_numba.command`; compiled: a driver it `supports`) as external slots of the step; else
+    (`rollout_numba.commands`; compiled: a driver it `supports`) as external slots of the step; else
     the driver is IDM + rule and the step drives them itself."""
     tb = step_tables(idx)
     b_n, n = cand.shape[0], state.n
@@ -259,9 +270,21 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
         d = dyn_rows
         dyn = np.stack([pos[bb[d]] + 1, ii[d], jj[d], zz[d]], axis=1).astype(np.intp)
         out = (np.empty((k, n, n_t + 1)), np.empty((k, n, n_t + 1)), np.empty((k, n, n_t)), np.empty((k, n, n_t + 1)))
-        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, *out)
+        watched = np.zeros((k, n, n_z), dtype=bool)
+        mine = pos[bb] >= 0  # the pair rows of candidates in sel
+        watched[pos[bb[mine]], jj[mine], zz[mine]] = True
+        watch = TMinWatch(on=compiled, watched=watched, lo=np.full((k, n, n_z), -np.inf), hi=np.full((k, n, n_z), np.inf))
+        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, watch, *out)
         # (T(+1), N, B), the layout of `predict`, as views of (B, N, T(+1)) buffers (Prediction's)
-        return tuple(x.transpose(2, 1, 0) for x in out)
+        return (*(x.transpose(2, 1, 0) for x in out), watch)
+
+    def same_rollout(watch: TMinWatch, t_new: np.ndarray) -> np.ndarray:
+        """(B',) bool: t_new (B', N, Z) gives every t_min decision of the pass just rolled (watch) as it was,
+        so a pass with it would roll out exactly the same (compiled only: the numpy step records nothing)."""
+        if not watch.on:
+            return np.zeros(len(t_new), dtype=bool)
+        ok = ((watch.lo == -np.inf) | (t_new > watch.lo)) & (t_new <= watch.hi)
+        return np.all(ok | ~watch.watched, axis=(1, 2))
 
     def exits(s_tnb: np.ndarray) -> np.ndarray:
         """(B', N, Z) [s] predicted exit times (rear past the target line; inf: not in the horizon)."""
@@ -278,23 +301,29 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     guess = ~fresh[key]
     t_in[bb[guess], jj[guess], zz[guess]] = tm_prev[jj[guess], zz[guess]]
     everyone = np.arange(b_n)
-    s_o, v_o, a_o, vm_o = one_pass(everyone, t_in, dyn_rows)
+    s_o, v_o, a_o, vm_o, watch = one_pass(everyone, t_in, dyn_rows)
     t_used = t_in.copy()
     t_next = t_min_of_exits(bb, ii, jj, zz, exits(s_o), b_n, n, n_z)
     held = np.zeros(b_n, dtype=bool)
     held[bb[dyn_rows]] = True
-    todo = everyone[held | np.any(t_next != t_in, axis=(1, 2))]
+    # a candidate whose decisions t_next leaves as they were is done: the next pass would roll out the
+    # same and find the same exits (it converged, with t_next as the t_min used)
+    done = same_rollout(watch, t_next) if max_passes > 1 else np.zeros(b_n, dtype=bool)
+    t_used[done] = t_next[done]
+    todo = everyone[~done & (held | np.any(t_next != t_in, axis=(1, 2)))]
     t_in = t_next
-    for _ in range(max_passes - 1):
+    for p in range(2, max_passes + 1):
         if not len(todo):
             break
-        s_k, v_k, a_k, vm_k = one_pass(todo, t_in[todo], np.zeros(0, dtype=np.intp))
+        s_k, v_k, a_k, vm_k, watch = one_pass(todo, t_in[todo], np.zeros(0, dtype=np.intp))
         s_o[..., todo], v_o[..., todo], a_o[..., todo], vm_o[..., todo] = s_k, v_k, a_k, vm_k
         t_used[todo] = t_in[todo]
         e = np.full((b_n, n, n_z), np.inf)
         e[todo] = exits(s_k)
         t_next = t_min_of_exits(bb, ii, jj, zz, e, b_n, n, n_z)
-        changed = todo[np.any(t_next[todo] != t_in[todo], axis=(1, 2))]
+        done = same_rollout(watch, t_next[todo]) if p < max_passes else np.zeros(len(todo), dtype=bool)
+        t_used[todo[done]] = t_next[todo[done]]
+        changed = todo[~done & np.any(t_next[todo] != t_in[todo], axis=(1, 2))]
         t_in[todo] = t_next[todo]
         todo = changed
     return s_o, v_o, vm_o, a_o, t_used
@@ -329,7 +358,7 @@ def _learned_record(idx: SceneIndex, state: SceneState, inter: Interactions, dri
         work = NumpyCommands(idx, inter, driver, hl, state.length.astype(np.float32), state.valid, front_shift) \
             if driver is not None else None
     return LearnedHDVs(on=driver is not None and bool(ext.any()), ext=ext, scene=scene, driver=drv, work=work,
-                       held=held, ask=ask, s32=f32, v32=f32.copy())
+                       held=held, ask=ask, s32=f32, v32=f32.copy(), a32=f32.copy(), vm32=f32.copy())
 
 
 def exit_times(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, hl: np.ndarray, s_tnb: np.ndarray,

@@ -63,10 +63,12 @@ class VehicleParams(NamedTuple):
     to reach the line), lag (int) reaction time in steps (HDVs), s_leave [m] centre arc length past
     which the vehicle has left the scene, known (bool): its yielding is known, so it counts for the
     deadlock breaker (False for the HDVs SUMO drives), external (bool): driven from outside, it applies
-    `World.a_ext` instead of its own command (perception, decisions and integration as for an HDV).
+    `World.a_ext` instead of its own command (perception and integration as for an HDV; unless known,
+    its decisions and own command are not computed: they count for nobody, a_buf holds 0).
     Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j (N, L) the vehicles that can lead i (first lead_n[i]);
     ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
-    those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending)."""
+    those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending); asked_z (N, A) the
+    zones in which some vehicle's entries read j (first asked_n[j])."""
 
     route: np.ndarray
     hl: np.ndarray
@@ -91,6 +93,8 @@ class VehicleParams(NamedTuple):
     ent_j: np.ndarray
     ent_lo: np.ndarray
     ent_hi: np.ndarray
+    asked_z: np.ndarray
+    asked_n: np.ndarray
 
 
 class StepConsts(NamedTuple):
@@ -150,6 +154,50 @@ class Maneuver(NamedTuple):
     t_min: np.ndarray
 
 
+class TMinWatch(NamedTuple):
+    """Where a rollout's t_min halt decisions would flip (the predictor's fixed point, `prediction.exact`):
+    for world b, CAV i, zone z with watched[b, i, z], the step compares its earliest arrival thr = t +
+    earliest_time(a_max) with the t_min in force; lo [s] is the latest thr below it (the CAV halted),
+    hi [s] the earliest at or above it (it went on). Any other t_min a' with lo < a' <= hi (lo = -inf:
+    no halt) gives the same decisions, hence the same rollout. on False: nothing recorded (1-sized arrays)."""
+
+    on: bool
+    watched: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@njit(cache=True)
+def no_watch() -> TMinWatch:
+    """A TMinWatch that records nothing."""
+    return TMinWatch(False, np.zeros((1, 1, 1), dtype=np.bool_), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)))
+
+
+class StepWork(NamedTuple):
+    """The step's work arrays (N,): front, rear, d_lead, v_judge, d_halt [m, m/s], jl, u (int),
+    stuck, yields (bool); d_open (N, Z) [m]. Their values carry nothing from one step to the next."""
+
+    front: np.ndarray
+    rear: np.ndarray
+    d_lead: np.ndarray
+    v_judge: np.ndarray
+    d_halt: np.ndarray
+    jl: np.ndarray
+    u: np.ndarray
+    stuck: np.ndarray
+    yields: np.ndarray
+    d_open: np.ndarray
+
+
+@njit(cache=True)
+def new_work(n: int, n_z: int) -> StepWork:
+    """Work arrays of a step of N vehicles on a map of n_z zones."""
+    return StepWork(front=np.empty(n), rear=np.empty(n), d_lead=np.empty(n), v_judge=np.empty(n),
+                    d_halt=np.empty(n), jl=np.zeros(n, dtype=np.intp), u=np.zeros(n, dtype=np.intp),
+                    stuck=np.zeros(n, dtype=np.bool_), yields=np.zeros(n, dtype=np.bool_),
+                    d_open=np.empty((n, n_z)))
+
+
 def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.ndarray, n_buf: int = 1,
               t_slow: np.ndarray | None = None) -> World:
     """B copies of one scene's state (N,) (nobody waiting, no breaker pick)."""
@@ -184,13 +232,23 @@ def refresh_regions(tb: StepTables, vp: VehicleParams, w: World, b: int) -> None
         w.region[b, j] = 2 * k + at
 
 
-@njit(cache=True, inline="always")
-def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, m: int,
-                pf: np.ndarray, b: int, t: float, k: int, scratch: np.ndarray, iscratch: np.ndarray,
-                bscratch: np.ndarray) -> None:
-    """One step of world b (maneuver row m, perceived/true distance factors pf (N,), time t [s],
-    step index k) in place; scratch (5, N) float, iscratch (2, N) int, bscratch (2, N) bool: work arrays
-    shared by the worlds of a step (no allocation per world)."""
+@njit(cache=True)
+def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
+         pf: np.ndarray, t: float, k: int) -> None:
+    """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
+    true distance factors, time t [s] at the start of the step, step index k)."""
+    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0], new_work(w.s.shape[1], tb.target_u.shape[1]),
+               no_watch())
+
+
+@njit(cache=True, inline="always")  # inlined into the callers' time loops: a call would copy every record
+def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
+               pf: np.ndarray, t: float, k: int, b_n: int, work: StepWork, watch: TMinWatch) -> None:
+    """`step` of the first b_n worlds of w only (the others are left as they are); work: the step's
+    work arrays (`new_work`; a caller stepping often allocates them once); watch: the t_min decisions
+    to record (`TMinWatch`). The records' arrays
+    are bound once per step and the worlds' rows indexed in place, never taken as views (bound or
+    viewed per world, their reference counting cost ~20 % of a step)."""
     # the tables as locals (loads hoisted out of the loops)
     c_a_max_cav = c.a_max_cav
     c_a_reach_cav = c.a_reach_cav
@@ -205,6 +263,13 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     c_slow_speed = c.slow_speed
     c_v_floor = c.v_floor
     c_v_ref = c.v_ref
+    man_priority = man.priority
+    man_nc = man.nc
+    man_t_min = man.t_min
+    watch_on = watch.on
+    watch_watched = watch.watched
+    watch_lo = watch.lo
+    watch_hi = watch.hi
     w_a = w.a
     w_a_buf = w.a_buf
     w_a_ext = w.a_ext
@@ -238,6 +303,8 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     vp_T = vp.T
     vp_a = vp.a
     vp_a_reach = vp.a_reach
+    vp_asked_n = vp.asked_n
+    vp_asked_z = vp.asked_z
     vp_b = vp.b
     vp_b_max = vp.b_max
     vp_cav = vp.cav
@@ -258,224 +325,222 @@ def _step_world(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     vp_t_c = vp.t_c
     vp_t_f = vp.t_f
     n = w_s.shape[1]
-    s, v, valid, route, hl = w_s[b], w_v[b], w_valid[b], vp_route, vp_hl
-    priority, nc, t_min = man.priority[m], man.nc[m], man.t_min[m]
-    release, yields_prev = w_release[b], w_yields[b]
-    front, rear = scratch[3], scratch[4]  # (no arrays allocated per world and step)
-    for i in range(n):
-        front[i] = s[i] + hl[i]
-        rear[i] = s[i] - hl[i]
-    # --- leaders on the true routes: the nearest vehicle ahead on i's path (shared stretches)
-    d_lead, v_judge, d_halt = scratch[0], scratch[1], scratch[2]
-    jl, u = iscratch[0], iscratch[1]
-    stuck, yields = bscratch[0], bscratch[1]
-    for i in range(n):
-        stuck[i] = False
-        yields[i] = False
-    for i in range(n):
-        best = BIG
-        bj = 0
-        ri = route[i]
-        for e in range(vp_lead_n[i]):  # ascending j: the first minimum as over all vehicles
-            j = vp_lead_j[i, e]
-            rj = route[j]
-            if valid[i] and valid[j] and (tb_sh_lo[ri, rj] - hl[j] <= s[j]) and (s[j] <= tb_sh_hi[ri, rj] + hl[j]):
-                pos = s[j] + tb_sh_off[ri, rj]
-                if pos > s[i]:
-                    g = pos - s[i] - hl[i] - hl[j]
-                    if g < best:
-                        best = g
-                        bj = j
-        d_lead[i] = best
-        jl[i] = bj
-        w_lead[b, i] = bj if best < 0.5 * BIG else -1
-    # --- perception of j: the set u of routes it may still take; the judged speed of humans
-    # (j's distance to a zone's stop line and whether it is before its target are read where a
-    # vehicle in conflict asks: most (j, zone) pairs are never asked)
-    any_cav = False
-    for j in range(n):
-        any_cav = any_cav or vp_cav[j]
-        u[j] = tb_region_set[route[j], w_region[b, j]]
-        vf = max(v[j], c_v_floor)
-        v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
-    # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
-    # nothing stops it)
-    for i in range(n):
-        ri = route[i]
-        has_lead = d_lead[i] < 0.5 * BIG
-        rear_lead = front[i] + d_lead[i]
-        vmin_i = BIG
-        dl_stand = False
-        dl_other = False
-        if vp_cav[i] or c_impatience == 0.0:
-            tc_i = vp_t_c[i]
-        else:  # impatience: the critical gap shrinks while waiting, down to t_f (simulation.hdv)
-            tc_i = max(vp_t_c[i] - c_impatience * w_t_wait[b, i], min(vp_t_f[i], vp_t_c[i]))
-        # led: the leader is nearer than every halt line i can get, for IDM (g_lead <= g_line below)
-        # and for the deadlock breaker (d_halt > d_lead): then of i's decisions only whether it yields
-        # to someone counts, and the search stops at the first refusal
-        d_first = BIG
-        for q in range(tb_n_route_zones[ri]):
-            z = tb_route_zones[ri, q]
-            d_hold = tb_own_hold[ri, z] - front[i]
-            d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front[i])
-        led = has_lead and d_lead[i] < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= d_lead[i] * pf[i]
-        for q in range(tb_n_route_zones[ri]):
-            if led and yields[i]:
-                break
-            z = tb_route_zones[ri, q]
-            i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
-            d_stop_i = i_stop - front[i]
-            before = d_stop_i > 0
-            stop = False
-            if before:
-                fu = has_lead and (rear_lead <= i_target) and (rear_lead >= i_stop - vp_length[i])
-                t_need = vp_t_f[i] if fu else tc_i
-                t_reach = -1.0  # computed when the first vehicle with right of way asks for it (a sqrt)
-                tt = 0.0
-                for e in range(vp_ent_lo[i, q] if valid[i] else 0, vp_ent_hi[i, q] if valid[i] else 0):
-                    j = vp_ent_j[i, e]
-                    if not (valid[j] and rear[j] <= tb_target_u[u[j], z]):
-                        continue  # j has left the zone: not open
-                    if nc[i, j] or not tb_conflict_u[ri, u[j], z]:
-                        continue  # no conflict (or j on i's NC list)
-                    d_stop_j = tb_stop_u[u[j], z] - front[j]
-                    if d_stop_j <= 0:  # j is inside
-                        stop = True
-                        dl_other = True
-                        continue
-                    if release[j] and not release[i]:
-                        stop = True  # everyone in conflict with the breaker's pick waits for it (no gap)
-                        dl_other = True
-                        continue
-                    rule = (tb_prio_u[ri, u[j], z] and not priority[i, j]) or priority[j, i]
-                    if not rule:
-                        continue
-                    if t_reach < 0.0:
-                        t_reach = _reach(v[i], d_stop_i, vp_a_reach[i])
-                        tt = t_reach + t_need
-                    if vp_cav[i]:
-                        # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
-                        acc = _earliest(d_stop_j, v[j], c_a_reach_cav, tb_v_cap[route[j]]) >= tt
-                    else:
-                        acc = _accepts(d_stop_j * pf[i], v_judge[j], t_reach, t_need)
-                    if not acc:
-                        if v[j] < V_STAND or (yields_prev[j] and v[j] * v[j] <= 2.0 * vp_b[j] * d_stop_j):
-                            if release[i]:
-                                continue  # deadlock breaker: i goes, waiting vehicles wait
-                            dl_stand = True
-                        else:
-                            dl_other = True
-                        stop = True
-                        yields[i] = True
-                        if led:
-                            break
-                # t < t_min first: the earliest arrival is >= 0, so the sqrt only where a t_min can bind
-                if not led and any_cav and vp_cav[i] and t < t_min[i, z] and t + _earliest(d_stop_i, v[i], c_a_max_cav, tb_v_cap[ri]) < t_min[i, z]:
-                    stop = True
-                    dl_other = True
-            elif not led and v[i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
-                # standing at the entry: wait for a vehicle in the zone that moves or is further in
-                for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
-                    j = vp_ent_j[i, e]
-                    if valid[i] and valid[j] and tb_conflict_u[ri, u[j], z] and not nc[i, j]:
-                        d_stop_j = tb_stop_u[u[j], z] - front[j]
-                        inside = d_stop_j <= 0 and rear[j] <= tb_target_u[u[j], z]
-                        if inside and (v[j] >= V_STAND or d_stop_j < d_stop_i):
-                            stop = True
-                            dl_other = True
-            if stop:
+    route, hl = vp_route, vp_hl
+    # work arrays shared by the worlds of the step
+    front, rear, d_lead, v_judge, d_halt = work.front, work.rear, work.d_lead, work.v_judge, work.d_halt
+    d_open, jl, u, stuck, yields = work.d_open, work.jl, work.u, work.stuck, work.yields
+    for b in range(b_n):
+        m = mrow[b]  # the world's maneuver row
+        for i in range(n):
+            front[i] = w_s[b, i] + hl[i]
+            rear[i] = w_s[b, i] - hl[i]
+        # --- leaders on the true routes: the nearest vehicle ahead on i's path (shared stretches)
+        for i in range(n):
+            stuck[i] = False
+            yields[i] = False
+        for i in range(n):
+            best = BIG
+            bj = 0
+            ri = route[i]
+            for e in range(vp_lead_n[i]):  # ascending j: the first minimum as over all vehicles
+                j = vp_lead_j[i, e]
+                rj = route[j]
+                if w_valid[b, i] and w_valid[b, j] and (tb_sh_lo[ri, rj] - hl[j] <= w_s[b, j]) and (w_s[b, j] <= tb_sh_hi[ri, rj] + hl[j]):
+                    pos = w_s[b, j] + tb_sh_off[ri, rj]
+                    if pos > w_s[b, i]:
+                        g = pos - w_s[b, i] - hl[i] - hl[j]
+                        if g < best:
+                            best = g
+                            bj = j
+            d_lead[i] = best
+            jl[i] = bj
+            w_lead[b, i] = bj if best < 0.5 * BIG else -1
+        # --- perception of j: the set u of routes it may still take, and d_open[j, z] its front's
+        # distance to the stop line of zone z while it has not left z (NaN: left, or no vehicle), in
+        # the zones where others' entries read it (they read each many times); the judged speed of humans
+        any_cav = False
+        for j in range(n):
+            any_cav = any_cav or vp_cav[j]
+            uj = tb_region_set[route[j], w_region[b, j]]
+            u[j] = uj
+            for a in range(vp_asked_n[j]):
+                z = vp_asked_z[j, a]
+                d_open[j, z] = tb_stop_u[uj, z] - front[j] if (w_valid[b, j] and rear[j] <= tb_target_u[uj, z]) else np.nan
+            vf = max(w_v[b, j], c_v_floor)
+            v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
+        # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
+        # nothing stops it)
+        for i in range(n):
+            if vp_external[i] and not vp_known[i]:
+                d_halt[i] = BIG  # its decisions count for nobody and it applies a_ext: not computed
+                continue
+            ri = route[i]
+            has_lead = d_lead[i] < 0.5 * BIG
+            rear_lead = front[i] + d_lead[i]
+            vmin_i = BIG
+            dl_stand = False
+            dl_other = False
+            if vp_cav[i] or c_impatience == 0.0:
+                tc_i = vp_t_c[i]
+            else:  # impatience: the critical gap shrinks while waiting, down to t_f (simulation.hdv)
+                tc_i = max(vp_t_c[i] - c_impatience * w_t_wait[b, i], min(vp_t_f[i], vp_t_c[i]))
+            # led: the leader is nearer than every halt line i can get, for IDM (g_lead <= g_line below)
+            # and for the deadlock breaker (d_halt > d_lead): then of i's decisions only whether it yields
+            # to someone counts, and the search stops at the first refusal
+            d_first = BIG
+            for q in range(tb_n_route_zones[ri]):
+                z = tb_route_zones[ri, q]
+                d_hold = tb_own_hold[ri, z] - front[i]
+                d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front[i])
+            led = has_lead and d_lead[i] < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= d_lead[i] * pf[b, i]
+            for q in range(tb_n_route_zones[ri]):
+                if led and yields[i]:
+                    break
+                z = tb_route_zones[ri, q]
+                i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
+                d_stop_i = i_stop - front[i]
                 d_hold = tb_own_hold[ri, z] - front[i]
                 d_line = d_hold if d_hold > 0 else d_stop_i
-                if d_line < vmin_i:
+                moving = w_v[b, i] >= V_STAND
+                if moving and yields[i] and vmin_i <= d_line:
+                    continue  # it yields and halts no farther already: the zone changes nothing (the breaker counts standing vehicles only)
+                before = d_stop_i > 0
+                stop = False
+                if before:
+                    fu = has_lead and (rear_lead <= i_target) and (rear_lead >= i_stop - vp_length[i])
+                    t_need = vp_t_f[i] if fu else tc_i
+                    t_reach = -1.0  # computed when the first vehicle with right of way asks for it (a sqrt)
+                    tt = 0.0
+                    for e in range(vp_ent_lo[i, q] if w_valid[b, i] else 0, vp_ent_hi[i, q] if w_valid[b, i] else 0):
+                        j = vp_ent_j[i, e]
+                        d_stop_j = d_open[j, z]
+                        if not d_stop_j == d_stop_j:
+                            continue  # j has left the zone: not open
+                        if man_nc[m, i, j] or not tb_conflict_u[ri, u[j], z]:
+                            continue  # no conflict (or j on i's NC list)
+                        if d_stop_j <= 0:  # j is inside
+                            stop = True
+                            dl_other = True
+                            continue
+                        if w_release[b, j] and not w_release[b, i]:
+                            stop = True  # everyone in conflict with the breaker's pick waits for it (no gap)
+                            dl_other = True
+                            continue
+                        rule = (tb_prio_u[ri, u[j], z] and not man_priority[m, i, j]) or man_priority[m, j, i]
+                        if not rule:
+                            continue
+                        if t_reach < 0.0:
+                            t_reach = _reach(w_v[b, i], d_stop_i, vp_a_reach[i])
+                            tt = t_reach + t_need
+                        if vp_cav[i]:
+                            # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
+                            acc = _earliest(d_stop_j, w_v[b, j], c_a_reach_cav, tb_v_cap[route[j]]) >= tt
+                        else:
+                            acc = _accepts(d_stop_j * pf[b, i], v_judge[j], t_reach, t_need)
+                        if not acc:
+                            if w_v[b, j] < V_STAND or (w_yields[b, j] and w_v[b, j] * w_v[b, j] <= 2.0 * vp_b[j] * d_stop_j):
+                                if w_release[b, i]:
+                                    continue  # deadlock breaker: i goes, waiting vehicles wait
+                                dl_stand = True
+                            else:
+                                dl_other = True
+                            stop = True
+                            yields[i] = True
+                            if led or moving:
+                                break  # the zone's other entries change nothing any more
+                    # a t_min halt of a moving CAV that halts here or nearer already changes nothing
+                    if not led and any_cav and vp_cav[i] and not (moving and (stop or vmin_i <= d_line)):
+                        tm = man_t_min[m, i, z]
+                        watched = watch_on and watch_watched[b, i, z]
+                        # the earliest arrival is >= 0: the sqrt only where a t_min can bind (t < t_min) or is watched
+                        if watched or t < tm:
+                            thr = t + _earliest(d_stop_i, w_v[b, i], c_a_max_cav, tb_v_cap[ri])
+                            if thr < tm:
+                                stop = True
+                                dl_other = True
+                                if watched:
+                                    watch_lo[b, i, z] = max(watch_lo[b, i, z], thr)
+                            elif watched:
+                                watch_hi[b, i, z] = min(watch_hi[b, i, z], thr)
+                elif not led and w_v[b, i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
+                    # standing at the entry: wait for a vehicle in the zone that moves or is further in
+                    for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
+                        j = vp_ent_j[i, e]
+                        if w_valid[b, i] and w_valid[b, j] and tb_conflict_u[ri, u[j], z] and not man_nc[m, i, j]:
+                            d_stop_j = tb_stop_u[u[j], z] - front[j]
+                            inside = d_stop_j <= 0 and rear[j] <= tb_target_u[u[j], z]
+                            if inside and (w_v[b, j] >= V_STAND or d_stop_j < d_stop_i):
+                                stop = True
+                                dl_other = True
+                if stop and d_line < vmin_i:
                     vmin_i = d_line
-        d_halt[i] = vmin_i
-        stuck[i] = dl_stand and not dl_other
-    for i in range(n):
-        yields[i] = yields[i] and vp_known[i]
-    # --- deadlock breaker: standing at its halt line only for standing vehicles it yields to
-    any_release = False
-    kbest = -1
-    wbest = -1.0
-    for i in range(n):
-        waiting = valid[i] and v[i] < V_STAND and d_halt[i] <= c_deadlock_line and d_halt[i] <= d_lead[i] and yields[i]
-        w_t_wait[b, i] = w_t_wait[b, i] + c_dt if waiting else 0.0
-        stuck[i] = stuck[i] and waiting
-        any_release = any_release or release[i]
-        if stuck[i] and w_t_wait[b, i] > wbest:
-            wbest = w_t_wait[b, i]
-            kbest = i
-    if kbest >= 0 and not any_release and wbest > c_deadlock_wait:
-        release[kbest] = True  # the longest wait; ties: the lowest slot
-        w_release_until[b, kbest] = t + c_deadlock_release
-        w_n_deadlocks[b] += 1
-    # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
-    a_buf = w_a_buf[b]
-    n_buf = a_buf.shape[0]
-    row = k % n_buf
-    da = c_jerk_max * c_dt
-    for i in range(n):
-        ri = route[i]
-        g_line = d_halt[i] + (vp_s0[i] - vp_stop_margin[i])
-        g_lead = d_lead[i] * pf[i]
-        use_line = g_line < g_lead
-        gap = g_line if use_line else g_lead
-        vl = 0.0 if (use_line or not d_lead[i] < 0.5 * BIG) else v[jl[i]]
-        m_grid = tb_grid_vmax.shape[1]
-        gi = min(max(np.rint(s[i] / tb_ds), 0.0), m_grid - 1.0)
-        v0 = vp_speed_factor[i] * tb_grid_vmax[ri, int(gi)]
-        a_buf[row, i] = _idm(v[i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], vp_s0[i], vp_b_max[i])
-    for i in range(n):
-        if vp_external[i]:
-            ai = w_a_ext[b, i]
-        elif vp_cav[i]:
-            x = min(max(a_buf[row, i], w_a[b, i] - da), w_a[b, i] + da)
-            ai = min(max(x, -c_b_max_cav), c_a_max_cav)
-        else:
-            ai = a_buf[(k - vp_lag[i]) % n_buf, i]
-        ai = ai * (1.0 if valid[i] else 0.0)
-        w_a[b, i] = ai
-        d_s, vn = _ballistic(v[i], ai, c_dt)
-        sn = s[i] + d_s
-        w_t_slow[b, i] = w_t_slow[b, i] + c_dt if vn < c_slow_speed else 0.0
-        if valid[i]:
-            s[i] = sn
-            v[i] = vn
-        else:
-            v[i] = 0.0
-    # --- the breaker's pick goes until its front is over the stop line of its last zone
-    for i in range(n):
-        if release[i]:
-            past_all = True
-            for q in range(tb_n_route_zones[route[i]]):
-                if not (s[i] + hl[i] >= tb_own_stop[route[i], tb_route_zones[route[i], q]]):
-                    past_all = False
-            release[i] = (not past_all) and (t < w_release_until[b, i]) and valid[i]
-    for i in range(n):
-        yields_prev[i] = yields[i]
+            d_halt[i] = vmin_i
+            stuck[i] = dl_stand and not dl_other
+        for i in range(n):
+            yields[i] = yields[i] and vp_known[i]
+        # --- deadlock breaker: standing at its halt line only for standing vehicles it yields to
+        any_release = False
+        kbest = -1
+        wbest = -1.0
+        for i in range(n):
+            waiting = w_valid[b, i] and w_v[b, i] < V_STAND and d_halt[i] <= c_deadlock_line and d_halt[i] <= d_lead[i] and yields[i]
+            w_t_wait[b, i] = w_t_wait[b, i] + c_dt if waiting else 0.0
+            stuck[i] = stuck[i] and waiting
+            any_release = any_release or w_release[b, i]
+            if stuck[i] and w_t_wait[b, i] > wbest:
+                wbest = w_t_wait[b, i]
+                kbest = i
+        if kbest >= 0 and not any_release and wbest > c_deadlock_wait:
+            w_release[b, kbest] = True  # the longest wait; ties: the lowest slot
+            w_release_until[b, kbest] = t + c_deadlock_release
+            w_n_deadlocks[b] += 1
+        # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
+        n_buf = w_a_buf.shape[1]
+        row = k % n_buf
+        da = c_jerk_max * c_dt
+        for i in range(n):
+            ri = route[i]
+            g_line = d_halt[i] + (vp_s0[i] - vp_stop_margin[i])
+            g_lead = d_lead[i] * pf[b, i]
+            use_line = g_line < g_lead
+            gap = g_line if use_line else g_lead
+            vl = 0.0 if (use_line or not d_lead[i] < 0.5 * BIG) else w_v[b, jl[i]]
+            m_grid = tb_grid_vmax.shape[1]
+            gi = min(max(np.rint(w_s[b, i] / tb_ds), 0.0), m_grid - 1.0)
+            v0 = vp_speed_factor[i] * tb_grid_vmax[ri, int(gi)]
+            own = not vp_external[i] or vp_known[i]  # an unknown external slot's own command is not computed
+            w_a_buf[b, row, i] = _idm(w_v[b, i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], vp_s0[i], vp_b_max[i]) if own else 0.0
+        for i in range(n):
+            if vp_external[i]:
+                ai = w_a_ext[b, i]
+            elif vp_cav[i]:
+                x = min(max(w_a_buf[b, row, i], w_a[b, i] - da), w_a[b, i] + da)
+                ai = min(max(x, -c_b_max_cav), c_a_max_cav)
+            else:
+                ai = w_a_buf[b, (k - vp_lag[i]) % n_buf, i]
+            ai = ai * (1.0 if w_valid[b, i] else 0.0)
+            w_a[b, i] = ai
+            d_s, vn = _ballistic(w_v[b, i], ai, c_dt)
+            sn = w_s[b, i] + d_s
+            w_t_slow[b, i] = w_t_slow[b, i] + c_dt if vn < c_slow_speed else 0.0
+            if w_valid[b, i]:
+                w_s[b, i] = sn
+                w_v[b, i] = vn
+            else:
+                w_v[b, i] = 0.0
+        # --- the breaker's pick goes until its front is over the stop line of its last zone
+        for i in range(n):
+            if w_release[b, i]:
+                past_all = True
+                for q in range(tb_n_route_zones[route[i]]):
+                    if not (w_s[b, i] + hl[i] >= tb_own_stop[route[i], tb_route_zones[route[i], q]]):
+                        past_all = False
+                w_release[b, i] = (not past_all) and (t < w_release_until[b, i]) and w_valid[b, i]
+        for i in range(n):
+            w_yields[b, i] = yields[i]
 
 
-@njit(cache=True)
-def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
-         pf: np.ndarray, t: float, k: int) -> None:
-    """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
-    true distance factors, time t [s] at the start of the step, step index k)."""
-    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0])
-
-
-@njit(cache=True)
-def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
-               pf: np.ndarray, t: float, k: int, b_n: int) -> None:
-    """`step` of the first b_n worlds of w only (the others are left as they are)."""
-    n = w.s.shape[1]
-    scratch = np.empty((5, n))
-    iscratch = np.zeros((2, n), dtype=np.intp)
-    bscratch = np.zeros((2, n), dtype=np.bool_)
-    for b in range(b_n):
-        _step_world(tb, vp, c, w, man, mrow[b], pf[b], b, t, k, scratch, iscratch, bscratch)
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def share_world(w: World, src: int) -> None:
     """Every world of w takes the state of world src (all fields of `World`), in place."""
     for b in range(w.s.shape[0]):
