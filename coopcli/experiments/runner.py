@@ -31,19 +31,20 @@ import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from coopcli.experiments.errors import BackendUnavailableError, SimulatorUnavailableError, SweepError
 from coopcli.experiments.settings import describe_settings, settings_key
 from coopcli.experiments.spec import RunKey, SweepSpec, expand
-from coopcli.experiments.store import ResultsStore
 from coopcli.map.scenario import ScenarioMap
 from coopcli.map.scenario_io import load_scenario
 from coopcli.metrics import run_metrics
 from coopcli.simulation.run import SimRun
+
+if TYPE_CHECKING:
+    from coopcli.experiments.store import ResultsStore
 
 BACKENDS = ("loky", "dask", "ray")
 CLUSTER_HINT = "pip install 'coopcli[cluster]'"
@@ -364,6 +365,8 @@ def save_run_files(run: SimRun, folder: Path, run_id: str) -> None:
     """`--save-tracks`: <run_id>.npz (the whole SimRun, for `coop render`), <run_id>.parquet (canonical
     tracks, FORMATS.md) and <run_id>_ind/ (the same tracks in the inD layout, 1/dt frames per second),
     so other tools and `coop import-dataset` read them."""
+    import pandas as pd  # here, not at the top: a sweep worker that saves nothing never loads pandas
+
     from coopcli.datasets.writers import write_ind
     from coopcli.fileio import atomic_write
     from coopcli.simulation.io import tracks_table
@@ -410,6 +413,8 @@ def run_sweep(
                    save_tracks_dir=save_tracks_dir, simulate=run_fn is None)
     t0 = time.perf_counter()
     runs = expand(spec)
+    from coopcli.experiments.store import ResultsStore  # the parent's only: workers never load the store (or pandas)
+
     with _removed_if_unreachable(Path(store_path)), ResultsStore(store_path) as store:
         note = other_settings_note(store, spec)
         if note and notify is not None:
