@@ -46,3 +46,9 @@ def ballistic(v, a, dt):
     tau = select(v_new < 0.0, v / np.maximum(-a, like(a, A_FLOOR)), dt)
     v_new = np.maximum(v_new, like(v, 0.0))
     return like(v, 0.5) * (v + v_new) * tau, v_new
+
+
+def can_stop(v, d, b):
+    """A vehicle at v [m/s] can stop within d [m] braking at b [m/s^2]: v^2 <= 2 b d (numpy arrays of
+    any shared shape or the scalars of compiled kernels; d <= 0 only at v = 0)."""
+    return v * v <= 2.0 * b * d

@@ -36,7 +36,7 @@ from coopcli.compiled import njit
 from coopcli.models.gap_acceptance import reach_time, rule_accepts
 from coopcli.models.idm import idm_acceleration
 from coopcli.scene.cav import earliest_time_jit as _earliest
-from coopcli.scene.kinematics import ballistic
+from coopcli.scene.kinematics import ballistic, can_stop
 from coopcli.scene.perception import StepTables
 
 BIG = 1e9  # [m] "no obstacle" in masked minima
@@ -54,6 +54,7 @@ _idm = njit(cache=True, inline="always")(idm_acceleration)
 _reach = njit(cache=True, inline="always")(reach_time)
 _accepts = njit(cache=True, inline="always")(rule_accepts)
 _ballistic = njit(cache=True, inline="always")(ballistic)
+_can_stop = njit(cache=True, inline="always")(can_stop)
 
 
 class VehicleParams(NamedTuple):
@@ -438,7 +439,7 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
                         else:
                             acc = _accepts(d_stop_j * pf[b, i], v_judge[j], t_reach, t_need)
                         if not acc:
-                            if w_v[b, j] < V_STAND or (w_yields[b, j] and w_v[b, j] * w_v[b, j] <= 2.0 * vp_b[j] * d_stop_j):
+                            if w_v[b, j] < V_STAND or (w_yields[b, j] and _can_stop(w_v[b, j], d_stop_j, vp_b[j])):
                                 if w_release[b, i]:
                                     continue  # deadlock breaker: i goes, waiting vehicles wait
                                 dl_stand = True

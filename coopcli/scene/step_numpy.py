@@ -10,7 +10,7 @@ import numpy as np
 from coopcli.models.gap_acceptance import reach_time, rule_accepts
 from coopcli.models.idm import idm_acceleration
 from coopcli.scene.cav import earliest_arrival
-from coopcli.scene.kinematics import ballistic
+from coopcli.scene.kinematics import ballistic, can_stop
 from coopcli.scene.perception import StepTables
 from coopcli.scene.step import BIG, ENTRY_SLACK, V_STAND, Maneuver, StepConsts, VehicleParams, World
 
@@ -84,8 +84,8 @@ def step_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
         accept = np.where(cav[None, :, None, None], t_arr_j[:, None] >= tt[:, :, None], accept)
     pick = (release[:, None, :] & ~release[:, :, None])[..., None]  # everyone waits for the breaker's pick
     # j counts as standing when it stands, or yields and can still stop before its line at b (step.V_STAND)
-    can_stop = v[..., None] ** 2 <= 2.0 * vp.b[None, :, None] * d_stop_j  # (B, N, Z)
-    standing = ((v < V_STAND)[..., None] | (yields_prev[..., None] & can_stop))[:, None]
+    stoppable = can_stop(v[..., None], d_stop_j, vp.b[None, :, None])  # (B, N, Z)
+    standing = ((v < V_STAND)[..., None] | (yields_prev[..., None] & stoppable))[:, None]
     refuse = ask & ~pick & ~accept & ~(release[:, :, None, None] & standing)
     stop_in = np.any(open_ & (inside_j[:, None] | pick), axis=2)  # (B, N, Z)
     edge = ~before_i & (v < V_STAND)[..., None] & (d_stop_i >= -ENTRY_SLACK) & (rear[..., None] <= i_target)
