@@ -47,14 +47,12 @@ def urgency_features(idx: SceneIndex, st: SceneState) -> np.ndarray:
     ahead = idx.rz_valid[r] & (idx.rz_target[r] > front[:, None])
     stop = np.where(ahead, idx.rz_stop[r], np.inf).min(axis=1)  # (N,) stop line of the next zone
     d_stop = np.minimum(stop - front, D_STOP_CAP)
-    # on[i, j]: vehicle j is on i's path, at p[i, j] in i's arc length
-    ri, rj = r[:, None], r[None, :]
-    sj = st.s[None, :]
-    on = idx.sh_valid[ri, rj] & (idx.sh_lo[ri, rj] <= sj) & (sj <= idx.sh_hi[ri, rj])
-    on &= valid[:, None] & valid[None, :] & ~np.eye(st.n, dtype=bool)
-    p = sj + idx.sh_off[ri, rj]
-    n_lead = np.sum(on & (p > st.s[:, None]) & (p - hl[None, :] < stop[:, None]), axis=1)
-    n_foll = np.sum(on & (p < st.s[:, None]), axis=1)
+    # on[i, j, k]: vehicle j is on i's path in stretch k, at p[i, j, k] in i's arc length
+    on, p = idx.on_path(r[:, None], r[None, :], st.s[None, :])
+    on &= (valid[:, None] & valid[None, :] & ~np.eye(st.n, dtype=bool))[..., None]
+    si, stop_i, hl_j = st.s[:, None, None], stop[:, None, None], hl[None, :, None]
+    n_lead = np.sum(np.any(on & (p > si) & (p - hl_j < stop_i), axis=-1), axis=1)
+    n_foll = np.sum(np.any(on & (p < si), axis=-1), axis=1)
     x = np.stack([d_stop, st.v, n_lead, n_foll], axis=1).astype(float)
     return np.where(valid[:, None], x, 0.0)
 

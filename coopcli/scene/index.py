@@ -3,7 +3,8 @@
 R routes, Z zones. Route geometry on a uniform grid of `ds` metres padded to M samples (so a
 batch of (route, s) lookups is one gather); per route its zones sorted by stop line, padded to
 Zr; per route pair the zones where they conflict (padded to Kp); per route pair the part of
-one route that the other drives too (same lane ahead, or a shared downstream lane after a merge).
+one route that the other drives too (same lane ahead, or a shared downstream lane after a merge; a pair
+may share several stretches at different offsets).
 
 Conflict: two routes conflict in a zone when both pass it and they start at different entries
 (routes of the same entry never conflict, see ConflictZone). prio[z, a, b]: route a has right
@@ -17,8 +18,9 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from coopcli.geometry.polyline import project
+from coopcli.geometry.polyline import project, wrap_angle
 from coopcli.map.scenario import ScenarioMap
 
 T = TypeVar("T")
@@ -27,6 +29,9 @@ HOLD_CLEARANCE = 6.0  # [m] car length plus stop margin: a zone line closer than
 # zone's target line is held at the previous zone's stop line
 NO_ZONE = 1e9  # [m] nz_stop / nz_target where no zone is ahead (finite, so products with masks stay finite)
 SHARED_SEPARATION = 2.5  # [m] centrelines closer than this count as one lane for car following
+SHARED_LATERAL = 1.0  # [m] a centreline point this close to another route's centreline is on its lane...
+SHARED_HEADING = 0.5  # [rad] ...if the headings differ by less than this (else it crosses it)
+SHARED_MIN = 2.0  # [m] shorter common runs are crossings, not a shared lane
 HEADING_LOOKAHEAD = 100.0
 GRID_PAD = 32  # grid samples appended to every row, so that index + (front offset) stays in the row
 COLLISION_DS = 0.25  # [m] step of the nearest-sample pose grid of the collision check
@@ -48,8 +53,10 @@ class SceneIndex:
     rp_hold_a (R, R, Kp) [m]: where a vehicle on a that must not enter the zone halts: the zone's
     stop line, or the stop line of the zone before it when halting at this one would leave a car
     standing inside that one (chains of adjacent zones: "don't block the box").
-    sh_valid (R, R) bool, sh_lo / sh_hi (R, R) [m], sh_off (R, R) [m]: a vehicle on route b at
-    s_b with sh_lo[a, b] <= s_b <= sh_hi[a, b] is on route a's path at s_a = s_b + sh_off[a, b].
+    sh_valid (R, R, S) bool, sh_lo / sh_hi (R, R, S) [m], sh_off (R, R, S) [m]: the S stretches where
+    route b runs on route a's path (a pair has up to S, each at its own offset; slot 0 the longest):
+    a vehicle on b at s_b with sh_lo[a, b, k] <= s_b <= sh_hi[a, b, k] is on a's path at
+    s_a = s_b + sh_off[a, b, k].
     nz_stop / nz_target / nz_valid (R, M): for a front bumper at grid sample m of the route, the
     stop and target line of the next zone (the first whose target line is ahead) and whether there is one.
     zone_ids (Z,), route_ids (R,). s_exit (R,) [m]: each route's exit border.
@@ -176,6 +183,23 @@ class SceneIndex:
         i = np.clip(np.rint(s / self.ds), 0, m - 1).astype(np.intp)
         return table[route, i]
 
+    def on_path(self, ra: np.ndarray, rb: np.ndarray, s_b: np.ndarray,
+                margin: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """`on_shared` for vehicles on routes rb at s_b [m] seen from routes ra (broadcast together)."""
+        return on_shared(self.sh_valid[ra, rb], self.sh_lo[ra, rb], self.sh_hi[ra, rb], self.sh_off[ra, rb], s_b, margin)
+
+
+def on_shared(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, off: np.ndarray, s_b: np.ndarray,
+              margin: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Where a vehicle on route b at s_b [m] (...) is on route a's path: on (..., S) it lies in the
+    pair's stretch k (its bounds widened by margin [m], e.g. its half length), pos (..., S) [m] its
+    position in a's frame. valid, lo, hi, off (..., S): the pair's `SceneIndex.sh_*` rows. The one
+    place a position is carried into another route's frame (the step's compiled leader search
+    reads the same tables)."""
+    s = np.asarray(s_b, dtype=np.float64)[..., None]
+    mg = np.asarray(margin, dtype=np.float64)[..., None]
+    return valid & (lo - mg <= s) & (s <= hi + mg), s + off
+
 
 def build_scene_index(m: ScenarioMap, ds: float = 0.5) -> SceneIndex:
     """Precompute the arrays of a scenario map (pure; a few ms for a typical map)."""
@@ -224,7 +248,7 @@ def build_scene_index(m: ScenarioMap, ds: float = 0.5) -> SceneIndex:
                 else:
                     c = entry[a] != entry[b]
                 # b drives a's lane through the whole zone: follower/leader, not a conflict
-                through = sh_valid[a, b] and sh_core[a, b, 0] <= stop[z, b] and target[z, b] <= sh_core[a, b, 1]
+                through = np.any(sh_valid[a, b] & (sh_core[a, b, :, 0] <= stop[z, b]) & (target[z, b] <= sh_core[a, b, :, 1]))
                 conflict[z, a, b] = c and a != b and not through
     conflict &= conflict.transpose(0, 2, 1)
     n_zr = max([len(x) for x in per_route] + [1])
@@ -289,21 +313,21 @@ def _max_change_ahead(h: np.ndarray, w: int) -> np.ndarray:
     return np.maximum(win.max(axis=1) - h, h - win.min(axis=1))
 
 
-def _shared_paths(m: ScenarioMap) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """For each route pair (a, b) the longest stretch of b that runs on a's lanes, with the offset
-    (returns valid, lo, hi, off, and core (R, R, 2): the stretch on common lanes before `_widen`).
+def _shared_paths(m: ScenarioMap) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For each route pair (a, b) the stretches of b that run on a's path, each at its own offset
+    (returns valid, lo, hi, off (R, R, S) and core (R, R, S, 2): each stretch before `_widen`).
 
-    Per common lane: b's arc-length range on it and the offset s_a - s_b found by projecting the
-    middle of b's range onto a. Lanes with the same offset (within 0.5 m) form one stretch; the
-    longest stretch wins. A route shares all of itself with itself at offset 0.
+    Common lanes: per lane, b's arc-length range on it and the offset s_a - s_b found by projecting
+    the middle of b's range onto a; lanes with the same offset (within 0.5 m) form one stretch. Common
+    geometry on other lanes (the connecting roads of one junction overlap, as on roundabouts):
+    runs of b's centreline within SHARED_LATERAL of a's, heading alike, at a steady offset, at least
+    SHARED_MIN long, that no lane stretch at that offset covers. Two stretches of one pair differ in
+    offset: a U-turn round a ring shares the ring with another route twice. Slot 0 is the longest
+    lane stretch (or the longest run where no lane is common). A route shares all of itself with
+    itself at offset 0.
     """
     routes = m.routes
     n = len(routes)
-    valid = np.zeros((n, n), dtype=bool)
-    lo = np.zeros((n, n))
-    hi = np.zeros((n, n))
-    off = np.zeros((n, n))
-    core = np.zeros((n, n, 2))
     ranges = []
     for r in routes:
         d = {}
@@ -312,38 +336,85 @@ def _shared_paths(m: ScenarioMap) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
             if len(sel):
                 d[lane] = (float(sel.min()), float(sel.max()))
         ranges.append(d)
+    trees = [cKDTree(r.centerline) for r in routes]
+    found: dict[tuple[int, int], list[tuple[float, float, float, float, float]]] = {}
     for a, ra in enumerate(routes):
         for b, rb in enumerate(routes):
             if a == b:
-                valid[a, b], lo[a, b], hi[a, b] = True, 0.0, ra.length
-                core[a, b] = 0.0, ra.length
+                found[a, b] = [(0.0, 0.0, ra.length, 0.0, ra.length)]
                 continue
-            common = set(ranges[a]) & set(ranges[b])
-            groups: list[list[float]] = []  # [offset, lo_b, hi_b, total length]
-            for lane in sorted(common):  # sorted: set order of str ids varies between processes
-                b0, b1 = ranges[b][lane]
-                a0, a1 = ranges[a][lane]
-                mid = np.interp(0.5 * (b0 + b1), rb.s, np.arange(len(rb.s)))
-                p = rb.centerline[int(round(mid))][None]
-                sa, lat = project(ra.centerline, ra.s, p)
-                if abs(lat[0]) > 1.0:
-                    continue
-                o = float(sa[0] - rb.s[int(round(mid))])
-                l0, l1 = max(b0, a0 - o), min(b1, a1 - o)
-                if l1 <= l0:
-                    continue
-                for g in groups:
-                    if abs(g[0] - o) < 0.5:
-                        g[1], g[2], g[3] = min(g[1], l0), max(g[2], l1), g[3] + (l1 - l0)
-                        break
-                else:
-                    groups.append([o, l0, l1, l1 - l0])
-            if groups:
-                g = max(groups, key=lambda x: x[3])
-                l0, l1 = _widen(ra, rb, g[1], g[2])
-                valid[a, b], off[a, b], lo[a, b], hi[a, b] = True, g[0], l0, l1
-                core[a, b] = g[1], g[2]
+            groups = _lane_groups(ra, rb, ranges[a], ranges[b])
+            stretches = [(o, *_widen(ra, rb, l0, l1), l0, l1) for o, l0, l1 in groups]
+            for o, l0, l1 in _geometric_runs(ra, rb, trees[a]):
+                if not any(abs(o - x[0]) < 0.5 and l0 <= x[2] and x[1] <= l1 for x in stretches):
+                    stretches.append((o, *_widen(ra, rb, l0, l1), l0, l1))
+            if stretches:
+                found[a, b] = stretches
+    n_s = max(len(x) for x in found.values())
+    valid = np.zeros((n, n, n_s), dtype=bool)
+    lo = np.zeros((n, n, n_s))
+    hi = np.zeros((n, n, n_s))
+    off = np.zeros((n, n, n_s))
+    core = np.zeros((n, n, n_s, 2))
+    for (a, b), stretches in found.items():
+        for k, (o, w0, w1, l0, l1) in enumerate(stretches):
+            valid[a, b, k], off[a, b, k], lo[a, b, k], hi[a, b, k] = True, o, w0, w1
+            core[a, b, k] = l0, l1
     return valid, lo, hi, off, core
+
+
+def _lane_groups(ra, rb, ranges_a: dict, ranges_b: dict) -> list[tuple[float, float, float]]:
+    """b's stretches on lanes it has in common with a: (offset, lo_b, hi_b), longest first."""
+    groups: list[list[float]] = []  # [offset, lo_b, hi_b, total length]
+    for lane in sorted(set(ranges_a) & set(ranges_b)):  # sorted: set order of str ids varies between processes
+        b0, b1 = ranges_b[lane]
+        a0, a1 = ranges_a[lane]
+        mid = np.interp(0.5 * (b0 + b1), rb.s, np.arange(len(rb.s)))
+        p = rb.centerline[int(round(mid))][None]
+        sa, lat = project(ra.centerline, ra.s, p)
+        if abs(lat[0]) > 1.0:
+            continue
+        o = float(sa[0] - rb.s[int(round(mid))])
+        l0, l1 = max(b0, a0 - o), min(b1, a1 - o)
+        if l1 <= l0:
+            continue
+        for g in groups:
+            if abs(g[0] - o) < 0.5:
+                g[1], g[2], g[3] = min(g[1], l0), max(g[2], l1), g[3] + (l1 - l0)
+                break
+        else:
+            groups.append([o, l0, l1, l1 - l0])
+    groups.sort(key=lambda g: -g[3])  # stable: of equally long stretches the first lane's first
+    return [(g[0], g[1], g[2]) for g in groups]
+
+
+def _geometric_runs(ra, rb, tree_a: cKDTree) -> list[tuple[float, float, float]]:
+    """Runs of b's centreline points that lie on a's path: (offset, lo_b, hi_b), longest first. A point
+    is on it within SHARED_LATERAL of a's nearest centreline point with the heading within
+    SHARED_HEADING; a run ends where the offset jumps by more than 0.5 m; its offset is that of its
+    middle point projected onto a."""
+    d, k = tree_a.query(rb.centerline, distance_upper_bound=SHARED_LATERAL)
+    near = np.isfinite(d)
+    if not near.any():
+        return []
+    kk = np.where(near, k, 0)
+    dh = np.abs(wrap_angle(ra.heading[kk] - rb.heading))
+    on = near & (dh < SHARED_HEADING)
+    o = ra.s[kk] - rb.s
+    cut = np.ones(len(on), dtype=bool)  # cut[i]: a run cannot go on from point i - 1 to point i
+    cut[1:] = ~on[:-1] | (np.abs(np.diff(o)) > 0.5)
+    runs = []
+    starts = np.nonzero(on & cut)[0]
+    for i0 in starts:
+        i1 = i0
+        while i1 + 1 < len(on) and on[i1 + 1] and not cut[i1 + 1]:
+            i1 += 1
+        if rb.s[i1] - rb.s[i0] >= SHARED_MIN:
+            mid = (i0 + i1) // 2
+            sa, _ = project(ra.centerline, ra.s, rb.centerline[mid][None])
+            runs.append((float(sa[0] - rb.s[mid]), float(rb.s[i0]), float(rb.s[i1])))
+    runs.sort(key=lambda r: r[1] - r[2])
+    return runs
 
 
 def _widen(ra, rb, lo: float, hi: float) -> tuple[float, float]:

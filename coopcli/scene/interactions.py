@@ -30,8 +30,9 @@ def assumed_routes(idx: SceneIndex, st: SceneState) -> tuple[np.ndarray, np.ndar
     n_r = idx.n_routes
     r_now = st.route
     # s_c[i, c]: vehicle i's s on candidate route c, where c runs through i's position
-    on = idx.sh_valid[:, r_now].T & (idx.sh_lo[:, r_now].T <= st.s[:, None]) & (st.s[:, None] <= idx.sh_hi[:, r_now].T)
-    s_c = st.s[:, None] + idx.sh_off[:, r_now].T
+    # (routes of one entry share one stretch, their common start: slot 0)
+    on, s_c = idx.on_path(np.arange(n_r)[None, :], r_now[:, None], st.s[:, None])
+    on, s_c = on[..., 0], s_c[..., 0]
     cand = st.candidate_routes & on & ~st.is_cav[:, None]
     cand[np.arange(st.n), r_now] = True
     # ahead[i, c]: zones of route c whose target line is still ahead of vehicle i
@@ -54,7 +55,7 @@ class Interactions:
     Only entries of zones neither vehicle had left at the start are listed.
     Padding entries have c_stop_i = c_target_i = c_hold_i = c_pass_j = -PAD and c_stop_j_c = +PAD
     (finite, so that masked sums stay finite), so every test on them is False without a mask.
-    Leader candidates (K = Lm): l_j; l_lo / l_hi [m] the stretch of j's route on i's path,
+    Leader candidates (K = Lm), one per vehicle j and stretch of its route on i's path: l_j; l_lo / l_hi [m] the stretch,
     widened by j's half length (j leads while any part of it is on the stretch; padding: lo = +inf); l_off [m]: s_j + l_off is j's position in i's frame; l_half_sum [m]
     half lengths of i and j; l_valid.
     route (N,), s0 (N,): the routes used and the start positions on them.
@@ -131,13 +132,14 @@ def build_interactions(idx: SceneIndex, st: SceneState) -> Interactions:
     def val(a: np.ndarray, pad: float) -> np.ndarray:
         return np.where(cv, a, pad)[..., None].astype(VALUE_DTYPE)
 
-    # leader candidates: j's route runs on i's path somewhere, except vehicles already on i's path
-    # behind i (nobody overtakes on one lane, so they never lead i)
-    sj0 = s0[None, :]
-    on_path = (idx.sh_lo[ri, rj] - hl[None, :] <= sj0) & (sj0 <= idx.sh_hi[ri, rj] + hl[None, :])
-    behind = on_path & (sj0 + idx.sh_off[ri, rj] <= s0[:, None])
-    lrows, lcols, lv = _pad_rows(idx.sh_valid[ri, rj] & ok & ~behind)
-    lg = (route[lrows], route[lcols])
+    # leader candidates (j, k): j's route runs on i's path in stretch k, except where j is already on
+    # it behind i (nobody overtakes on one lane, so there it never leads i)
+    n_s = idx.sh_valid.shape[-1]
+    on, pos = idx.on_path(ri, rj, s0[None, :], hl[None, :])
+    behind = on & (pos <= s0[:, None, None])
+    lrows, lcols, lv = _pad_rows((idx.sh_valid[ri, rj] & ok[..., None] & ~behind).reshape(n, n * n_s))
+    lj, lk = lcols // n_s, lcols % n_s
+    lg = (route[lrows], route[lj], lk)
     chain = np.where(cv, idx.rp_stop_a[g] - idx.rp_hold_a[g], 0.0)[..., None].astype(VALUE_DTYPE)
     return Interactions(
         route=route,
@@ -152,11 +154,11 @@ def build_interactions(idx: SceneIndex, st: SceneState) -> Interactions:
         c_j_prio=(idx.rp_prio_ba[g] & cv)[..., None],
         c_nc=(st.nc[rows, cj] & cv)[..., None],
         c_valid=cv[..., None],
-        l_j=lcols,
-        l_lo=np.where(lv, idx.sh_lo[lg] - hl[lcols], np.inf)[..., None].astype(VALUE_DTYPE),
-        l_hi=np.where(lv, idx.sh_hi[lg] + hl[lcols], -np.inf)[..., None].astype(VALUE_DTYPE),
+        l_j=lj,
+        l_lo=np.where(lv, idx.sh_lo[lg] - hl[lj], np.inf)[..., None].astype(VALUE_DTYPE),
+        l_hi=np.where(lv, idx.sh_hi[lg] + hl[lj], -np.inf)[..., None].astype(VALUE_DTYPE),
         l_off=np.where(lv, idx.sh_off[lg], 0.0)[..., None].astype(VALUE_DTYPE),
-        l_half_sum=(hl[lrows] + hl[lcols])[..., None].astype(VALUE_DTYPE),
+        l_half_sum=(hl[lrows] + hl[lj])[..., None].astype(VALUE_DTYPE),
         l_valid=lv[..., None],
         pz_zone=pz_zone,
         pz_valid=pz_valid,

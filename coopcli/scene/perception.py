@@ -70,7 +70,7 @@ def _build_map_tables(idx: SceneIndex) -> MapTables:
 @dataclass(frozen=True)
 class Perception:
     """conflict[i, j, z], j_prio[i, j, z] (N, N, Z) bool; j_stop, j_target (N, Z) [m] in j's frame;
-    i_stop, i_target, i_hold (N, Z) [m] own lines; leader tables (N, N): l_valid, l_lo, l_hi, l_off [m]."""
+    i_stop, i_target, i_hold (N, Z) [m] own lines; leader tables (N, N, S) per stretch: l_valid, l_lo, l_hi, l_off [m]."""
 
     conflict: np.ndarray
     j_prio: np.ndarray
@@ -88,9 +88,11 @@ class Perception:
 def perceive(idx: SceneIndex, mt: MapTables, route: np.ndarray, s: np.ndarray, valid: np.ndarray) -> Perception:
     """The tables for vehicles on `route` (N,) at centre arc lengths s (N,), valid (N,)."""
     n = len(route)
-    # cand[j, c]: j may still take route c (same entry, c runs through j's position)
-    lo, hi, off = idx.sh_lo[:, route].T, idx.sh_hi[:, route].T, idx.sh_off[:, route].T  # (N, R)
-    cand = mt.same_entry[route] & idx.sh_valid[:, route].T & (lo <= s[:, None]) & (s[:, None] <= hi)
+    # cand[j, c]: j may still take route c (same entry, c runs through j's position; routes of one
+    # entry share one stretch, their common start: slot 0)
+    on, _ = idx.on_path(np.arange(idx.n_routes)[None, :], route[:, None], s[:, None])  # (N, R, S)
+    cand = mt.same_entry[route] & on[..., 0]
+    off = idx.sh_off[:, route, 0].T  # (N, R)
     cand[np.arange(n), route] = True
     cand &= valid[:, None]
     cf = cand.astype(np.float64)
@@ -112,7 +114,7 @@ def perceive(idx: SceneIndex, mt: MapTables, route: np.ndarray, s: np.ndarray, v
     return Perception(
         conflict=conflict, j_prio=j_prio, j_stop=j_stop, j_target=j_target,
         i_stop=mt.own_stop[route], i_target=mt.own_target[route], i_hold=mt.own_hold[route],
-        l_valid=idx.sh_valid[ri, rj] & pair, l_lo=idx.sh_lo[ri, rj], l_hi=idx.sh_hi[ri, rj],
+        l_valid=idx.sh_valid[ri, rj] & pair[..., None], l_lo=idx.sh_lo[ri, rj], l_hi=idx.sh_hi[ri, rj],
         l_off=idx.sh_off[ri, rj],
     )
 
@@ -121,8 +123,9 @@ class StepTables(NamedTuple):
     """The map as the step reads it (a NamedTuple of arrays: numba takes it as one argument).
 
     Own lines: own_stop, own_target, own_hold (R, Z) [m] (-FAR: zone not on the route), on_zone (R, Z),
-    v_cap (R,) [m/s]. Shared paths (car following), indexed [route of i, route of j]: sh_valid (R, R),
-    sh_lo, sh_hi, sh_off (R, R) [m]. Speed limits: grid_vmax (R, M) [m/s] on the grid of step ds [m].
+    v_cap (R,) [m/s]. Shared paths (car following), indexed [route of i, route of j, stretch]: sh_valid
+    (R, R, S), sh_lo, sh_hi, sh_off (R, R, S) [m] (`SceneIndex.sh_*`). Speed limits: grid_vmax (R, M)
+    [m/s] on the grid of step ds [m].
     Perception (`perceive` as lookups): a vehicle on route r at s lies in region k of r (its position
     among the sorted breakpoints bp[r, :n_bp[r]] of the shared stretches: 2 m for the open interval
     before breakpoint m, 2 m + 1 at it), region_set[r, k] is the set u of routes it may still take;
@@ -164,9 +167,10 @@ def _build_step_tables(idx: SceneIndex, mt: MapTables) -> StepTables:
     n_r = idx.n_routes
     n_z = mt.own_stop.shape[1]
     # routes c another vehicle on r may take where c's shared stretch [lo, hi] (r's frame) holds it
-    may = mt.same_entry & idx.sh_valid.T  # may[r, c]
+    # (routes of one entry share one stretch, their common start: slot 0)
+    may = mt.same_entry & idx.sh_valid[..., 0].T  # may[r, c]
     may[np.arange(n_r), np.arange(n_r)] = False  # its own route is always in the set
-    lo, hi = idx.sh_lo.T, idx.sh_hi.T  # [r, c]
+    lo, hi = idx.sh_lo[..., 0].T, idx.sh_hi[..., 0].T  # [r, c]
     bps = [np.unique(np.concatenate([lo[r, may[r]], hi[r, may[r]]])) for r in range(n_r)]
     m_bp = max([len(b) for b in bps] + [1])
     bp = np.full((n_r, m_bp), np.inf)
@@ -212,7 +216,7 @@ def _build_step_tables(idx: SceneIndex, mt: MapTables) -> StepTables:
     conflict_any = np.zeros((n_r, n_r, n_z), dtype=bool)
     for r in range(n_r):
         conflict_any[:, r] = conflict_u[:, np.unique(region_set[r]), :].any(axis=1)
-    off = idx.sh_off.T[r_u]  # (U, R): s_c = s + off[u, c]
+    off = idx.sh_off[..., 0].T[r_u]  # (U, R): s_c = s + off[u, c]
     through = cand_u[:, :, None] & mt.on_zone[None]  # (U, R, Z)
     st = np.where(through, mt.own_stop[None] - off[:, :, None], np.inf).min(axis=1)
     tg = np.where(through, mt.own_target[None] - off[:, :, None], -np.inf).max(axis=1)

@@ -298,6 +298,8 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     tb_sh_hi = tb.sh_hi
     tb_sh_lo = tb.sh_lo
     tb_sh_off = tb.sh_off
+    tb_sh_valid = tb.sh_valid
+    n_sh = tb_sh_valid.shape[2]
     tb_stop_u = tb.stop_u
     tb_target_u = tb.target_u
     tb_v_cap = tb.v_cap
@@ -346,13 +348,16 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
             for e in range(vp_lead_n[i]):  # ascending j: the first minimum as over all vehicles
                 j = vp_lead_j[i, e]
                 rj = route[j]
-                if w_valid[b, i] and w_valid[b, j] and (tb_sh_lo[ri, rj] - hl[j] <= w_s[b, j]) and (w_s[b, j] <= tb_sh_hi[ri, rj] + hl[j]):
-                    pos = w_s[b, j] + tb_sh_off[ri, rj]
-                    if pos > w_s[b, i]:
-                        g = pos - w_s[b, i] - hl[i] - hl[j]
-                        if g < best:
-                            best = g
-                            bj = j
+                if not (w_valid[b, i] and w_valid[b, j]):
+                    continue
+                for q in range(n_sh):  # each stretch of j's route on i's path
+                    if tb_sh_valid[ri, rj, q] and (tb_sh_lo[ri, rj, q] - hl[j] <= w_s[b, j]) and (w_s[b, j] <= tb_sh_hi[ri, rj, q] + hl[j]):
+                        pos = w_s[b, j] + tb_sh_off[ri, rj, q]
+                        if pos > w_s[b, i]:
+                            g = pos - w_s[b, i] - hl[i] - hl[j]
+                            if g < best:
+                                best = g
+                                bj = j
             d_lead[i] = best
             jl[i] = bj
             w_lead[b, i] = bj if best < 0.5 * BIG else -1

@@ -10,6 +10,7 @@ import numpy as np
 from coopcli.models.gap_acceptance import reach_time, rule_accepts
 from coopcli.models.idm import idm_acceleration
 from coopcli.scene.cav import earliest_arrival
+from coopcli.scene.index import on_shared
 from coopcli.scene.kinematics import ballistic, can_stop
 from coopcli.scene.perception import StepTables
 from coopcli.scene.step import BIG, ENTRY_SLACK, V_STAND, Maneuver, StepConsts, VehicleParams, World
@@ -38,11 +39,11 @@ def step_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     pair = valid[:, :, None] & valid[:, None, :] & ~np.eye(n, dtype=bool)[None]  # (B, N, N)
     # leaders: gap_m[b, i, j] bumper gap to j ahead of i on i's path
     ri, rj = route[:, None], route[None, :]
-    sj = s[:, None, :]
-    on = pair & tb.sh_valid[ri, rj] & (tb.sh_lo[ri, rj] - hl[None, :] <= sj) & (sj <= tb.sh_hi[ri, rj] + hl[None, :])
-    pos = sj + tb.sh_off[ri, rj]
-    on &= pos > s[:, :, None]
-    gap_m = np.where(on, pos - s[:, :, None] - hl[None, :, None] - hl[None, None, :], BIG)
+    on, pos = on_shared(tb.sh_valid[ri, rj], tb.sh_lo[ri, rj], tb.sh_hi[ri, rj], tb.sh_off[ri, rj], s[:, None, :],
+                        hl[None, :])  # (B, N, N, S): per stretch of j's route on i's path
+    on &= pair[..., None] & (pos > s[:, :, None, None])
+    gap_m = np.where(on, pos - s[:, :, None, None] - hl[None, :, None, None] - hl[None, None, :, None], BIG)
+    gap_m = gap_m.min(axis=3)
     jl = gap_m.argmin(axis=2)  # (B, N)
     d_lead = np.take_along_axis(gap_m, jl[..., None], axis=2)[..., 0]
     has_lead = d_lead < 0.5 * BIG

@@ -96,7 +96,7 @@ def _neighbour_lists(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...
     n = len(route)
     ar = np.arange(n)
     other = ar[:, None] != ar[None, :]
-    can_lead = tb.sh_valid[route[:, None], route[None, :]] & other  # (N, N)
+    can_lead = tb.sh_valid[route[:, None], route[None, :]].any(axis=-1) & other  # (N, N)
     lead_j, lead_n = _padded_rows(can_lead)
     n_q = tb.route_zones.shape[1]
     z = tb.route_zones[route]  # (N, Q) zone q of i's route

@@ -67,11 +67,11 @@ def gap_ok(idx: SceneIndex, r: int, s: float, v: float, hl: float, routes: np.nd
     the vehicle behind keeps s0 + headway * its speed, on every shared path (others: arrays (K,))."""
     if len(routes) == 0:
         return True
-    on = idx.sh_valid[r, routes] & (idx.sh_lo[r, routes] - hls <= ss) & (ss <= idx.sh_hi[r, routes] + hls)
-    d = ss + idx.sh_off[r, routes] - s  # other's centre ahead of ours in our frame
-    bumper = np.abs(d) - hl - hls
+    on, pos = idx.on_path(r, routes, ss, hls)  # (K, S)
+    d = pos - s  # other's centre ahead of ours in our frame
+    bumper = np.abs(d) - hl - hls[:, None]
     ahead_bad = (d >= 0) & (bumper < s0 + headway * v)
-    behind_bad = (d < 0) & (bumper < s0 + headway * vs)
+    behind_bad = (d < 0) & (bumper < s0 + headway * vs[:, None])
     return not bool(np.any(on & (ahead_bad | behind_bad)))
 
 

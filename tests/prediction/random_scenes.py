@@ -18,13 +18,10 @@ B_COMFORT = 2.0  # [m/s^2] initial states can stop before their first stop line 
 def _fits(idx: SceneIndex, r: np.ndarray, s: np.ndarray, v: np.ndarray, k: int) -> bool:
     """Vehicle k keeps a safe gap (2 m + 1.5 s * follower speed) to every vehicle on a shared path."""
     for i, j in [(k, j) for j in range(k)] + [(j, k) for j in range(k)]:
-        if not idx.sh_valid[r[i], r[j]]:
-            continue
-        if not (idx.sh_lo[r[i], r[j]] - LENGTH <= s[j] <= idx.sh_hi[r[i], r[j]] + LENGTH):
-            continue
-        d = s[j] + idx.sh_off[r[i], r[j]] - s[i]
-        if abs(d) < LENGTH + 0.5 or (d >= 0 and d - LENGTH < 2.0 + 1.5 * v[i]):
-            return False
+        on, pos = idx.on_path(r[i], r[j], s[j], LENGTH)
+        for d in pos[on] - s[i]:
+            if abs(d) < LENGTH + 0.5 or (d >= 0 and d - LENGTH < 2.0 + 1.5 * v[i]):
+                return False
     return True
 
 
@@ -62,7 +59,7 @@ def random_state(m: ScenarioMap, idx: SceneIndex, rng: np.random.Generator, n: i
         for i in np.nonzero(~is_cav)[0]:
             # an HDV may take any route of its entry that runs through its position
             for c in np.nonzero(entry == entry[r[i]])[0]:
-                if idx.sh_valid[c, r[i]] and idx.sh_lo[c, r[i]] <= s[i] <= idx.sh_hi[c, r[i]]:
+                if idx.on_path(c, r[i], s[i])[0][0]:  # routes of one entry: one stretch
                     cand[i, c] = True
         st = make_state(r, s, v, len(routes), is_cav=is_cav, candidate_routes=cand, length=LENGTH)
         # HDVs are predicted on their assumed route: keep the spacing valid there too

@@ -146,15 +146,30 @@ def test_a_follower_never_passes_its_leader(scene):
     assert not pred.collision[0]
 
 
+@pytest.mark.parametrize("cav", [False, True])
+def test_a_u_turn_follows_a_vehicle_where_their_routes_share_the_ring_a_second_time(cav):
+    # openDD rdb1: E2-X2 and E3-X3 both go round the ring; E3-X3's end of the ring is E2-X2's start of it
+    # (offset +22.9 m), besides the stretch where E2-X2's end is E3-X3's start (-61.9 m)
+    m = S.shipped("real/opendd/rdb1")
+    rid = m.route_index()
+    pred, idx, st = S.run(m, [("E3-X3", 75.0, 0.0), ("E2-X2", 70.0, 8.0)], is_cav=[cav, cav])
+    a, b = rid["E2-X2"], rid["E3-X3"]
+    on, pos = idx.on_path(a, b, pred.s[0, 0])  # the leader's position on the follower's path (T, S)
+    assert on[0, 1] and not on[0, 0]
+    gap = pos[:, 1] - pred.s[0, 1] - 4.5
+    assert gap[on[:, 1]].min() > 1.0
+    assert not pred.collision[0]
+
+
 def test_merging_vehicle_follows_on_the_shared_lane():
     m = S.merge()
     # the side vehicle merges in front of a far main-road vehicle; afterwards the main vehicle follows it
     pred, idx, st = S.run(m, [("side", S.s_before(m, "z0", "side", 5.0), 6.0),
                               ("main", S.s_before(m, "z0", "main", 100.0), V)])
     rm, rs = m.route_index()["main"], m.route_index()["side"]
-    on_main = pred.s[0, 0] >= idx.sh_lo[rm, rs]
+    on_main = pred.s[0, 0] >= idx.sh_lo[rm, rs, 0]
     assert on_main.any()
-    gap = pred.s[0, 0] + idx.sh_off[rm, rs] - pred.s[0, 1] - 4.5
+    gap = pred.s[0, 0] + idx.sh_off[rm, rs, 0] - pred.s[0, 1] - 4.5
     assert gap[on_main].min() > 1.0
     assert pred.zone_entry_t[0, 0, 0] < pred.zone_entry_t[0, 1, 0]
     assert not pred.collision[0]

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st_
 
 from coopcli.geometry.rectangles import corners, overlap, pair_overlap, pair_overlap_blocks, pairwise_overlap
+from coopcli.geometry.polyline import project, wrap_angle
 from coopcli.scene.index import build_scene_index
 from coopcli.scene.state import make_state
 
@@ -45,16 +46,39 @@ def test_shared_paths_of_a_merge_and_a_diverge():
     idx = build_scene_index(m)
     rid = m.route_index()
     a, b = rid["main"], rid["side"]
-    assert idx.sh_valid[a, b] and idx.sh_valid[b, a]
+    assert idx.sh_valid[a, b, 0] and idx.sh_valid[b, a, 0]
     # side at s is main at s + off on the shared lane
-    assert idx.sh_off[a, b] == pytest.approx(-idx.sh_off[b, a])
+    assert idx.sh_off[a, b, 0] == pytest.approx(-idx.sh_off[b, a, 0])
     xy_b, _ = idx.pose(np.array([b]), np.array([150.0]))
-    xy_a, _ = idx.pose(np.array([a]), np.array([150.0 + idx.sh_off[a, b]]))
+    xy_a, _ = idx.pose(np.array([a]), np.array([150.0 + idx.sh_off[a, b, 0]]))
     assert np.allclose(xy_a, xy_b, atol=0.3)
     assert idx.conflict[0, a, b]
     d = build_scene_index(S.same_entry())
-    assert d.sh_valid[0, 1] and d.sh_hi[0, 1] >= 100.0 and d.sh_hi[0, 1] < 110.0
+    assert d.sh_valid[0, 1, 0] and d.sh_hi[0, 1, 0] >= 100.0 and d.sh_hi[0, 1, 0] < 110.0
     assert not d.conflict.size
+
+
+def test_where_a_route_runs_on_another_one_s_lane_a_stretch_maps_it_there():
+    # on a roundabout the connecting roads of one junction overlap and a U-turn meets the same route
+    # twice on the ring: every point of b on a's lane (close, same heading) is in some stretch, at a's point
+    m = S.shipped("real/opendd/rdb1")
+    idx = build_scene_index(m)
+    n_two = 0
+    for a, ra in enumerate(m.routes):
+        for b, rb in enumerate(m.routes):
+            pts, s_b = rb.centerline[::4], rb.s[::4]
+            s_a, lat = project(ra.centerline, ra.s, pts)
+            dh = np.abs(wrap_angle(np.interp(s_a, ra.s, np.unwrap(ra.heading)) - rb.heading[::4]))
+            lane = (np.abs(lat) < 0.3) & (dh < 0.2) & (s_a > 1.0) & (s_a < ra.length - 1.0)
+            on, pos = idx.on_path(a, b, s_b)
+            xy, _ = idx.pose(np.full(pos.shape, a), pos)
+            hit = on & (np.hypot(*(xy - pts[:, None, :]).transpose(2, 0, 1)) < 0.5)
+            assert hit[lane].any(axis=1).all(), (ra.id, rb.id, s_b[lane & ~hit.any(axis=1)])
+            n_two += idx.sh_valid[a, b].sum() > 1
+    assert n_two >= 2
+    rid = m.route_index()
+    a, b = rid["E2-X2"], rid["E3-X3"]
+    assert np.allclose(sorted(idx.sh_off[a, b]), [-61.9, 22.9], atol=0.1)
 
 
 def test_rectangle_overlap_cases():

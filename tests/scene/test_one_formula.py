@@ -38,10 +38,6 @@ NAMES = re.compile(r"^_?(idm(_acc\w*)?|ballistic\w*|rule_accepts|reach_time|earl
 KNOWN = {
     ("ballistic", "coopcli/training/rollout_acc.py"): "torch: the differentiable rollout of MLP_acc training "
                                                       "needs the integration on autograd tensors",
-    ("leader search", "coopcli/planning/urgency.py"): "counts the vehicles on a path ahead / behind "
-                                                      "(MLP_urg's n_lead, n_foll), not the nearest leader",
-    ("leader search", "coopcli/simulation/scenario_sampling.py"): "spawn gaps to every vehicle on a shared path "
-                                                                 "(gap_ok), not the nearest leader",
 }
 
 
