@@ -2,23 +2,27 @@
 
     .venv/bin/python bench/planner.py [--maps main-road,roundabout-4] [--seconds 12] [--cav-share 1.0]
                                       [--sizes 5,10,20,40] [--planners opt,heur,fifo]
+                                      [--models models] [--budget K|auto]
 
 Scenes: for every map and vehicle count, one FIFO-driven simulated run (`simulate_run`, seed 0,
 `--cav-share` CAVs, default 100 %: the most CAV pairs, the hardest case) recorded every planner
 cycle (0.2 s) for `--seconds`; where the simulator cannot place that many vehicles (40 on the
 shipped maps), as many independent scenes of vehicles queued on every entry. Each planner then plans every recorded scene in order, its own
 previous plan fed back as `previous` (so OPT searches around its own P*_{k-1}, as in a run).
-Prediction model: the planner default (IDM + rule gap acceptance). A warm-up cycle per planner
+Prediction model: the planner default (IDM + rule gap acceptance), or with `--models DIR` the learned
+MLP_acc + MLP_gap (as `coop simulate --models`). A warm-up cycle per planner
 is not counted (numba's compile / cache load). Runs on ONE core: the script re-executes itself
 under `taskset -c 0` (BLAS/OpenMP pools at 1 thread).
 
 Calibration of OPT's deterministic anytime rule (`PlannerConfig.budget_predictions`): per planner
 and size, the cycle cost per predicted set (median over cycles of run time / sets: candidate
 generation and constraint extraction included) and the prediction count that fits the paper's
-200 ms cycle at that cost, floor(200 ms / cost).
+200 ms cycle at that cost, floor(200 ms / cost). With `--budget K` (or `auto`: that calibration, per
+planner and size) the same cycles are planned again under the budget and the table shows those.
 
 Prints a table and, as the LAST line, one JSON object
 `{"cycle_ms": {PLANNER: {"N10": {"p50": ms, "p99": ms, "max": ms}, ...}, ...},
+  "over_200ms": {PLANNER: {"N10": cycles, ...}}, "budget_used": {PLANNER: {"N10": K or null}},
   "ms_per_prediction": {PLANNER: {"N10": ms, ...}}, "budget_predictions": {PLANNER: {"N10": k, ...}}}`.
 """
 
@@ -91,17 +95,18 @@ def queued_scenes(m, idx, n: int, count: int, cav_share: float):
     return out
 
 
-def cycle_times(name: str, idx, states) -> tuple[list[float], list[int]]:
-    """Run time [ms] and predicted candidate sets of every cycle."""
+def cycle_times(name: str, idx, states, driver, budget: int | None) -> tuple[list[float], list[int]]:
+    """Run time [ms] and predicted candidate sets of every cycle (driver: the prediction model;
+    budget: OPT's deterministic anytime rule, `PlannerConfig.budget_predictions`)."""
 
     from coopcli.planning.planners import make_planner
-    from coopcli.planning.problem import PlanningProblem
+    from coopcli.planning.problem import PlannerConfig, PlanningProblem
 
-    planner = make_planner(name)
-    planner.plan(PlanningProblem(index=idx, state=states[0][1], t=-1.0))  # warm-up
+    planner = make_planner(name, PlannerConfig(budget_predictions=budget))
+    planner.plan(PlanningProblem(index=idx, state=states[0][1], t=-1.0, driver=driver))  # warm-up
     out, preds, previous = [], [], None
     for t, st in states:
-        plan = planner.plan(PlanningProblem(index=idx, state=st, t=t, previous=previous))
+        plan = planner.plan(PlanningProblem(index=idx, state=st, t=t, previous=previous, driver=driver))
         out.append(float(plan.run_ms))
         preds.append(int(plan.predictions))
         previous = plan
@@ -115,9 +120,24 @@ def main() -> None:
     ap.add_argument("--cav-share", type=float, default=1.0)
     ap.add_argument("--sizes", default=",".join(str(s) for s in SIZES))
     ap.add_argument("--planners", default=",".join(PLANNERS), help="registered names, variants too (opt+complete)")
+    ap.add_argument("--models", default=None, help="models folder (gap/, acc/): the learned prediction instead of "
+                                                   "IDM + rule gap acceptance (as coop simulate --models)")
+    ap.add_argument("--budget", default=None, help="OPT's deterministic anytime rule: K predictions per cycle, or "
+                                                   "'auto': each planner's own calibration (sets/200ms) at each size")
     args = ap.parse_args()
+    if args.budget not in (None, "auto") and not (args.budget.isdigit() and int(args.budget) >= 1):
+        ap.error(f"--budget must be a count >= 1 or auto, got {args.budget!r}")
     note = pin("0")
     import numpy as np
+
+    from coopcli.planning.problem import default_prediction_driver
+
+    if args.models:
+        from coopcli.experiments.runner import prediction_driver, prediction_models_setting
+
+        driver = prediction_driver(prediction_models_setting(args.models))
+    else:
+        driver = default_prediction_driver()
 
     sizes = [int(s) for s in args.sizes.split(",")]
     maps = [s.strip() for s in args.maps.split(",") if s.strip()]
@@ -125,30 +145,40 @@ def main() -> None:
     res: dict[str, dict[str, dict[str, float]]] = {p: {} for p in planners}
     per_pred: dict[str, dict[str, float]] = {p: {} for p in planners}
     budget: dict[str, dict[str, int]] = {p: {} for p in planners}
+    over: dict[str, dict[str, int]] = {p: {} for p in planners}
+    used: dict[str, dict[str, int | None]] = {p: {} for p in planners}
     print(f"planner cycle time [ms], {note}; maps {', '.join(maps)}, {args.seconds:g} s each, "
-          f"{args.cav_share:.0%} CAVs")
-    print(f"{'planner':12} {'N':>3} {'cycles':>6} {'p50':>8} {'p99':>8} {'max':>8} {'sets/cycle':>10} {'max sets':>8} "
-          f"{'ms/set':>7} {'sets/200ms':>10}")
+          f"{args.cav_share:.0%} CAVs; prediction {'learned (' + args.models + ')' if args.models else 'IDM + rule'}; "
+          f"budget {args.budget or 'none'}")
+    print(f"{'planner':12} {'N':>3} {'budget':>6} {'cycles':>6} {'p50':>8} {'p99':>8} {'max':>8} {'>200ms':>6} "
+          f"{'sets/cycle':>10} {'max sets':>8} {'ms/set':>7} {'sets/200ms':>10}")
     for n in sizes:
         t0 = time.perf_counter()
         got = [scenes(m, n, args.seconds, args.cav_share) for m in maps]
         sets = [(idx, st) for idx, st, _ in got]
         print(f"N={n}: scenes " + ", ".join(f"{m} {src}" for m, (_, _, src) in zip(maps, got)))
         for p in planners:
-            runs = [cycle_times(p, idx, st) for idx, st in sets]
-            ms = np.concatenate([r[0] for r in runs])
-            npred = np.concatenate([r[1] for r in runs])
-            r = {"p50": round(float(np.median(ms)), 2), "p99": round(float(np.percentile(ms, 99)), 2),
-                 "max": round(float(ms.max()), 2)}
-            res[p][f"N{n}"] = r
+            def measure(k_budget: int | None):
+                runs = [cycle_times(p, idx, st, driver, k_budget) for idx, st in sets]
+                return np.concatenate([r[0] for r in runs]), np.concatenate([r[1] for r in runs])
+
+            ms, npred = measure(None)
             has = npred > 0
             cost = float(np.median(ms[has] / npred[has])) if has.any() else float("nan")
             k = int(CYCLE_MS // cost) if np.isfinite(cost) else 0
             per_pred[p][f"N{n}"], budget[p][f"N{n}"] = round(cost, 3), k
-            print(f"{p:12} {n:>3} {len(ms):>6} {r['p50']:>8.2f} {r['p99']:>8.2f} {r['max']:>8.2f} "
-                  f"{npred.mean():>10.1f} {npred.max():>8d} {cost:>7.3f} {k:>10d}")
+            kb = None if args.budget is None else (max(k, 1) if args.budget == "auto" else int(args.budget))
+            if kb is not None:  # the same cycles again under the budget
+                ms, npred = measure(kb)
+            r = {"p50": round(float(np.median(ms)), 2), "p99": round(float(np.percentile(ms, 99)), 2),
+                 "max": round(float(ms.max()), 2)}
+            res[p][f"N{n}"], used[p][f"N{n}"] = r, kb
+            over[p][f"N{n}"] = int(np.sum(ms > CYCLE_MS))
+            print(f"{p:12} {n:>3} {kb if kb is not None else '-':>6} {len(ms):>6} {r['p50']:>8.2f} {r['p99']:>8.2f} "
+                  f"{r['max']:>8.2f} {over[p][f'N{n}']:>6d} {npred.mean():>10.1f} {npred.max():>8d} {cost:>7.3f} {k:>10d}")
         print(f"  (N={n}: {time.perf_counter() - t0:.0f} s)", file=sys.stderr)
-    print(json.dumps({"cycle_ms": res, "ms_per_prediction": per_pred, "budget_predictions": budget}))
+    print(json.dumps({"cycle_ms": res, "over_200ms": over, "budget_used": used, "ms_per_prediction": per_pred,
+                      "budget_predictions": budget}))
 
 
 if __name__ == "__main__":
