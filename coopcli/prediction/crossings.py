@@ -38,9 +38,14 @@ def first_crossings(line: np.ndarray, x: np.ndarray, shift: np.ndarray,
                 elif c >= n_t1:
                     tt[b, i, k] = np.inf
                 else:
-                    x0 = np.float64(x[b, i, c - 1] + sh)
-                    x1 = np.float64(x[b, i, c] + sh)
-                    frac = (np.float64(lk) - x0) / max(x1 - x0, 1e-9)
-                    frac = min(max(frac, 0.0), 1.0)
-                    tt[b, i, k] = t[c - 1] + frac * dt
+                    tt[b, i, k] = crossing_time(np.float64(x[b, i, c - 1] + sh), np.float64(x[b, i, c] + sh),
+                                                np.float64(lk), t[c - 1], dt)
     return e, tt, hit
+
+
+@njit(cache=True, inline="always")
+def crossing_time(x0: float, x1: float, line: float, t0: float, dt: float) -> float:
+    """[s] when x, linear from x0 < line at t0 [s] to x1 >= line at t0 + dt, reaches line [m]."""
+    frac = (line - x0) / max(x1 - x0, 1e-9)
+    frac = min(max(frac, 0.0), 1.0)
+    return t0 + frac * dt

@@ -34,6 +34,7 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver, DriverModel
 from coopcli.prediction import rollout_numba
+from coopcli.prediction.early_stop import EarlyStop, early_stop, freeze, next_pass_certain, track_exits
 from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, commands
 from coopcli.scene.constraints import pair_rows, t_min_of_exits
 from coopcli.scene.index import SceneIndex
@@ -41,7 +42,7 @@ from coopcli.scene.interactions import Interactions, build_interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
 from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, new_work, new_world,
-                               refresh_regions, share_world, step_first)
+                               refresh_regions, share_world, step_worlds)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
 
@@ -70,11 +71,12 @@ class LearnedHDVs(NamedTuple):
 
 
 @njit(cache=True, inline="always")
-def _learned_commands(lrn: LearnedHDVs, w: World, b_n: int) -> None:
-    """w.a_ext of the learned HDVs of the first b_n worlds from their state now."""
+def _learned_commands(lrn: LearnedHDVs, w: World, worlds: np.ndarray, b_n: int) -> None:
+    """w.a_ext of the learned HDVs of the worlds worlds[:b_n] from their state now."""
     n = w.s.shape[1]
     s32, v32, a32, ext = lrn.s32, lrn.v32, lrn.a32, lrn.ext
-    for b in range(b_n):
+    for wb in range(b_n):
+        b = worlds[wb]
         for i in range(n):  # a vehicle that left the scene is nobody's leader or conflict any more
             s32[i] = w.s[b, i] if w.valid[b, i] else GONE
             v32[i] = w.v[b, i]
@@ -114,13 +116,14 @@ def _hold_dynamic(w: World, vp: VehicleParams, tb: StepTables, man: Maneuver, dy
 
 
 def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-          period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, s_out: np.ndarray, v_out: np.ndarray,
-          a_out: np.ndarray, vmax_out: np.ndarray) -> None:
+          period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, es: EarlyStop, s_out: np.ndarray,
+          v_out: np.ndarray, a_out: np.ndarray, vmax_out: np.ndarray) -> None:
     """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step);
     records s, v, v_max (B, N, T+1) and a (B, N, T) (the layout of `Prediction`). The B worlds start as one
     state (`new_world`): while the previous maneuver applies (k < n_keep) they are one world, stepped once.
     lrn: the HDVs a learned driver moves (their accelerations set before every step); watch: the t_min
-    decisions recorded (`scene.step.TMinWatch`, worlds as candidates)."""
+    decisions recorded (`scene.step.TMinWatch`, worlds as candidates); es: when a world's next pass is
+    certain, it is stepped no further (`early_stop`; es.k_stop: where)."""
     # arrays as locals (loads hoisted out of the loops)
     w_a = w.a
     w_s = w.s
@@ -135,31 +138,48 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
     gone = np.zeros((b_n, n), dtype=np.bool_)
     m_grid = tb_grid_vmax.shape[1]
     work = new_work(n, tb.target_u.shape[1])
+    worlds = np.arange(b_n)  # the worlds still stepped (worlds[:b_on], ascending)
+    b_on = b_n
     for b in range(b_n):
         refresh_regions(tb, vp, w, b)
     for k in range(n_t + 1):
-        for b in range(b_n):
+        for wb in range(b_on):
+            b = worlds[wb]
             for i in range(n):
                 s_out[b, i, k] = w_s[b, i]
                 v_out[b, i, k] = gone_v[b, i] if gone[b, i] else w_v[b, i]
                 gi = min(max(np.rint(w_s[b, i] / tb_ds), 0.0), m_grid - 1.0)
                 vmax_out[b, i, k] = tb_grid_vmax[vp_route[i], int(gi)]
+            if es.on:
+                track_exits(es, s_out, v_out, b, k, n_t, c.dt)
         if k == n_t:
             break
+        if es.on and k >= n_keep:  # (while the worlds are one, world 0 carries them all)
+            on = 0
+            for wb in range(b_on):
+                b = worlds[wb]
+                if next_pass_certain(es, watch, man, b):
+                    es.k_stop[b] = k
+                    freeze(s_out, v_out, a_out, vmax_out, b, k)
+                else:
+                    worlds[on] = b
+                    on += 1
+            b_on = on
         if k > 0 and k % period == 0:
-            for b in range(b_n):
-                refresh_regions(tb, vp, w, b)
+            for wb in range(b_on):
+                refresh_regions(tb, vp, w, worlds[wb])
         for b in range(b_n):
             mrow[b] = 0 if k < n_keep else b + 1
         if dyn.shape[0]:
             _hold_dynamic(w, vp, tb, man, dyn)
-        b_step = 1 if k < n_keep else b_n  # worlds stepped: one while they are one world
+        b_step = 1 if k < n_keep else b_on  # worlds stepped: one while they are one world
         if lrn.on:
-            _learned_commands(lrn, w, b_step)
-        step_first(tb, vp, c, w, man, mrow, pf, k * c.dt, k, b_step, work, watch)
+            _learned_commands(lrn, w, worlds, b_step)
+        step_worlds(tb, vp, c, w, man, mrow, pf, k * c.dt, k, worlds, b_step, work, watch)
         if k < n_keep:
             share_world(w, 0)
-        for b in range(b_n):
+        for wb in range(b_on):
+            b = worlds[wb]
             for i in range(n):
                 a_out[b, i, k] = w_a[b, i]
                 if gone[b, i]:
@@ -173,11 +193,11 @@ roll = njit(cache=True)(_roll)
 
 
 def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-               period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, s_out: np.ndarray, v_out: np.ndarray,
-               a_out: np.ndarray, vmax_out: np.ndarray) -> None:
+               period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, es: EarlyStop, s_out: np.ndarray,
+               v_out: np.ndarray, a_out: np.ndarray, vmax_out: np.ndarray) -> None:
     """`roll` with the numpy reference step (all B worlds as arrays; the loop is over time); the
-    learned HDVs' accelerations by `rollout.NumpyCommands` (lrn.work holds it); watch: unused (the
-    numpy step records nothing)."""
+    learned HDVs' accelerations by `rollout.NumpyCommands` (lrn.work holds it); watch, es: unused (the
+    numpy step records nothing, every pass runs to the end)."""
     b_n, n = w.s.shape
     gone_v = np.zeros((b_n, n))
     gone = np.zeros((b_n, n), dtype=bool)
@@ -255,10 +275,12 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     run = roll if compiled else roll_numpy
     hl = 0.5 * state.length
     t = np.arange(n_t + 1) * dt
+    lines = exit_lines(idx, route, valid, n_z)
 
-    def one_pass(sel: np.ndarray, t_min: np.ndarray, dyn_rows: np.ndarray) -> tuple[np.ndarray, ...]:
+    def one_pass(sel: np.ndarray, t_min: np.ndarray, dyn_rows: np.ndarray, last: bool) -> tuple[np.ndarray, ...]:
         """Roll out candidates sel with t_min (len(sel), N, Z) and the rows dyn_rows (indices into the
-        pair rows, of candidates in sel) held until the partner has left instead."""
+        pair rows, of candidates in sel) held until the partner has left instead; last: no pass follows
+        (else a candidate whose next pass is certain stops early, `early_stop`)."""
         k = len(sel)
         w = new_world(k, s0, v0, a0, valid, 1, state.t_slow)
         man = Maneuver(priority=np.concatenate([prev[None], cand[sel]]), nc=np.empty((k + 1, n, n), dtype=bool),
@@ -274,7 +296,11 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
         mine = pos[bb] >= 0  # the pair rows of candidates in sel
         watched[pos[bb[mine]], jj[mine], zz[mine]] = True
         watch = TMinWatch(on=compiled, watched=watched, lo=np.full((k, n, n_z), -np.inf), hi=np.full((k, n, n_z), np.inf))
-        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, watch, *out)
+        held_w = np.zeros(k, dtype=bool)
+        held_w[dyn[:, 0] - 1] = True
+        es = early_stop(compiled and not last, k, held_w, pos[bb[mine]], ii[mine], jj[mine], zz[mine], lines, -hl, t,
+                        consts.a_max_cav, n_t)
+        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, watch, es, *out)
         # (T(+1), N, B), the layout of `predict`, as views of (B, N, T(+1)) buffers (Prediction's)
         return (*(x.transpose(2, 1, 0) for x in out), watch)
 
@@ -301,7 +327,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     guess = ~fresh[key]
     t_in[bb[guess], jj[guess], zz[guess]] = tm_prev[jj[guess], zz[guess]]
     everyone = np.arange(b_n)
-    s_o, v_o, a_o, vm_o, watch = one_pass(everyone, t_in, dyn_rows)
+    s_o, v_o, a_o, vm_o, watch = one_pass(everyone, t_in, dyn_rows, max_passes <= 1)
     t_used = t_in.copy()
     t_next = t_min_of_exits(bb, ii, jj, zz, exits(s_o), b_n, n, n_z)
     held = np.zeros(b_n, dtype=bool)
@@ -315,7 +341,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     for p in range(2, max_passes + 1):
         if not len(todo):
             break
-        s_k, v_k, a_k, vm_k, watch = one_pass(todo, t_in[todo], np.zeros(0, dtype=np.intp))
+        s_k, v_k, a_k, vm_k, watch = one_pass(todo, t_in[todo], np.zeros(0, dtype=np.intp), p >= max_passes)
         s_o[..., todo], v_o[..., todo], a_o[..., todo], vm_o[..., todo] = s_k, v_k, a_k, vm_k
         t_used[todo] = t_in[todo]
         e = np.full((b_n, n, n_z), np.inf)
@@ -359,6 +385,15 @@ def _learned_record(idx: SceneIndex, state: SceneState, inter: Interactions, dri
             if driver is not None else None
     return LearnedHDVs(on=driver is not None and bool(ext.any()), ext=ext, scene=scene, driver=drv, work=work,
                        held=held, ask=ask, s32=f32, v32=f32.copy(), a32=f32.copy(), vm32=f32.copy())
+
+
+def exit_lines(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, n_z: int) -> np.ndarray:
+    """(N, Z) [m] the line each vehicle's rear crosses in `exit_times` per zone (inf: none)."""
+    zr_valid = idx.rz_valid[route] & valid[:, None]
+    out = np.full((len(route), max(n_z, 1)), np.inf)
+    ii = np.nonzero(zr_valid)[0]  # as exit_times scatters
+    out[ii, idx.rz_zone[route][zr_valid]] = np.nextafter(idx.rz_target[route].astype(np.float64), np.inf)[zr_valid]
+    return out
 
 
 def exit_times(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, hl: np.ndarray, s_tnb: np.ndarray,

@@ -238,18 +238,19 @@ def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuv
          pf: np.ndarray, t: float, k: int) -> None:
     """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
     true distance factors, time t [s] at the start of the step, step index k)."""
-    step_first(tb, vp, c, w, man, mrow, pf, t, k, w.s.shape[0], new_work(w.s.shape[1], tb.target_u.shape[1]),
-               no_watch())
+    b_n = w.s.shape[0]
+    step_worlds(tb, vp, c, w, man, mrow, pf, t, k, np.arange(b_n), b_n, new_work(w.s.shape[1], tb.target_u.shape[1]),
+                no_watch())
 
 
 @njit(cache=True, inline="always")  # inlined into the callers' time loops: a call would copy every record
-def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
-               pf: np.ndarray, t: float, k: int, b_n: int, work: StepWork, watch: TMinWatch) -> None:
-    """`step` of the first b_n worlds of w only (the others are left as they are); work: the step's
-    work arrays (`new_work`; a caller stepping often allocates them once); watch: the t_min decisions
-    to record (`TMinWatch`). The records' arrays
-    are bound once per step and the worlds' rows indexed in place, never taken as views (bound or
-    viewed per world, their reference counting cost ~20 % of a step)."""
+def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
+                pf: np.ndarray, t: float, k: int, worlds: np.ndarray, b_n: int, work: StepWork, watch: TMinWatch) -> None:
+    """`step` of the worlds worlds[:b_n] (indices into w's B) only (the others are left as they are);
+    work: the step's work arrays (`new_work`; a caller stepping often allocates them once); watch: the
+    t_min decisions to record (`TMinWatch`). The records' arrays are bound once per step and the
+    worlds' rows indexed in place, never taken as views (bound or viewed per world, their reference
+    counting cost ~20 % of a step)."""
     # the tables as locals (loads hoisted out of the loops)
     c_a_max_cav = c.a_max_cav
     c_a_reach_cav = c.a_reach_cav
@@ -330,7 +331,8 @@ def step_first(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     # work arrays shared by the worlds of the step
     front, rear, d_lead, v_judge, d_halt = work.front, work.rear, work.d_lead, work.v_judge, work.d_halt
     d_open, jl, u, stuck, yields = work.d_open, work.jl, work.u, work.stuck, work.yields
-    for b in range(b_n):
+    for wb in range(b_n):
+        b = worlds[wb]
         m = mrow[b]  # the world's maneuver row
         for i in range(n):
             front[i] = w_s[b, i] + hl[i]

@@ -1,0 +1,139 @@
+"""Ending a pass of the t_min fixed point early (`prediction.exact`): a world whose next pass is certain.
+
+A pass whose candidate will surely be rolled out again is overwritten by that pass; all that is read
+from it are its partners' exit times (-> t_next, `scene.constraints.t_min_of_exits`). So the compiled
+roll stops stepping world b at sample k once both are known:
+
+- t_next: every partner i of every pair row of b has either left its zone by sample k (rear past
+  the target line: the exit time `exit_times` finds, same samples and interpolation) or surely will
+  not by the last sample (at a_max from now its rear cannot reach the line: a CAV's acceleration is
+  clipped to a_max, and ballistic steps cover at most v dt + a_max dt^2 / 2);
+- the next pass: with t_next, some watched t_min decision of the pass is already flipped
+  (`TMinWatch`: lo and hi only tighten as the pass goes on, so it stays flipped), hence the
+  candidate is not done, and it was held in pass 1 or its t_min changes.
+
+The pass must not be the last (`on`). A stopped world's samples after the stop repeat its last
+state (a: 0); the next pass overwrites them. The numpy reference rolls every pass fully.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from coopcli.compiled import njit
+
+from coopcli.prediction.crossings import crossing_time
+from coopcli.scene.step import Maneuver, TMinWatch
+
+# [m] added to a partner's farthest reach: the rounding of its position over a horizon of steps
+# (~1e-12 m) is far below it
+REACH_SLACK = 1e-6
+
+
+class EarlyStop(NamedTuple):
+    """When the roll may stop a world (module docstring). on: this pass is not the last; held (B,)
+    bool: pass 1 holds some of b's pairs until the partner left (its t_min in force is then not
+    man.t_min[b + 1]); world b's t_min entries (j, z) are ent_j / ent_z[ent_off[b]:ent_off[b + 1]],
+    entry e's pair rows [row_off[e]:row_off[e + 1]] with the partner's slot row_i, the line row_line
+    [m] and the shift row_shift [m] (-half length) exit_times crosses; t (T+1,) [s] sample times;
+    a_max [m/s^2] the CAVs' acceleration limit. Out: k_stop (B,) the last sample world b was stepped
+    to (T: the whole pass). Work: row_t (R,) [s] the partner's exit (inf: surely none),
+    row_open (R,) not yet known, n_open (B,) rows of b not yet known."""
+
+    on: bool
+    held: np.ndarray
+    ent_off: np.ndarray
+    ent_j: np.ndarray
+    ent_z: np.ndarray
+    row_off: np.ndarray
+    row_i: np.ndarray
+    row_line: np.ndarray
+    row_shift: np.ndarray
+    t: np.ndarray
+    a_max: float
+    k_stop: np.ndarray
+    row_t: np.ndarray
+    row_open: np.ndarray
+    n_open: np.ndarray
+
+
+def early_stop(on: bool, b_n: int, held: np.ndarray, pos: np.ndarray, ii: np.ndarray, jj: np.ndarray,
+               zz: np.ndarray, line: np.ndarray, shift: np.ndarray, t: np.ndarray, a_max: float,
+               n_t: int) -> EarlyStop:
+    """The record of a pass of b_n worlds: pos, ii, jj, zz (R,) the world, partner, yielding CAV and
+    zone of its pair rows; line (N, Z) [m] the target lines of exit_times per vehicle and zone (inf:
+    not on its route), shift (N,) [m]; held (b_n,) bool."""
+    order = np.lexsort((zz, jj, pos))
+    pos, ii, jj, zz = pos[order], ii[order], jj[order], zz[order]
+    key = (pos * (jj.max(initial=0) + 1) + jj) * (zz.max(initial=0) + 1) + zz
+    first = np.ones(len(key), dtype=bool)
+    first[1:] = key[1:] != key[:-1]
+    ent = np.nonzero(first)[0]  # each entry's first row
+    row_off = np.append(ent, len(key)).astype(np.intp)
+    ent_off = np.searchsorted(pos[ent], np.arange(b_n + 1)).astype(np.intp)
+    n_open = np.bincount(pos, minlength=b_n).astype(np.intp)
+    return EarlyStop(on=on, held=np.ascontiguousarray(held, dtype=bool), ent_off=ent_off,
+                     ent_j=jj[ent].astype(np.intp), ent_z=zz[ent].astype(np.intp), row_off=row_off,
+                     row_i=ii.astype(np.intp), row_line=np.ascontiguousarray(line[ii, zz], dtype=np.float64),
+                     row_shift=np.ascontiguousarray(shift[ii], dtype=np.float64), t=np.ascontiguousarray(t, dtype=np.float64),
+                     a_max=float(a_max), k_stop=np.full(b_n, n_t, dtype=np.intp), row_t=np.full(len(key), np.inf),
+                     row_open=np.ones(len(key), dtype=bool), n_open=n_open)
+
+
+@njit(cache=True, inline="always")
+def track_exits(es: EarlyStop, s_out: np.ndarray, v_out: np.ndarray, b: int, k: int, n_t: int, dt: float) -> None:
+    """The partners' exits of world b known at sample k (s_out, v_out (B, N, T+1) recorded up to k)."""
+    t_rem = (n_t - k) * dt
+    dt_t = es.t[1] - es.t[0] if es.t.shape[0] > 1 else 0.0
+    for e in range(es.ent_off[b], es.ent_off[b + 1]):
+        for r in range(es.row_off[e], es.row_off[e + 1]):
+            if not es.row_open[r]:
+                continue
+            i = es.row_i[r]
+            sh = es.row_shift[r]
+            lk = es.row_line[r]
+            x = s_out[b, i, k] + sh
+            if not x < lk:  # first sample at or past the line (s never decreases)
+                es.row_t[r] = 0.0 if k == 0 else crossing_time(s_out[b, i, k - 1] + sh, x, lk, es.t[k - 1], dt_t)
+            elif x + v_out[b, i, k] * t_rem + 0.5 * es.a_max * t_rem * t_rem + REACH_SLACK < lk:
+                es.row_t[r] = np.inf  # cannot reach the line within the horizon
+            else:
+                continue
+            es.row_open[r] = False
+            es.n_open[b] -= 1
+
+
+@njit(cache=True, inline="always")
+def next_pass_certain(es: EarlyStop, watch: TMinWatch, man: Maneuver, b: int) -> bool:
+    """World b's exits are all known (n_open 0) and with the t_next they give, rollout_step rolls b again
+    (`same_rollout` false, and held or t_next differs from the t_min of the pass)."""
+    if es.n_open[b] > 0:
+        return False
+    flips = False
+    changed = es.held[b]
+    for e in range(es.ent_off[b], es.ent_off[b + 1]):
+        j, z = es.ent_j[e], es.ent_z[e]
+        tn = -np.inf  # t_min_of_exits: the latest finite exit of the entry's partners
+        for r in range(es.row_off[e], es.row_off[e + 1]):
+            if es.row_t[r] < np.inf:
+                tn = max(tn, es.row_t[r])
+        lo, hi = watch.lo[b, j, z], watch.hi[b, j, z]
+        if not ((lo == -np.inf or tn > lo) and tn <= hi):
+            flips = True
+        if tn != man.t_min[b + 1, j, z]:
+            changed = True
+    return flips and changed
+
+
+@njit(cache=True, inline="always")
+def freeze(s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray, vmax_out: np.ndarray, b: int, k: int) -> None:
+    """World b's samples after k repeat sample k, its accelerations from step k on are 0."""
+    n, n_t1 = s_out.shape[1], s_out.shape[2]
+    for i in range(n):
+        for q in range(k + 1, n_t1):
+            s_out[b, i, q] = s_out[b, i, k]
+            v_out[b, i, q] = v_out[b, i, k]
+            vmax_out[b, i, q] = vmax_out[b, i, k]
+        for q in range(k, n_t1 - 1):
+            a_out[b, i, q] = 0.0
