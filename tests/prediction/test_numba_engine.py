@@ -224,6 +224,29 @@ def test_a_pass_whose_t_min_decisions_stay_is_skipped_exactly(name, monkeypatch)
     assert worlds["numba"] < worlds["numpy"]
 
 
+@pytest.mark.parametrize("drv", ["idm", "mlp"])
+@pytest.mark.parametrize("name", ["main-road", "t-junction", "roundabout-4"])
+def test_a_pass_ended_early_changes_no_result(name, drv, monkeypatch):
+    """The compiled step engine stops stepping a world once its next pass is certain and its partners'
+    exits are known (`prediction.early_stop`); the numpy reference rolls every pass to the end. Same
+    rollouts and t_min on the random scenes, and some worlds did stop early."""
+    from coopcli.prediction import exact
+
+    run, stopped = exact.roll, []
+
+    def counted(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, watch, es, *out):
+        run(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, watch, es, *out)
+        stopped.append(int(np.sum(es.k_stop < n_t)))  # worlds stepped to fewer than the n_t steps
+
+    monkeypatch.setattr(exact, "roll", counted)
+    for seed in SEEDS:
+        idx, st, sets, kw = _random_case(name, seed)
+        a, b = both_engines(idx, st, sets, DRIVERS[drv], **kw)
+        for f in ("s", "v", "a", "t_min"):
+            assert np.array_equal(getattr(a, f), getattr(b, f)), (seed, f)
+    assert sum(stopped) > 0
+
+
 def test_invalid_slots_and_a_general_idm_exponent():
     m = _MAPS["crossing"]
     idx = _INDEX["crossing"]
