@@ -17,10 +17,12 @@ zone elsewhere; every further pass uses the exit times of the pass before as t_m
 whose t_min changed, or that held a CAV, are rolled out again), at most `max_passes` times. A
 candidate whose new t_min leave every t_min decision of its pass as it was (`scene.step.TMinWatch`,
 compiled roll only) is done: the next pass would roll out the same and find the same exits, so it
-has converged with the new t_min, bit for bit what that pass would return. The t_min a pass *used*
-is returned with it: the plan sends exactly those, so the CAVs reproduce the final pass whether or
-not the iteration converged (converged: t_min equals the partner's predicted exit, the tightest
-feasible order).
+has converged with the new t_min, bit for bit what that pass would return. Conversely, a pass
+(not the last) stops stepping a candidate once its next pass is certain and its partners' exit
+times are all known (`early_stop`, compiled roll only): the rest of that pass would be overwritten.
+The t_min a pass *used* is returned with it: the plan sends exactly those, so the CAVs reproduce the
+final pass whether or not the iteration converged (converged: t_min equals the partner's predicted
+exit, the tightest feasible order).
 """
 
 from __future__ import annotations
