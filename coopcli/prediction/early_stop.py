@@ -37,8 +37,8 @@ class EarlyStop(NamedTuple):
     man.t_min[b + 1]); world b's t_min entries (j, z) are ent_j / ent_z[ent_off[b]:ent_off[b + 1]],
     entry e's pair rows [row_off[e]:row_off[e + 1]] with the partner's slot row_i, the line row_line
     [m] and the shift row_shift [m] (-half length) exit_times crosses; t (T+1,) [s] sample times;
-    a_max [m/s^2] the CAVs' acceleration limit. Out: k_stop (B,) the last sample world b was stepped
-    to (T: the whole pass). Work: row_t (R,) [s] the partner's exit (inf: surely none),
+    a_max [m/s^2] the CAVs' acceleration limit. Out: k_stop (B,) the last sample recorded of world b
+    (T: the whole pass). Work: row_t (R,) [s] the partner's exit (inf: surely none),
     row_open (R,) not yet known, n_open (B,) rows of b not yet known."""
 
     on: bool

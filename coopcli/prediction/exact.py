@@ -157,16 +157,16 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
         if k == n_t:
             break
         if es.on and k >= n_keep:  # (while the worlds are one, world 0 carries them all)
-            on = 0
+            kept = 0
             for wb in range(b_on):
                 b = worlds[wb]
                 if next_pass_certain(es, watch, man, b):
                     es.k_stop[b] = k
                     freeze(s_out, v_out, a_out, vmax_out, b, k)
                 else:
-                    worlds[on] = b
-                    on += 1
-            b_on = on
+                    worlds[kept] = b
+                    kept += 1
+            b_on = kept
         if k > 0 and k % period == 0:
             for wb in range(b_on):
                 refresh_regions(tb, vp, w, worlds[wb])
