@@ -66,7 +66,8 @@ class VehicleParams(NamedTuple):
     deadlock breaker (False for the HDVs SUMO drives), external (bool): driven from outside, it applies
     `World.a_ext` instead of its own command (perception and integration as for an HDV; unless known,
     its decisions and own command are not computed: they count for nobody, a_buf holds 0).
-    Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j (N, L) the vehicles that can lead i (first lead_n[i]);
+    Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j, lead_q (N, L) the
+    vehicles that can lead i and the stretch of their route on i's path (first lead_n[i]);
     ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
     those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending); asked_z (N, A) the
     zones in which some vehicle's entries read j (first asked_n[j])."""
@@ -90,6 +91,7 @@ class VehicleParams(NamedTuple):
     known: np.ndarray
     external: np.ndarray
     lead_j: np.ndarray
+    lead_q: np.ndarray
     lead_n: np.ndarray
     ent_j: np.ndarray
     ent_lo: np.ndarray
@@ -299,8 +301,6 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     tb_sh_hi = tb.sh_hi
     tb_sh_lo = tb.sh_lo
     tb_sh_off = tb.sh_off
-    tb_sh_valid = tb.sh_valid
-    n_sh = tb_sh_valid.shape[2]
     tb_stop_u = tb.stop_u
     tb_target_u = tb.target_u
     tb_v_cap = tb.v_cap
@@ -321,6 +321,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     vp_lag = vp.lag
     vp_lead_j = vp.lead_j
     vp_lead_n = vp.lead_n
+    vp_lead_q = vp.lead_q
     vp_length = vp.length
     vp_route = vp.route
     vp_s0 = vp.s0
@@ -350,16 +351,14 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             for e in range(vp_lead_n[i]):  # ascending j: the first minimum as over all vehicles
                 j = vp_lead_j[i, e]
                 rj = route[j]
-                if not (w_valid[b, i] and w_valid[b, j]):
-                    continue
-                for q in range(n_sh):  # each stretch of j's route on i's path
-                    if tb_sh_valid[ri, rj, q] and (tb_sh_lo[ri, rj, q] - hl[j] <= w_s[b, j]) and (w_s[b, j] <= tb_sh_hi[ri, rj, q] + hl[j]):
-                        pos = w_s[b, j] + tb_sh_off[ri, rj, q]
-                        if pos > w_s[b, i]:
-                            g = pos - w_s[b, i] - hl[i] - hl[j]
-                            if g < best:
-                                best = g
-                                bj = j
+                q = vp_lead_q[i, e]  # the stretch of j's route on i's path
+                if w_valid[b, i] and w_valid[b, j] and (tb_sh_lo[ri, rj, q] - hl[j] <= w_s[b, j]) and (w_s[b, j] <= tb_sh_hi[ri, rj, q] + hl[j]):
+                    pos = w_s[b, j] + tb_sh_off[ri, rj, q]
+                    if pos > w_s[b, i]:
+                        g = pos - w_s[b, i] - hl[i] - hl[j]
+                        if g < best:
+                            best = g
+                            bj = j
             d_lead[i] = best
             jl[i] = bj
             w_lead[b, i] = bj if best < 0.5 * BIG else -1

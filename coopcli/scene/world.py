@@ -63,7 +63,7 @@ class HDVValues:
 
 
 def neighbours(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The step's neighbour lists of vehicles on `route` (N,): lead_j, lead_n, ent_j, ent_lo, ent_hi,
+    """The step's neighbour lists of vehicles on `route` (N,): lead_j, lead_q, lead_n, ent_j, ent_lo, ent_hi,
     asked_z, asked_n (see VehicleParams): who can lead whom (shared paths) and who can conflict with whom where.
     They depend on the map and the routes only: cached per (map tables, routes); read-only use."""
     key = (id(tb), route.tobytes())
@@ -96,8 +96,10 @@ def _neighbour_lists(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...
     n = len(route)
     ar = np.arange(n)
     other = ar[:, None] != ar[None, :]
-    can_lead = tb.sh_valid[route[:, None], route[None, :]].any(axis=-1) & other  # (N, N)
-    lead_j, lead_n = _padded_rows(can_lead)
+    n_s = tb.sh_valid.shape[2]
+    can_lead = tb.sh_valid[route[:, None], route[None, :]] & other[..., None]  # (N, N, S): j leads i in stretch q
+    lead, lead_n = _padded_rows(can_lead.reshape(n, n * n_s))
+    lead_j, lead_q = (lead // n_s).astype(np.intp), (lead % n_s).astype(np.intp)
     n_q = tb.route_zones.shape[1]
     z = tb.route_zones[route]  # (N, Q) zone q of i's route
     on = np.arange(n_q)[None, :] < tb.n_route_zones[route][:, None]  # (N, Q)
@@ -112,7 +114,7 @@ def _neighbour_lists(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...
     ii, qq, jj = np.nonzero(ent)
     asked[jj, z[ii, qq]] = True
     asked_z, asked_n = _padded_rows(asked)
-    return lead_j, lead_n, ent_j, ent_lo, ent_hi, asked_z, asked_n
+    return lead_j, lead_q, lead_n, ent_j, ent_lo, ent_hi, asked_z, asked_n
 
 
 def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.ndarray, length: np.ndarray,
@@ -123,7 +125,7 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
     vehicle's decisions are not what it does), with the neighbour lists of the routes on map tb."""
     n = len(route)
     ext = np.zeros(n, dtype=bool) if external is None else np.ascontiguousarray(external, dtype=bool)
-    lead_j, lead_n, ent_j, ent_lo, ent_hi, asked_z, asked_n = neighbours(tb, np.asarray(route, dtype=np.intp))
+    lead_j, lead_q, lead_n, ent_j, ent_lo, ent_hi, asked_z, asked_n = neighbours(tb, np.asarray(route, dtype=np.intp))
 
     def pick(c: float, h) -> np.ndarray:
         return np.where(cav, c, h).astype(np.float64, copy=False)
@@ -137,7 +139,7 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
         a_reach=pick(cp.a_reach, hdv.a_reach), lag=np.where(cav, 0, lag).astype(np.intp),
         s_leave=np.ascontiguousarray(s_leave, dtype=np.float64),
         known=~ext if known is None else np.ascontiguousarray(known, dtype=bool), external=ext,
-        lead_j=lead_j, lead_n=lead_n, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi, asked_z=asked_z, asked_n=asked_n)
+        lead_j=lead_j, lead_q=lead_q, lead_n=lead_n, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi, asked_z=asked_z, asked_n=asked_n)
 
 
 def step_consts(world: WorldModel, dt: float, *, v_floor: float, impatience: float = 0.0, gap_weight: float = 0.0,
