@@ -18,6 +18,7 @@ state (a: 0); the next pass overwrites them. The numpy reference rolls every pas
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -29,6 +30,8 @@ from coopcli.scene.step import Maneuver, TMinWatch
 # [m] added to a partner's farthest reach: the rounding of its position over a horizon of steps
 # (~1e-12 m) is far below it
 REACH_SLACK = 1e-6
+EARLY_STOP_MIN = 200  # worlds x vehicles below which a pass is rolled to the end (measured: at B = 1, N = 10
+# building the record took ~0.08 ms of a ~1.1 ms predict, the whole roll ~0.18 ms)
 
 
 class EarlyStop(NamedTuple):
@@ -59,11 +62,19 @@ class EarlyStop(NamedTuple):
 
 
 def early_stop(on: bool, b_n: int, held: np.ndarray, pos: np.ndarray, ii: np.ndarray, jj: np.ndarray,
-               zz: np.ndarray, line: np.ndarray, shift: np.ndarray, t: np.ndarray, a_max: float,
+               zz: np.ndarray, line: Callable[[], np.ndarray], shift: np.ndarray, t: np.ndarray, a_max: float,
                n_t: int) -> EarlyStop:
     """The record of a pass of b_n worlds: pos, ii, jj, zz (R,) the world, partner, yielding CAV and
-    zone of its pair rows; line (N, Z) [m] the target lines of exit_times per vehicle and zone (inf:
-    not on its route), shift (N,) [m]; held (b_n,) bool."""
+    zone of its pair rows; line() (N, Z) [m] the target lines of exit_times per vehicle and zone (inf:
+    not on its route; called only for a record that is on), shift (N,) [m]; held (b_n,) bool. Off (on False, or fewer than EARLY_STOP_MIN
+    vehicle slots over the worlds: there the roll costs less than this record): empty tables."""
+    if not on or b_n * len(shift) < EARLY_STOP_MIN or not len(pos):
+        e_i, e_f = np.zeros(0, dtype=np.intp), np.zeros(0)
+        return EarlyStop(on=False, held=np.zeros(b_n, dtype=bool), ent_off=np.zeros(b_n + 1, dtype=np.intp),
+                         ent_j=e_i, ent_z=e_i, row_off=np.zeros(1, dtype=np.intp), row_i=e_i, row_line=e_f,
+                         row_shift=e_f, t=np.ascontiguousarray(t, dtype=np.float64), a_max=float(a_max),
+                         k_stop=np.full(b_n, n_t, dtype=np.intp), row_t=e_f, row_open=np.zeros(0, dtype=bool),
+                         n_open=np.zeros(b_n, dtype=np.intp))
     order = np.lexsort((zz, jj, pos))
     pos, ii, jj, zz = pos[order], ii[order], jj[order], zz[order]
     key = (pos * (jj.max(initial=0) + 1) + jj) * (zz.max(initial=0) + 1) + zz
@@ -75,7 +86,7 @@ def early_stop(on: bool, b_n: int, held: np.ndarray, pos: np.ndarray, ii: np.nda
     n_open = np.bincount(pos, minlength=b_n).astype(np.intp)
     return EarlyStop(on=on, held=np.ascontiguousarray(held, dtype=bool), ent_off=ent_off,
                      ent_j=jj[ent].astype(np.intp), ent_z=zz[ent].astype(np.intp), row_off=row_off,
-                     row_i=ii.astype(np.intp), row_line=np.ascontiguousarray(line[ii, zz], dtype=np.float64),
+                     row_i=ii.astype(np.intp), row_line=np.ascontiguousarray(line()[ii, zz], dtype=np.float64),
                      row_shift=np.ascontiguousarray(shift[ii], dtype=np.float64), t=np.ascontiguousarray(t, dtype=np.float64),
                      a_max=float(a_max), k_stop=np.full(b_n, n_t, dtype=np.intp), row_t=np.full(len(key), np.inf),
                      row_open=np.ones(len(key), dtype=bool), n_open=n_open)

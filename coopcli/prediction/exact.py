@@ -277,7 +277,12 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     run = roll if compiled else roll_numpy
     hl = 0.5 * state.length
     t = np.arange(n_t + 1) * dt
-    lines = exit_lines(idx, route, valid, n_z)
+    lines_once: list[np.ndarray] = []
+
+    def lines() -> np.ndarray:  # exit_times' lines, built for the first pass that may stop early
+        if not lines_once:
+            lines_once.append(exit_lines(idx, route, valid, n_z))
+        return lines_once[0]
 
     def one_pass(sel: np.ndarray, t_min: np.ndarray, dyn_rows: np.ndarray, last: bool) -> tuple[np.ndarray, ...]:
         """Roll out candidates sel with t_min (len(sel), N, Z) and the rows dyn_rows (indices into the

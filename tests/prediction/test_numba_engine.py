@@ -229,9 +229,11 @@ def test_a_pass_whose_t_min_decisions_stay_is_skipped_exactly(name, monkeypatch)
 def test_a_pass_ended_early_changes_no_result(name, drv, monkeypatch):
     """The compiled step engine stops stepping a world once its next pass is certain and its partners'
     exits are known (`prediction.early_stop`); the numpy reference rolls every pass to the end. Same
-    rollouts and t_min on the random scenes, and some worlds did stop early."""
-    from coopcli.prediction import exact
+    rollouts and t_min on the random scenes, and some worlds did stop early (the scenes are small: the
+    size below which passes run to the end is set to 0)."""
+    from coopcli.prediction import early_stop, exact
 
+    monkeypatch.setattr(early_stop, "EARLY_STOP_MIN", 0)
     run, stopped = exact.roll, []
 
     def counted(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, watch, es, *out):
