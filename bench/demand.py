@@ -48,23 +48,42 @@ def one_run(map_rel: str, planner: str, share: float, seed: int, n: int, duratio
 
 
 def seed_range(text: str) -> list[int]:
+    """Seeds 'A-B' (both included) or 'A' (argparse type: a malformed one is a usage error)."""
     lo, _, hi = text.partition("-")
-    return list(range(int(lo), int(hi or lo) + 1))
+    try:
+        seeds = list(range(int(lo), int(hi or lo) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds must be A or A-B with integers, got {text!r}") from None
+    if not seeds:
+        raise argparse.ArgumentTypeError(f"empty seed range {text!r}")
+    return seeds
+
+
+def vehicle_counts(text: str) -> list[int]:
+    """Vehicle counts 'A,B,C', each >= 1 (argparse type)."""
+    try:
+        counts = [int(c) for c in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"counts must be integers A,B,C, got {text!r}") from None
+    if any(c < 1 for c in counts):
+        raise argparse.ArgumentTypeError(f"counts must be >= 1, got {text!r}")
+    return counts
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--counts", default="4,5,6,8,10")
-    ap.add_argument("--seeds", default="100-107")
+    ap.add_argument("--counts", type=vehicle_counts, default="4,5,6,8,10")
+    ap.add_argument("--seeds", type=seed_range, default="100-107")
     ap.add_argument("--share", type=float, default=0.4)
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args()
+    if not (0.0 <= a.share <= 1.0 and a.duration > 0 and a.jobs != 0):
+        ap.error("--share must be in [0, 1], --duration > 0 and --jobs non-zero")
     from joblib import Parallel, delayed
     from rich.progress import track
 
-    counts = [int(c) for c in a.counts.split(",")]
-    seeds = seed_range(a.seeds)
+    counts, seeds = a.counts, a.seeds
     jobs = [(m, p, a.share, s, n, a.duration) for n in counts for m in MAPS for s in seeds for p in PAPER_PLANNERS]
     rows = list(track(Parallel(n_jobs=a.jobs, return_as="generator")(delayed(one_run)(*j) for j in jobs),
                       total=len(jobs), description="runs", transient=True))
