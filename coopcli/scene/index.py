@@ -56,7 +56,8 @@ class SceneIndex:
     sh_valid (R, R, S) bool, sh_lo / sh_hi (R, R, S) [m], sh_off (R, R, S) [m]: the S stretches where
     route b runs on route a's path (a pair has up to S, each at its own offset; slot 0 the longest):
     a vehicle on b at s_b with sh_lo[a, b, k] <= s_b <= sh_hi[a, b, k] is on a's path at
-    s_a = s_b + sh_off[a, b, k].
+    s_a = s_b + sh_off[a, b, k]. Routes of one entry share exactly one stretch, their common start
+    (slot 0): route choice and perception read only that one.
     nz_stop / nz_target / nz_valid (R, M): for a front bumper at grid sample m of the route, the
     stop and target line of the next zone (the first whose target line is ahead) and whether there is one.
     zone_ids (Z,), route_ids (R,). s_exit (R,) [m]: each route's exit border.

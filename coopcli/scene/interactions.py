@@ -55,9 +55,10 @@ class Interactions:
     Only entries of zones neither vehicle had left at the start are listed.
     Padding entries have c_stop_i = c_target_i = c_hold_i = c_pass_j = -PAD and c_stop_j_c = +PAD
     (finite, so that masked sums stay finite), so every test on them is False without a mask.
-    Leader candidates (K = Lm), one per vehicle j and stretch of its route on i's path: l_j; l_lo / l_hi [m] the stretch,
-    widened by j's half length (j leads while any part of it is on the stretch; padding: lo = +inf); l_off [m]: s_j + l_off is j's position in i's frame; l_half_sum [m]
-    half lengths of i and j; l_valid.
+    Leader candidates (K = Lm), one per vehicle j and stretch of its route on i's path: l_j; l_lo /
+    l_hi [m] the stretch, widened by j's half length (j leads while any part of it is on the stretch;
+    padding: lo = +inf); l_off [m]: s_j + l_off is j's position in i's frame; l_half_sum [m] half
+    lengths of i and j; l_valid.
     route (N,), s0 (N,): the routes used and the start positions on them.
     pz_zone / pz_valid (N, N, Kp): the same conflict relation as pair arrays, for evaluation.
     c_chain_gap (Cm, N, 1) [m]: c_stop_i - c_hold_i (0 for padding); has_chain: any is > 0.

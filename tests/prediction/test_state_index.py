@@ -81,6 +81,15 @@ def test_where_a_route_runs_on_another_one_s_lane_a_stretch_maps_it_there():
     assert np.allclose(sorted(idx.sh_off[a, b]), [-61.9, 22.9], atol=0.1)
 
 
+def test_routes_of_one_entry_share_one_stretch_their_start():
+    # route choice and perception read slot 0 only: on every shipped map, real ones too
+    for path in sorted(S.MAPS.glob("**/*.json")):
+        idx = build_scene_index(S.shipped(path.relative_to(S.MAPS).with_suffix("").as_posix()))
+        same = idx.entry[:, None] == idx.entry[None, :]
+        assert not (same & (idx.sh_valid[..., 1:].sum(axis=-1) > 0)).any(), path
+        assert np.all(idx.sh_lo[..., 0][same] <= 1.0), path
+
+
 def test_rectangle_overlap_cases():
     c = np.array([0.0, 0.0])
     assert overlap(c, 0.0, 4.0, 2.0, np.array([3.9, 0.0]), 0.0, 4.0, 2.0)
