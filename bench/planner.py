@@ -135,7 +135,10 @@ def main() -> None:
     if args.models:
         from coopcli.experiments.runner import prediction_driver, prediction_models_setting
 
-        driver = prediction_driver(prediction_models_setting(args.models))
+        try:
+            driver = prediction_driver(prediction_models_setting(args.models))
+        except Exception as e:  # a missing or wrong models folder: one usage line
+            ap.error(f"--models {args.models}: {e}")
     else:
         driver = default_prediction_driver()
 
