@@ -70,7 +70,9 @@ class VehicleParams(NamedTuple):
     vehicles that can lead i and the stretch of their route on i's path (first lead_n[i]);
     ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
     those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending); asked_z (N, A) the
-    zones in which some vehicle's entries read j (first asked_n[j])."""
+    zones in which some vehicle's entries read j (first asked_n[j]). group (N,) int: the run a slot
+    belongs to when several independent runs share one world (`simulation.batch`; 0 otherwise): the
+    deadlock breaker picks per group, and the neighbour lists never cross groups."""
 
     route: np.ndarray
     hl: np.ndarray
@@ -98,6 +100,7 @@ class VehicleParams(NamedTuple):
     ent_hi: np.ndarray
     asked_z: np.ndarray
     asked_n: np.ndarray
+    group: np.ndarray
 
 
 class StepConsts(NamedTuple):
@@ -127,7 +130,8 @@ class World(NamedTuple):
     applied in the last step, t_slow [s], valid (slot holds a vehicle), yields (it halted for a
     vehicle it yields to, last step), t_wait [s] standing at its halt line yielding, release (the
     deadlock breaker's pick) until release_until [s], region (perception region, refreshed by the
-    caller), a_buf (B, n_buf, N) commanded accelerations of the last steps, n_deadlocks (B,);
+    caller), a_buf (B, n_buf, N) commanded accelerations of the last steps, n_deadlocks (B, N) the
+    times the breaker picked each slot;
     a_ext (B, N) [m/s^2] the accelerations of the external slots (set by the caller before a step),
     lead (B, N) the leader slot found in the last step (on the positions before it; -1: none)."""
 
@@ -178,7 +182,8 @@ def no_watch() -> TMinWatch:
 
 class StepWork(NamedTuple):
     """The step's work arrays (N,): front, rear, d_lead, v_judge, d_halt [m, m/s], jl, u (int),
-    stuck, yields (bool); d_open (N, Z) [m]. Their values carry nothing from one step to the next."""
+    stuck, yields (bool); d_open (N, Z) [m]; the breaker's per group (at most N groups): g_best (int),
+    g_wait [s], g_any (bool). Their values carry nothing from one step to the next."""
 
     front: np.ndarray
     rear: np.ndarray
@@ -190,6 +195,9 @@ class StepWork(NamedTuple):
     stuck: np.ndarray
     yields: np.ndarray
     d_open: np.ndarray
+    g_best: np.ndarray
+    g_wait: np.ndarray
+    g_any: np.ndarray
 
 
 @njit(cache=True)
@@ -198,7 +206,8 @@ def new_work(n: int, n_z: int) -> StepWork:
     return StepWork(front=np.empty(n), rear=np.empty(n), d_lead=np.empty(n), v_judge=np.empty(n),
                     d_halt=np.empty(n), jl=np.zeros(n, dtype=np.intp), u=np.zeros(n, dtype=np.intp),
                     stuck=np.zeros(n, dtype=np.bool_), yields=np.zeros(n, dtype=np.bool_),
-                    d_open=np.empty((n, n_z)))
+                    d_open=np.empty((n, n_z)), g_best=np.zeros(n, dtype=np.intp), g_wait=np.zeros(n),
+                    g_any=np.zeros(n, dtype=np.bool_))
 
 
 def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.ndarray, n_buf: int = 1,
@@ -215,7 +224,7 @@ def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.n
                  valid=rep(valid, bool), yields=np.zeros((b_n, n), dtype=bool), t_wait=np.zeros((b_n, n)),
                  release=np.zeros((b_n, n), dtype=bool), release_until=np.zeros((b_n, n)),
                  region=np.zeros((b_n, n), dtype=np.intp), a_buf=np.zeros((b_n, n_buf, n)),
-                 n_deadlocks=np.zeros(b_n, dtype=np.intp), a_ext=np.zeros((b_n, n)),
+                 n_deadlocks=np.zeros((b_n, n), dtype=np.intp), a_ext=np.zeros((b_n, n)),
                  lead=np.full((b_n, n), -1, dtype=np.intp))
 
 
@@ -223,8 +232,13 @@ def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.n
 def refresh_regions(tb: StepTables, vp: VehicleParams, w: World, b: int) -> None:
     """Perception regions of world b's vehicles at their positions now (the simulator's
     `perceive`: at planner cycles and when a vehicle leaves or is reinserted)."""
-    n = w.s.shape[1]
-    for j in range(n):
+    refresh_slots(tb, vp, w, b, 0, w.s.shape[1])
+
+
+@njit(cache=True, inline="always")
+def refresh_slots(tb: StepTables, vp: VehicleParams, w: World, b: int, lo: int, hi: int) -> None:
+    """`refresh_regions` of the slots lo..hi-1 only (one run of several in a world)."""
+    for j in range(lo, hi):
         r = vp.route[j]
         s = w.s[b, j]
         nb = tb.n_bp[r]
@@ -329,6 +343,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     vp_stop_margin = vp.stop_margin
     vp_t_c = vp.t_c
     vp_t_f = vp.t_f
+    vp_group = vp.group
     n = w_s.shape[1]
     route, hl = vp_route, vp_hl
     # work arrays shared by the worlds of the step
@@ -486,21 +501,29 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         for i in range(n):
             yields[i] = yields[i] and vp_known[i]
         # --- deadlock breaker: standing at its halt line only for standing vehicles it yields to
-        any_release = False
-        kbest = -1
-        wbest = -1.0
+        # (per group: a run's breaker never waits for another run's vehicles)
+        g_best, g_wait, g_any = work.g_best, work.g_wait, work.g_any
+        for i in range(n):
+            g = vp_group[i]
+            g_best[g] = -1
+            g_wait[g] = -1.0
+            g_any[g] = False
         for i in range(n):
             waiting = w_valid[b, i] and w_v[b, i] < V_STAND and d_halt[i] <= c_deadlock_line and d_halt[i] <= d_lead[i] and yields[i]
             w_t_wait[b, i] = w_t_wait[b, i] + c_dt if waiting else 0.0
             stuck[i] = stuck[i] and waiting
-            any_release = any_release or w_release[b, i]
-            if stuck[i] and w_t_wait[b, i] > wbest:
-                wbest = w_t_wait[b, i]
-                kbest = i
-        if kbest >= 0 and not any_release and wbest > c_deadlock_wait:
-            w_release[b, kbest] = True  # the longest wait; ties: the lowest slot
-            w_release_until[b, kbest] = t + c_deadlock_release
-            w_n_deadlocks[b] += 1
+            g = vp_group[i]
+            g_any[g] = g_any[g] or w_release[b, i]
+            if stuck[i] and w_t_wait[b, i] > g_wait[g]:
+                g_wait[g] = w_t_wait[b, i]
+                g_best[g] = i
+        for i in range(n):
+            g = vp_group[i]
+            kbest = g_best[g]
+            if kbest == i and not g_any[g] and g_wait[g] > c_deadlock_wait:
+                w_release[b, kbest] = True  # the longest wait; ties: the lowest slot
+                w_release_until[b, kbest] = t + c_deadlock_release
+                w_n_deadlocks[b, kbest] += 1
         # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
         n_buf = w_a_buf.shape[1]
         row = k % n_buf

@@ -16,14 +16,15 @@ from coopcli.scene.perception import StepTables
 from coopcli.scene.step import BIG, ENTRY_SLACK, V_STAND, Maneuver, StepConsts, VehicleParams, World
 
 
-def refresh_numpy(tb: StepTables, vp: VehicleParams, w: World, b: int) -> None:
-    """`step.refresh_regions` in numpy."""
-    bp = tb.bp[vp.route]  # (N, M)
-    s = w.s[b]
+def refresh_numpy(tb: StepTables, vp: VehicleParams, w: World, b: int, lo: int = 0, hi: int | None = None) -> None:
+    """`step.refresh_regions` in numpy (slots lo..hi-1: `step.refresh_slots`)."""
+    sl = slice(lo, hi)
+    bp = tb.bp[vp.route[sl]]  # (N, M)
+    s = w.s[b, sl]
     k = np.sum(bp < s[:, None], axis=1)
     padded = np.concatenate([bp, np.full((len(s), 1), np.inf)], axis=1)
     at = padded[np.arange(len(s)), k] == s
-    w.region[b] = 2 * k + at
+    w.region[b, sl] = 2 * k + at
 
 
 def step_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
@@ -36,7 +37,8 @@ def step_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     priority, nc, t_min = man.priority[mrow], man.nc[mrow], man.t_min[mrow]  # (B, N, N), (B, N, Z)
     release, yields_prev = w.release, w.yields
     front, rear = s + hl, s - hl
-    pair = valid[:, :, None] & valid[:, None, :] & ~np.eye(n, dtype=bool)[None]  # (B, N, N)
+    same_run = vp.group[:, None] == vp.group[None, :]  # slots of independent runs never meet (`world.batched_params`)
+    pair = valid[:, :, None] & valid[:, None, :] & (~np.eye(n, dtype=bool) & same_run)[None]  # (B, N, N)
     # leaders: gap_m[b, i, j] bumper gap to j ahead of i on i's path
     ri, rj = route[:, None], route[None, :]
     on, pos = on_shared(tb.sh_valid[ri, rj], tb.sh_lo[ri, rj], tb.sh_hi[ri, rj], tb.sh_off[ri, rj], s[:, None, :],
@@ -109,12 +111,17 @@ def step_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: 
     waiting = valid & (v < V_STAND) & (d_halt <= c.deadlock_line) & (d_halt <= d_lead) & yields
     w.t_wait[:] = np.where(waiting, w.t_wait + c.dt, 0.0)
     stuck &= waiting
-    for b in np.nonzero(stuck.any(axis=1) & ~release.any(axis=1))[0]:  # the rare event of a step, per world
-        if np.max(np.where(stuck[b], w.t_wait[b], 0.0)) > c.deadlock_wait:
-            kb = int(np.argmax(np.where(stuck[b], w.t_wait[b], -1.0)))
-            release[b, kb] = True
-            w.release_until[b, kb] = t + c.deadlock_release
-            w.n_deadlocks[b] += 1
+    for b in np.nonzero(stuck.any(axis=1))[0]:  # the rare event of a step, per world and group (run)
+        for g in np.unique(vp.group[stuck[b]]):
+            in_g = vp.group == g
+            if release[b, in_g].any():
+                continue
+            tw = np.where(stuck[b] & in_g, w.t_wait[b], -1.0)
+            if tw.max() > c.deadlock_wait:
+                kb = int(np.argmax(tw))
+                release[b, kb] = True
+                w.release_until[b, kb] = t + c.deadlock_release
+                w.n_deadlocks[b, kb] += 1
     # accelerations and ballistic integration
     g_line = d_halt + (vp.s0 - vp.stop_margin)
     g_lead = d_lead * pf

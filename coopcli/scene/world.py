@@ -9,6 +9,7 @@ predictor's HDVs from the prediction driver's IDM and gap-rule parameters (no no
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -139,7 +140,30 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
         a_reach=pick(cp.a_reach, hdv.a_reach), lag=np.where(cav, 0, lag).astype(np.intp),
         s_leave=np.ascontiguousarray(s_leave, dtype=np.float64),
         known=~ext if known is None else np.ascontiguousarray(known, dtype=bool), external=ext,
-        lead_j=lead_j, lead_q=lead_q, lead_n=lead_n, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi, asked_z=asked_z, asked_n=asked_n)
+        lead_j=lead_j, lead_q=lead_q, lead_n=lead_n, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi, asked_z=asked_z, asked_n=asked_n,
+        group=np.zeros(n, dtype=np.intp))
+
+
+_SLOT_LISTS = ("lead_j", "ent_j")  # neighbour lists that hold slots (shifted to the run's slots)
+_PADDED = ("lead_j", "lead_q", "ent_j", "asked_z")  # (N, width) lists whose width differs between runs
+
+
+def batched_params(vps: Sequence[VehicleParams]) -> VehicleParams:
+    """Several independent runs' per-slot parameters as the slots of one world: run r's N_r slots
+    follow the runs before it, its neighbour lists point at its own slots only, and group = r (so no
+    vehicle ever sees another run's, and the deadlock breaker picks per run)."""
+    offsets = np.cumsum([0] + [len(vp.route) for vp in vps])
+    fields = {}
+    for name in VehicleParams._fields:
+        parts = [getattr(vp, name) for vp in vps]
+        if name == "group":
+            parts = [np.full(len(vp.route), r, dtype=np.intp) for r, vp in enumerate(vps)]
+        elif name in _PADDED:
+            width = max(p.shape[1] for p in parts)
+            parts = [np.pad(p + (off if name in _SLOT_LISTS else 0), ((0, 0), (0, width - p.shape[1])))
+                     for p, off in zip(parts, offsets)]
+        fields[name] = np.ascontiguousarray(np.concatenate(parts, axis=0))
+    return VehicleParams(**fields)
 
 
 def step_consts(world: WorldModel, dt: float, *, v_floor: float, impatience: float = 0.0, gap_weight: float = 0.0,

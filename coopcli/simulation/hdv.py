@@ -155,14 +155,27 @@ def critical_gap_now(t_c: np.ndarray, t_f: np.ndarray, t_wait: np.ndarray, p: HD
 
 
 class PerceptionNoise:
-    """w (N,): unit-variance Ornstein-Uhlenbeck processes, one per driver, advanced each step."""
+    """w (N,): unit-variance Ornstein-Uhlenbeck processes, one per driver, advanced each step. The
+    innovations of n_steps steps are drawn up front (the same stream as one draw per step), so that
+    several runs' processes advance as one array (`joined`)."""
 
-    def __init__(self, rng: np.random.Generator, n: int, dt: float, tau: float) -> None:
-        self.rng = rng
+    def __init__(self, rng: np.random.Generator, n: int, dt: float, tau: float, n_steps: int) -> None:
         self.decay = float(np.exp(-dt / tau))
         self.kick = float(np.sqrt(1.0 - self.decay ** 2))
         self.w = rng.standard_normal(n)
+        self.eps = rng.standard_normal((n_steps, n))
+        self.k = 0
+
+    @classmethod
+    def joined(cls, parts: list[PerceptionNoise]) -> PerceptionNoise:
+        """The processes of several runs (same dt and tau) side by side, at their current step."""
+        out = cls.__new__(cls)
+        out.decay, out.kick, out.k = parts[0].decay, parts[0].kick, parts[0].k
+        out.w = np.concatenate([p.w for p in parts])
+        out.eps = np.concatenate([p.eps for p in parts], axis=1)
+        return out
 
     def step(self) -> np.ndarray:
-        self.w = self.w * self.decay + self.kick * self.rng.standard_normal(len(self.w))
+        self.w = self.w * self.decay + self.kick * self.eps[self.k]
+        self.k += 1
         return self.w

@@ -11,10 +11,10 @@ from coopcli.geometry.rectangles import separated
 _separated = njit(cache=True, inline="always")(separated)
 
 
-def _collide(x, y, c, sn, length, width, valid):
+def _collide(x, y, c, sn, length, width, valid, group):
     """(P, 2) pairs i < j (row-major order) whose rectangles overlap (bounding-circle prefilter,
     then the separating axis test `coopcli.geometry.rectangles.separated`); c, sn = cos, sin
-    of the headings."""
+    of the headings; group (N,) int ascending: only slots of one group (run) can collide."""
     n = x.shape[0]
     out = np.empty((n * (n - 1) // 2, 2), dtype=np.intp)
     k = 0
@@ -24,6 +24,8 @@ def _collide(x, y, c, sn, length, width, valid):
         ra = 0.5 * np.hypot(length[a], width[a])
         hla, hwa = 0.5 * length[a], 0.5 * width[a]
         for b in range(a + 1, n):
+            if group[b] != group[a]:
+                break
             if not valid[b]:
                 continue
             rb = 0.5 * np.hypot(length[b], width[b])

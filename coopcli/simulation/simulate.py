@@ -11,7 +11,7 @@ same noise); only the measured planner run times (cycle_ms, cycle_overrun) diffe
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -23,7 +23,7 @@ from coopcli.scene.cav import CAVParams, rejects, revokes_commitment
 from coopcli.scene.index import SceneIndex, build_scene_index
 from coopcli.scene.perception import MapTables, StepTables, map_tables, step_tables
 from coopcli.scene.state import SceneState
-from coopcli.scene.step import Maneuver, StepConsts, VehicleParams, new_world, refresh_regions
+from coopcli.scene.step import Maneuver, StepConsts, VehicleParams, new_world, refresh_slots
 from coopcli.scene.step import step as step_kernel
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import (
@@ -31,6 +31,7 @@ from coopcli.scene.world import (
     WorldModel,
     clear_slot,
     empty_maneuver,
+    batched_params,
     leave_at,
     step_consts,
     t_min_table,
@@ -139,58 +140,110 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
     sim_scenario: the traffic (default: `sample_scenario(index, route_exits(m), seed, n_vehicles, hdv)`).
     reference: step with the numpy reference functions instead of the compiled kernels (tests: same run).
     """
+    spec = RunSpec(planner, cav_share, seed, sim_scenario, on_cycle)
+    return simulate_runs(scenario, [spec], config, reference=reference)[0]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a batch (`simulate_runs`): planner (a name or a Planner object), CAV share, seed,
+    the traffic (None: sampled from the seed) and a plan-log callback (None: none)."""
+
+    planner: str | Planner
+    cav_share: float
+    seed: int
+    sim_scenario: SimScenario | None = None
+    on_cycle: Callable[[dict], None] | None = None
+
+
+class _Run:
+    """The per-run part of a batch: its slots lo..hi of the shared world, its planner and plan queue,
+    its records and counters."""
+
+    def __init__(self, spec: RunSpec, sc: SimScenario, cfg: SimConfig, lo: int, log: RunLog) -> None:
+        self.spec, self.sc, self.lo, self.hi = spec, sc, lo, lo + sc.n
+        self.blk = slice(lo, lo + sc.n)
+        self.pl = spec.planner if isinstance(spec.planner, Planner) else make_planner(spec.planner, planner_config(cfg))
+        self.name = self.pl.name if isinstance(spec.planner, Planner) else spec.planner  # a name keeps its flags
+        self.cav = sc.cav_mask(spec.cav_share)
+        self.noise = PerceptionNoise(np.random.default_rng(np.random.SeedSequence([int(sc.seed), 0xD71E])), sc.n, cfg.dt,
+                                     cfg.hdv.noise_correlation, int(round(cfg.duration / cfg.dt)))
+        self.log = log
+        self.pending: list[tuple[float, Plan, np.ndarray]] = []  # (receive time, plan, trips at snapshot)
+        self.previous: Plan | None = None
+        self.n_aborts = 0
+        self.n_violations = 0
+
+
+def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimConfig = SimConfig(), *,
+                  reference: bool = False) -> list[SimRun]:
+    """`simulate_run` of several independent runs of one map, stepped together: their vehicles are
+    the slots of ONE world (`scene.world.batched_params`: no vehicle sees another run's), so the
+    step's and the loop's Python cost is paid once per time step for all runs. Each run keeps its own
+    traffic, noise stream, planner, plan queue and records: every run is what `simulate_run` gives
+    alone, bit for bit (tests/simulation/test_batch.py)."""
     step_fn = step_numpy if reference else step_kernel
+    refresh = refresh_numpy if reference else refresh_slots
     cfg = config
     idx = scene_index(scenario)
     mt = map_tables(idx)
     tb = step_tables(idx)
-    sc = sim_scenario if sim_scenario is not None else sample_scenario(idx, route_exits(scenario), seed, cfg.n_vehicles, cfg.hdv)
-    pl = planner if isinstance(planner, Planner) else make_planner(planner, planner_config(cfg))
-    planner = pl.name if isinstance(planner, Planner) else planner  # a name keeps its flags: opt+complete
     driver = cfg.prediction_driver if cfg.prediction_driver is not None else default_prediction_driver()
-    n = sc.n
     n_z = mt.own_stop.shape[1]
     dt = cfg.dt
     n_steps = int(round(cfg.duration / dt))
     period = int(round(cfg.planner_period / dt))
-    cav = sc.cav_mask(cav_share)
     cp, hp = cfg.cav, cfg.hdv
-    length, width = sc.length.copy(), sc.width.copy()
-    hl = 0.5 * length
-    dr = sc.drivers
     s_entry = np.array([r.s_entry for r in scenario.routes])
     s_exit = np.array([r.s_exit for r in scenario.routes])
     route_len = idx.length
-    route = sc.route.copy()
+    scs = [sp.sim_scenario if sp.sim_scenario is not None else
+           sample_scenario(idx, route_exits(scenario), sp.seed, cfg.n_vehicles, hp) for sp in specs]
+    T1 = n_steps + 1
+    n = sum(sc.n for sc in scs)
+    glog = RunLog.empty(T1, n, n_z)  # the batch's records; each run's RunLog holds views of its slots
+    runs, vps, lo = [], [], 0
+    for sp, sc in zip(specs, scs):
+        blk = slice(lo, lo + sc.n)
+        log = RunLog.empty(0, 0, 0)
+        log.rec = {k: a[:, blk] for k, a in glog.rec.items()}
+        log.rec_route, log.rec_trip = glog.rec_route[:, blk], glog.rec_trip[:, blk]
+        log.trip, log.pass_of = glog.trip[blk], glog.pass_of[blk]
+        run = _Run(sp, sc, cfg, lo, log)
+        runs.append(run)
+        r_route = sc.route
+        vps.append(sim_vehicle_params(run.cav, cfg, sc.drivers, r_route, sc.length,
+                                      leave_at(s_exit[r_route], route_len[r_route], cfg.exit_margin), tb))
+        lo += sc.n
+    run_of = np.concatenate([np.full(r.sc.n, k, dtype=np.intp) for k, r in enumerate(runs)])
+    vp = batched_params(vps)
+    cav = np.concatenate([r.cav for r in runs])
+    length = np.concatenate([r.sc.length for r in runs])
+    width = np.concatenate([r.sc.width for r in runs])
+    route = np.concatenate([r.sc.route for r in runs])
+    hl = 0.5 * length
     sx_slot = s_exit[route]
-    vp = sim_vehicle_params(cav, cfg, dr, route, length, leave_at(sx_slot, route_len[route], cfg.exit_margin), tb)
     consts = sim_step_consts(cfg)
     n_buf = int(vp.lag.max()) + 1
-    noise_rng = np.random.default_rng(np.random.SeedSequence([int(sc.seed), 0xD71E]))
-    noise = PerceptionNoise(noise_rng, n, dt, hp.noise_correlation)
-    v_noise = np.where(cav, 0.0, dr.noise)
+    v_noise = np.where(cav, 0.0, np.concatenate([r.sc.drivers.noise for r in runs]))
+    noise = PerceptionNoise.joined([r.noise for r in runs])
 
-    w = new_world(1, sc.s, sc.v, np.zeros(n), np.ones(n, dtype=bool), n_buf)
+    w = new_world(1, np.concatenate([r.sc.s for r in runs]), np.concatenate([r.sc.v for r in runs]), np.zeros(n),
+                  np.ones(n, dtype=bool), n_buf)
     s, v, a, valid = w.s[0], w.v[0], w.a[0], w.valid[0]  # views: the step updates them in place
-
-    # records
-    T1 = n_steps + 1
-    log = RunLog.empty(T1, n, n_z)
-    rec, rec_route, rec_trip, trip, pass_of = log.rec, log.rec_route, log.rec_trip, log.trip, log.pass_of
-    trips, passes, colls, cycles, seen_pairs = log.trips, log.passes, log.colls, log.cycles, log.seen_pairs
-    n_aborts = 0
-    n_violations = 0
+    trip, pass_of = glog.trip, glog.pass_of
     i_stop, i_target = mt.own_stop[route], mt.own_target[route]
 
     def start_trip(k: int, t: float) -> None:
-        log.start_trip(k, t, int(route[k]), bool(cav[k]), entered_at_insertion(t, float(s[k]), float(s_entry[route[k]])),
-                       mt.on_zone[route[k]])
+        runs[run_of[k]].log.start_trip(k - runs[run_of[k]].lo, t, int(route[k]), bool(cav[k]),
+                                       entered_at_insertion(t, float(s[k]), float(s_entry[route[k]])), mt.on_zone[route[k]])
 
     for k in range(n):
         start_trip(k, 0.0)
 
     gx, gy = np.ascontiguousarray(idx.grid_xy[..., 0]), np.ascontiguousarray(idx.grid_xy[..., 1])
     gh = idx.grid_heading
+    rec, rec_route, rec_trip = glog.rec, glog.rec_route, glog.rec_trip
 
     def record(step: int, t_now: float) -> None:
         """Store the state of `step` and record new collisions (one pose evaluation for both)."""
@@ -205,35 +258,40 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
         rec["x"][step], rec["y"][step], rec["heading"][step] = x, y, h
         rec_route[step] = route
         rec_trip[step] = np.where(valid, trip, -1)
-        record_collisions(x, y, h, length, width, valid, trip, cav, t_now, seen_pairs, colls)
+        for ia, ib in collide(x, y, np.cos(h), np.sin(h), length, width, valid, vp.group):
+            log = runs[run_of[ia]].log
+            note_collision(int(trip[ia]), int(trip[ib]), bool(cav[ia]), bool(cav[ib]), t_now, log.seen_pairs, log.colls)
 
     man = empty_maneuver(1, n, n_z)
     mrow = np.zeros(1, dtype=np.intp)
-    pending: list[tuple[float, Plan, np.ndarray]] = []  # (receive time, plan, trips at snapshot)
-    previous: Plan | None = None
-    refresh = refresh_numpy if reference else refresh_regions
-    refresh(tb, vp, w, 0)
+    refresh(tb, vp, w, 0, 0, n)
     record(0, 0.0)
 
     for step in range(n_steps):
         t = step * dt
         # --- planner cycle (the perception regions are refreshed at every cycle)
         if step % period == 0:
-            refresh(tb, vp, w, 0)
-            st = observed_state(idx, mt, route, s, v, a, length, width, cav, valid, w.t_slow[0], np.zeros((n, n), dtype=bool),
-                                cfg.hdv_routes_known)
-            previous = plan_cycle(pl, PlanningProblem(index=idx, state=st, t=t, previous=previous, driver=driver,
-                                                      world=world_model(cfg)),
-                                  cfg, trip, cav & valid, cycles, pending, on_cycle)
+            refresh(tb, vp, w, 0, 0, n)
+            for r in runs:
+                b = r.blk
+                st = observed_state(idx, mt, route[b], s[b], v[b], a[b], length[b], width[b], cav[b], valid[b],
+                                    w.t_slow[0, b], np.zeros((r.sc.n, r.sc.n), dtype=bool), cfg.hdv_routes_known)
+                r.previous = plan_cycle(r.pl, PlanningProblem(index=idx, state=st, t=t, previous=r.previous, driver=driver,
+                                                              world=world_model(cfg)),
+                                        cfg, trip[b], cav[b] & valid[b], r.log.cycles, r.pending, r.spec.on_cycle)
         # --- CAVs receive plans
-        while pending and pending[0][0] <= t + 1e-9:
-            _, plan, trips_then = pending.pop(0)
-            received = receive_plan(cp, mt, man, plan, trips_then, t, trip, valid, cav, route, s, v, hl)
-            if received is None:
-                n_aborts += 1
-                previous = None
-            else:
-                man = received
+        for r in runs:
+            b = r.blk
+            while r.pending and r.pending[0][0] <= t + 1e-9:
+                _, plan, trips_then = r.pending.pop(0)
+                in_force = Maneuver(priority=man.priority[:, b, b], nc=man.nc[:, b, b], t_min=man.t_min[:, b])
+                received = receive_plan(cp, mt, in_force, plan, trips_then, t, trip[b], valid[b], cav[b], route[b], s[b],
+                                        v[b], hl[b])
+                if received is None:
+                    r.n_aborts += 1
+                    r.previous = None
+                else:
+                    man.priority[:, b, b], man.nc[:, b, b], man.t_min[:, b] = received
 
         # --- THE step (coopcli.scene.step): decisions, deadlock breaker, accelerations, integration
         s_old = s.copy()
@@ -247,27 +305,28 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
         se = s_entry[route]
         if ent.any():
             for i, z in zip(*np.nonzero(ent)):
+                r = runs[run_of[i]]
                 tc = t + dt * (i_stop[i, z] - f0[i]) / max(f1[i] - f0[i], 1e-9)
-                passes["t_enter"][pass_of[i, z]] = tc
+                r.log.passes["t_enter"][pass_of[i, z]] = tc
                 if cav[i] and man.t_min[0, i, z] > tc + 1e-6:
-                    n_violations += 1
+                    r.n_violations += 1
         if ext.any():
             for i, z in zip(*np.nonzero(ext)):
-                passes["t_exit"][pass_of[i, z]] = t + dt * (i_target[i, z] - r0[i]) / max(r1[i] - r0[i], 1e-9)
+                runs[run_of[i]].log.passes["t_exit"][pass_of[i, z]] = t + dt * (i_target[i, z] - r0[i]) / max(r1[i] - r0[i], 1e-9)
         for i in np.nonzero(valid_old & (s_old < se) & (s >= se))[0]:
-            trips["entered"][trip[i]] = True
+            runs[run_of[i]].log.trips["entered"][trip[i]] = True
         for i in np.nonzero(valid_old & (s_old < sx_slot) & (s >= sx_slot))[0]:
-            trips["t_end"][trip[i]] = t + dt * (sx_slot[i] - s_old[i]) / max(s[i] - s_old[i], 1e-9)
-        # trip ends and reinsertion
+            runs[run_of[i]].log.trips["t_end"][trip[i]] = t + dt * (sx_slot[i] - s_old[i]) / max(s[i] - s_old[i], 1e-9)
+        # trip ends and reinsertion (each run's slots see only their own run)
         t1 = (step + 1) * dt
         gone = valid & (s > vp.s_leave)
-        changed = False
+        changed = np.zeros(len(runs), dtype=bool)
         if gone.any():
             valid &= ~gone
             v[:] = np.where(gone, np.minimum(v, cfg.reinsert_v_cap), v)
-            changed = True
+            changed[run_of[gone]] = True
         for i in np.nonzero(~valid)[0] if t1 <= cfg.reinsert_until else ():
-            others = valid.copy()
+            others = valid & (run_of == run_of[i])
             pos_i = reinsert_position(idx, int(route[i]), float(v[i]), float(hl[i]), cfg.reinsert_before,
                                       route[others], s[others], v[others], hl[others])
             if pos_i is None:
@@ -277,15 +336,22 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
             w.a_buf[0, :, i] = 0.0
             start_trip(int(i), t1)
             clear_slot(man, 0, int(i))
-            changed = True
-        if changed:
-            refresh(tb, vp, w, 0)
+            changed[run_of[i]] = True
+        for k in np.nonzero(changed)[0]:
+            refresh(tb, vp, w, 0, runs[k].lo, runs[k].hi)
         record(step + 1, t1)
 
-    n_deadlocks = int(w.n_deadlocks[0])
-    meta = run_meta(scenario, planner, cav_share, seed, cfg, driver, n, "native", HDV_MODEL_NAME,
-                    "constraint-honouring IDM (coopcli.scene.cav)")
-    return log.to_run(dt, cav, length, width, meta, n_aborts, n_violations, n_deadlocks)
+    out = []
+    for r in runs:
+        b = r.blk
+        log = r.log
+        log.rec = {k: np.ascontiguousarray(x) for k, x in log.rec.items()}
+        log.rec_route, log.rec_trip = np.ascontiguousarray(log.rec_route), np.ascontiguousarray(log.rec_trip)
+        meta = run_meta(scenario, r.name, r.spec.cav_share, r.spec.seed, cfg, driver, r.sc.n, "native", HDV_MODEL_NAME,
+                        "constraint-honouring IDM (coopcli.scene.cav)")
+        out.append(log.to_run(dt, r.cav, length[b].copy(), width[b].copy(), meta, r.n_aborts, r.n_violations,
+                              int(w.n_deadlocks[0, b].sum())))
+    return out
 
 
 @dataclass
@@ -372,18 +438,22 @@ def record_collisions(x: np.ndarray, y: np.ndarray, h: np.ndarray, length: np.nd
                       seen_pairs: set[tuple[int, int]], colls: dict[str, list]) -> None:
     """Append every new pair of trips whose rectangles overlap now (once per pair of trips)."""
     # collide: pairs i < j whose rectangles overlap (bounding-circle prefilter, then SAT)
-    for ia, ib in collide(x, y, np.cos(h), np.sin(h), length, width, valid):
-        ta, tb = int(trip[ia]), int(trip[ib])
-        key = (min(ta, tb), max(ta, tb))
-        if key in seen_pairs:
-            continue
-        seen_pairs.add(key)
-        ca, cb = bool(cav[ia]), bool(cav[ib])
-        kind = CollisionKind.CAV_CAV if ca and cb else CollisionKind.HDV_HDV if not (ca or cb) else CollisionKind.CAV_HDV
-        colls["t"].append(t_now)
-        colls["a"].append(key[0])
-        colls["b"].append(key[1])
-        colls["kind"].append(kind.value)
+    for ia, ib in collide(x, y, np.cos(h), np.sin(h), length, width, valid, np.zeros(len(x), dtype=np.intp)):
+        note_collision(int(trip[ia]), int(trip[ib]), bool(cav[ia]), bool(cav[ib]), t_now, seen_pairs, colls)
+
+
+def note_collision(ta: int, tb: int, ca: bool, cb: bool, t_now: float, seen_pairs: set[tuple[int, int]],
+                   colls: dict[str, list]) -> None:
+    """Append the collision of trips ta, tb (CAVs: ca, cb) at t_now [s] unless the pair has one already."""
+    key = (min(ta, tb), max(ta, tb))
+    if key in seen_pairs:
+        return
+    seen_pairs.add(key)
+    kind = CollisionKind.CAV_CAV if ca and cb else CollisionKind.HDV_HDV if not (ca or cb) else CollisionKind.CAV_HDV
+    colls["t"].append(t_now)
+    colls["a"].append(key[0])
+    colls["b"].append(key[1])
+    colls["kind"].append(kind.value)
 
 
 def observed_state(idx: SceneIndex, mt, route: np.ndarray, s: np.ndarray, v: np.ndarray, a: np.ndarray,

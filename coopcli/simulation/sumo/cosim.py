@@ -428,7 +428,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     meta["sumo"] = {"version": _version(), "api": traci_module().__name__, "cav_speed_mode": CAV_SPEED_MODE,
                     "max_route_dev_m": max(r.max_dev for r in net.routes), "insert_wait_steps": n_insert_wait,
                     "gridlock_handovers": n_handed, "departures_slowed": sim.n_slowed, "shield_steps": n_shield}
-    return log.to_run(dt, cav, length, width, meta, n_aborts, n_violations, n_deadlocks + int(wc.n_deadlocks[0]))
+    return log.to_run(dt, cav, length, width, meta, n_aborts, n_violations, n_deadlocks + int(wc.n_deadlocks[0].sum()))
 
 
 _VERSION: list[str] = []
