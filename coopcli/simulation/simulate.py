@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -175,6 +175,9 @@ class _Run:
         self.n_violations = 0
 
 
+_SLOT_FIELDS = tuple(f.name for f in fields(SceneState) if f.name != "nc")  # (N, ...) per slot: a run's are its block
+
+
 def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimConfig = SimConfig(), *,
                   reference: bool = False) -> list[SimRun]:
     """`simulate_run` of several independent runs of one map, stepped together: their vehicles are
@@ -272,10 +275,11 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
         # --- planner cycle (the perception regions are refreshed at every cycle)
         if step % period == 0:
             refresh(tb, vp, w, 0, 0, n)
+            seen = observed_state(idx, mt, route, s, v, a, length, width, cav, valid, w.t_slow[0], np.zeros((0, 0), dtype=bool),
+                                  cfg.hdv_routes_known)
             for r in runs:
                 b = r.blk
-                st = observed_state(idx, mt, route[b], s[b], v[b], a[b], length[b], width[b], cav[b], valid[b],
-                                    w.t_slow[0, b], np.zeros((r.sc.n, r.sc.n), dtype=bool), cfg.hdv_routes_known)
+                st = SceneState(**{f: getattr(seen, f)[b] for f in _SLOT_FIELDS}, nc=np.zeros((r.sc.n, r.sc.n), dtype=bool))
                 r.previous = plan_cycle(r.pl, PlanningProblem(index=idx, state=st, t=t, previous=r.previous, driver=driver,
                                                               world=world_model(cfg)),
                                         cfg, trip[b], cav[b] & valid[b], r.log.cycles, r.pending, r.spec.on_cycle)
