@@ -57,7 +57,10 @@ class LearnedHDVs(NamedTuple):
     `rollout_numba.commands` in each world's state (what `predict`'s features engine computes for
     them). on: any; ext (N,) bool the slots it drives; scene, driver, work its records; held / ask
     (C, N, 1) bool their conflict entries (sets pair only CAVs: none held; ask: the map's rule);
-    s32, v32, a32, vm32 (N,) float32 work arrays (the command reads a world's state in float32)."""
+    s32, v32, a32, vm32 (N,) float32 work arrays (the command reads a world's state in float32).
+    The memo of `_learned_commands`: reads (R, N) int the vehicles whose s, v vehicle i's command
+    reads (itself, its leader and conflict candidates, padding included); seen_s, seen_v (N,) int32
+    the bits of s32, v32 last evaluated; seen (1,) bool: they are set; moved, todo (N,) bool work."""
 
     on: bool
     ext: np.ndarray
@@ -70,19 +73,44 @@ class LearnedHDVs(NamedTuple):
     v32: np.ndarray
     a32: np.ndarray
     vm32: np.ndarray
+    reads: np.ndarray
+    seen_s: np.ndarray
+    seen_v: np.ndarray
+    seen: np.ndarray
+    moved: np.ndarray
+    todo: np.ndarray
 
 
 @njit(cache=True, inline="always")
 def _learned_commands(lrn: LearnedHDVs, w: World, worlds: np.ndarray, b_n: int) -> None:
-    """w.a_ext of the learned HDVs of the worlds worlds[:b_n] from their state now."""
+    """w.a_ext of the learned HDVs of the worlds worlds[:b_n] from their state now.
+
+    Memoised: `commands` is a pure function of the s, v (float32) of the vehicles lrn.reads[:, i]
+    (held, ask and the scene are fixed per rollout), so where those are bit for bit the ones last
+    evaluated (the previous world, or the last of the previous call) a32[i] is already its command
+    and only the other vehicles are evaluated. Candidates differ in a few CAV pairs: most HDVs see
+    the same state in most worlds (~97 % of the forward passes at B = 100, bench/prediction.py)."""
     n = w.s.shape[1]
-    s32, v32, a32, ext = lrn.s32, lrn.v32, lrn.a32, lrn.ext
+    s32, v32, a32, ext, reads = lrn.s32, lrn.v32, lrn.a32, lrn.ext, lrn.reads
+    s_bits, v_bits = s32.view(np.int32), v32.view(np.int32)
+    seen_s, seen_v, moved, todo = lrn.seen_s, lrn.seen_v, lrn.moved, lrn.todo
     for wb in range(b_n):
         b = worlds[wb]
         for i in range(n):  # a vehicle that left the scene is nobody's leader or conflict any more
             s32[i] = w.s[b, i] if w.valid[b, i] else GONE
             v32[i] = w.v[b, i]
-        commands(lrn.scene, lrn.driver, lrn.work, s32, v32, lrn.held, lrn.ask, 0, ext, a32, lrn.vm32)
+            moved[i] = not lrn.seen[0] or s_bits[i] != seen_s[i] or v_bits[i] != seen_v[i]
+            seen_s[i] = s_bits[i]
+            seen_v[i] = v_bits[i]
+        lrn.seen[0] = True
+        for i in range(n):
+            todo[i] = False
+            if ext[i]:
+                for r in range(reads.shape[0]):
+                    if moved[reads[r, i]]:
+                        todo[i] = True
+                        break
+        commands(lrn.scene, lrn.driver, lrn.work, s32, v32, lrn.held, lrn.ask, 0, todo, a32, lrn.vm32)
         for i in range(n):
             if ext[i]:
                 w.a_ext[b, i] = a32[i]
@@ -390,8 +418,12 @@ def _learned_record(idx: SceneIndex, state: SceneState, inter: Interactions, dri
         scene = drv = None
         work = NumpyCommands(idx, inter, driver, hl, state.length.astype(np.float32), state.valid, front_shift) \
             if driver is not None else None
+    reads = np.concatenate([np.arange(n)[None], inter.l_j.reshape(-1, n), inter.c_j.reshape(-1, n)]).astype(np.intp)
+    i32 = np.zeros(n, dtype=np.int32)
     return LearnedHDVs(on=driver is not None and bool(ext.any()), ext=ext, scene=scene, driver=drv, work=work,
-                       held=held, ask=ask, s32=f32, v32=f32.copy(), a32=f32.copy(), vm32=f32.copy())
+                       held=held, ask=ask, s32=f32, v32=f32.copy(), a32=f32.copy(), vm32=f32.copy(),
+                       reads=np.ascontiguousarray(reads), seen_s=i32, seen_v=i32.copy(), seen=np.zeros(1, dtype=bool),
+                       moved=np.zeros(n, dtype=bool), todo=np.zeros(n, dtype=bool))
 
 
 def exit_lines(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, n_z: int) -> np.ndarray:
