@@ -70,3 +70,20 @@ def test_hdvs_apply_the_learned_command_in_the_predicted_state(name):
             np.testing.assert_allclose(p.a[:, :, k].T[sel], acc[sel], rtol=0, atol=1e-5)
             checked += int(sel.sum())
     assert checked > 0
+
+
+@pytest.mark.parametrize("name", MAPS)
+def test_a_candidates_prediction_is_the_same_in_any_batch(name):
+    # the learned HDVs' commands are memoised across the worlds of a batch (`exact._learned_commands`):
+    # each candidate, predicted in a batch in either order, is bit for bit the candidate predicted alone
+    for idx, st, sets in _scenes(name, n_scenes=6):
+        rng = np.random.default_rng(st.n)
+        batch = np.concatenate([sets, sets[rng.permutation(len(sets))], sets[:1]])  # repeats: the memo hits
+        both = predict(idx, st, batch, LEARNED)
+        rev = predict(idx, st, batch[::-1], LEARNED)
+        for b in range(len(batch)):
+            alone = predict(idx, st, batch[b:b + 1], LEARNED)
+            for got in (both, rev):
+                bb = b if got is both else len(batch) - 1 - b
+                for f in ("s", "v", "a", "t_min"):
+                    assert np.array_equal(getattr(got, f)[bb], getattr(alone, f)[0]), (b, f)
