@@ -37,7 +37,7 @@ import numpy as np
 
 from coopcli.experiments.errors import BackendUnavailableError, SimulatorUnavailableError, SweepError
 from coopcli.experiments.settings import describe_settings, settings_key
-from coopcli.experiments.spec import RunKey, SweepSpec, expand
+from coopcli.experiments.spec import BATCH, RunKey, SweepSpec, expand
 from coopcli.map.scenario import ScenarioMap
 from coopcli.map.scenario_io import load_scenario
 from coopcli.metrics import run_metrics
@@ -110,10 +110,7 @@ def simulate_with_options(scenario: ScenarioMap, planner: str, cav_share: float,
     log_path = options.pop("log_plans", None)
     simulator = options.pop("simulator", "native")
     map_path = options.pop("map_path", None)
-    pred = options.pop(PREDICTION_MODELS, None)
-    config = build_sim_config(SimConfig, options)
-    if pred is not None:
-        config = dataclasses.replace(config, prediction_driver=prediction_driver(pred))
+    config = _sim_config(options)
     if simulator == "sumo":  # SUMO co-simulation (optional extra): same SimRun, meta["simulator"] == "sumo"
         from coopcli.simulation.sumo import simulate_run_sumo
 
@@ -126,6 +123,47 @@ def simulate_with_options(scenario: ScenarioMap, planner: str, cav_share: float,
     run = simulate_run(scenario, planner, cav_share, seed, config, on_cycle=records.append)
     atomic_write_text(Path(log_path), "".join(json.dumps(_jsonable(r), sort_keys=True) + "\n" for r in records))
     return run
+
+
+def _sim_config(options: dict):
+    """The `SimConfig` of a sweep's options (without the exec options), with the prediction models loaded."""
+    from coopcli.simulation.config import SimConfig
+
+    options = dict(options)
+    pred = options.pop(PREDICTION_MODELS, None)
+    config = build_sim_config(SimConfig, options)
+    if pred is not None:
+        config = dataclasses.replace(config, prediction_driver=prediction_driver(pred))
+    return config
+
+
+def simulate_batch_with_options(scenario: ScenarioMap, keys: list[RunKey], options: dict) -> list[SimRun]:
+    """The runs of `keys` (one map) stepped together (`simulation.simulate.simulate_runs`): each run is
+    what `simulate_with_options` gives alone, bit for bit. Native simulator only, no plan logs."""
+    from coopcli.simulation.simulate import RunSpec, simulate_runs
+
+    options = {k: v for k, v in options.items() if k != "simulator"}
+    return simulate_runs(scenario, [RunSpec(k.planner, k.cav_share, k.seed) for k in keys], _sim_config(options))
+
+
+def batchable(task: RunTask) -> bool:
+    """The task may share a batch: the default simulator, natively, without a plan log."""
+    options = {**task.sim_options, **task.exec_options}
+    return task.run_fn is None and options.get("simulator", "native") == "native" and not options.get("log_plans")
+
+
+def batches(tasks: list[RunTask], size: int) -> list[list[RunTask]]:
+    """The tasks in batches of at most `size` consecutive runs of one map (`expand` keeps a map's runs
+    together); a task that cannot share a batch (`batchable`) is a batch of its own."""
+    out: list[list[RunTask]] = []
+    for task in tasks:
+        last = out[-1] if out else None
+        if (last is not None and len(last) < size and batchable(task) and batchable(last[0])
+                and last[0].key.map == task.key.map):
+            last.append(task)
+        else:
+            out.append([task])
+    return out
 
 
 def validate_sweep(spec: SweepSpec, *, exec_options: dict[str, Any] | None = None, jobs: int | None = None,
@@ -314,12 +352,30 @@ def load_map_cached(path: str) -> ScenarioMap:
     return _cached_map(str(path), os.stat(path).st_mtime_ns)
 
 
-def execute_run(task: RunTask) -> RunResult:
-    """Run one task and return its store row; an exception becomes an 'error' row (never raised)."""
+def _new_row(task: RunTask) -> tuple[RunResult, dict[str, Any]]:
     k = task.key
     row: RunResult = {"run_id": task.run_id, "map": k.map_name, "map_path": k.map, "planner": k.planner,
                       "cav_share": k.cav_share, "seed": k.seed}
     meta: dict[str, Any] = {"sim_options": task.sim_options, "host": socket.gethostname(), "pid": os.getpid()}
+    return row, meta
+
+
+def _finish_row(row: RunResult, meta: dict[str, Any], task: RunTask, run: SimRun, scenario: ScenarioMap) -> None:
+    """The row of a finished run: its metrics (and the run files when asked for)."""
+    row["scene_kind"] = scenario.kind.value
+    metrics = run_metrics(run, scenario)
+    if task.save_tracks:
+        save_run_files(run, Path(task.save_tracks), task.run_id)
+    row.update(metrics.as_dict())
+    row["status"] = "ok"
+    meta["run"] = _jsonable(run.meta)
+    row["meta"] = meta
+
+
+def execute_run(task: RunTask) -> RunResult:
+    """Run one task and return its store row; an exception becomes an 'error' row (never raised)."""
+    k = task.key
+    row, meta = _new_row(task)
     t0 = time.perf_counter()
     try:
         scenario = load_map_cached(k.map)
@@ -329,12 +385,7 @@ def execute_run(task: RunTask) -> RunResult:
         if options.get("simulator") == "sumo":
             options["map_path"] = k.map  # the co-simulation converts the OpenDRIVE file next to the JSON
         run = fn(scenario, k.planner, k.cav_share, k.seed, options)
-        metrics = run_metrics(run, scenario)
-        if task.save_tracks:
-            save_run_files(run, Path(task.save_tracks), task.run_id)
-        row.update(metrics.as_dict())
-        row["status"] = "ok"
-        meta["run"] = _jsonable(run.meta)
+        _finish_row(row, meta, task, run, scenario)
     except Exception as e:  # noqa: BLE001 - recorded, the sweep goes on
         row["status"] = "error"
         row["error"] = f"{type(e).__name__}: {e}"
@@ -342,6 +393,29 @@ def execute_run(task: RunTask) -> RunResult:
     row["elapsed_s"] = time.perf_counter() - t0
     row["meta"] = meta
     return row
+
+
+def execute_batch(tasks: list[RunTask]) -> list[RunResult]:
+    """The rows of a batch (`batches`): its runs stepped together (`simulate_batch_with_options`), each
+    row's elapsed_s the batch's time over its runs. A batch that raises is run again run by run, so
+    every error lands in its own run's row (never raised)."""
+    if len(tasks) == 1 or not all(batchable(t) for t in tasks):
+        return [execute_run(t) for t in tasks]
+    t0 = time.perf_counter()
+    try:
+        scenario = load_map_cached(tasks[0].key.map)
+        runs = simulate_batch_with_options(scenario, [t.key for t in tasks], {**tasks[0].sim_options, **tasks[0].exec_options})
+        rows = []
+        for task, run in zip(tasks, runs):
+            row, meta = _new_row(task)
+            meta["batch"] = len(tasks)
+            _finish_row(row, meta, task, run, scenario)
+            rows.append(row)
+    except Exception:  # noqa: BLE001 - one by one, each run records its own error
+        return [execute_run(t) for t in tasks]
+    for row in rows:
+        row["elapsed_s"] = (time.perf_counter() - t0) / len(tasks)
+    return rows
 
 
 def save_tracks(run: SimRun, path: Path) -> None:
@@ -400,6 +474,7 @@ def run_sweep(
     progress: bool = True,
     on_result: Callable[[RunResult], None] | None = None,
     notify: Callable[[str], None] | None = None,
+    batch: int = BATCH,
 ) -> SweepSummary:
     """Run every run of `spec` that is not yet ok in the store at `store_path`; return counts.
 
@@ -408,7 +483,11 @@ def run_sweep(
     `notify` gets one line saying so (the runs are kept apart, see `experiments.settings`).
     jobs: parallel workers (None or -1: all cores). backend: loky | dask | ray (address: the
     scheduler / cluster to join; without it a local one). run_fn replaces the simulator (tests).
+    batch: runs of one map a worker steps together (`execute_batch`; 1: one run at a time). The
+    results are the same either way; a killed sweep loses the batches in flight.
     """
+    if batch < 1:
+        raise SweepError(f"batch must be at least 1, got {batch}")
     validate_sweep(spec, exec_options=exec_options, jobs=jobs, backend=backend, address=address,
                    save_tracks_dir=save_tracks_dir, simulate=run_fn is None)
     t0 = time.perf_counter()
@@ -427,7 +506,7 @@ def run_sweep(
         n_ok = 0
         errors: dict[str, str] = {}  # run_id -> error text
         with _progress(len(tasks), len(runs) - len(tasks), enabled=progress) as advance:
-            for row in _parallel_map(tasks, jobs=jobs, backend=backend, address=address):
+            for row in _parallel_map(batches(tasks, batch), jobs=jobs, backend=backend, address=address):
                 store.record(row)
                 if row["status"] == "ok":
                     n_ok += 1
@@ -475,8 +554,8 @@ def _task_exec_options(exec_options: dict[str, Any] | None, rid: str, n_runs: in
     return opts
 
 
-def _parallel_map(tasks: list[RunTask], *, jobs: int | None, backend: str, address: str | None) -> Iterator[RunResult]:
-    """Rows of `execute_run` over `tasks` as they finish (in any order), on the chosen backend."""
+def _parallel_map(tasks: list[list[RunTask]], *, jobs: int | None, backend: str, address: str | None) -> Iterator[RunResult]:
+    """Rows of `execute_batch` over the batches `tasks` as they finish (in any order), on the chosen backend."""
     if not tasks:
         return
     n_jobs = -1 if jobs is None else jobs
@@ -486,7 +565,8 @@ def _parallel_map(tasks: list[RunTask], *, jobs: int | None, backend: str, addre
 
             with parallel_config(backend="loky", n_jobs=n_jobs):
                 par = Parallel(return_as="generator_unordered", batch_size=1, pre_dispatch="2*n_jobs")
-                yield from par(delayed(execute_run)(t) for t in tasks)
+                for rows in par(delayed(execute_batch)(t) for t in tasks):
+                    yield from rows
         elif backend == "dask":
             with _dask_client(address, n_jobs) as client:
                 yield from _dask_rows(client, tasks, n_jobs)
@@ -499,23 +579,23 @@ def _parallel_map(tasks: list[RunTask], *, jobs: int | None, backend: str, addre
         raise
 
 
-def _dask_rows(client, tasks: list[RunTask], n_jobs: int) -> Iterator[RunResult]:
-    """Rows of `execute_run` as dask futures finish: `n_jobs` (or every worker thread) in flight."""
+def _dask_rows(client, tasks: list[list[RunTask]], n_jobs: int) -> Iterator[RunResult]:
+    """Rows of `execute_batch` as dask futures finish: `n_jobs` (or every worker thread) in flight."""
     from distributed import as_completed
 
     width = n_jobs if n_jobs > 0 else max(sum(client.nthreads().values()), 1)
     todo = iter(tasks)
-    running = as_completed([client.submit(execute_run, t, pure=False) for t in itertools.islice(todo, width)])
+    running = as_completed([client.submit(execute_batch, t, pure=False) for t in itertools.islice(todo, width)])
     for future in running:
-        row = future.result()  # KilledWorker when dask gave up on a task whose workers died
+        rows = future.result()  # KilledWorker when dask gave up on a task whose workers died
         for t in itertools.islice(todo, 1):
-            running.add(client.submit(execute_run, t, pure=False))
-        yield row
+            running.add(client.submit(execute_batch, t, pure=False))
+        yield from rows
 
 
-def _ray_rows(ray, tasks: list[RunTask], n_jobs: int) -> Iterator[RunResult]:
-    """Rows of `execute_run` as ray tasks finish: `n_jobs` (or every CPU of the cluster) in flight."""
-    remote = ray.remote(num_cpus=1)(execute_run)
+def _ray_rows(ray, tasks: list[list[RunTask]], n_jobs: int) -> Iterator[RunResult]:
+    """Rows of `execute_batch` as ray tasks finish: `n_jobs` (or every CPU of the cluster) in flight."""
+    remote = ray.remote(num_cpus=1)(execute_batch)
     width = n_jobs if n_jobs > 0 else max(int(ray.cluster_resources().get("CPU", 1)), 1)
     todo = iter(tasks)
     running = [remote.remote(t) for t in itertools.islice(todo, width)]
@@ -523,7 +603,7 @@ def _ray_rows(ray, tasks: list[RunTask], n_jobs: int) -> Iterator[RunResult]:
         while running:
             done, running = ray.wait(running, num_returns=1)
             running += [remote.remote(t) for t in itertools.islice(todo, 1)]
-            yield ray.get(done[0])  # WorkerCrashedError when ray gave up on a task whose workers died
+            yield from ray.get(done[0])  # WorkerCrashedError when ray gave up on a task whose workers died
     finally:
         for ref in running:  # a sweep that stops leaves no runs behind on a shared cluster
             ray.cancel(ref)

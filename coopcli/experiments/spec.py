@@ -20,6 +20,11 @@ from typing import Any
 
 from coopcli.experiments.errors import SweepError
 
+# Runs of one map a worker steps together by default (`runner.execute_batch`): 8 already pays the
+# simulation loop's Python cost once for all of them, and keeps batches small enough to share the
+# workers evenly and to lose little when a sweep is killed.
+BATCH = 8
+
 DEFAULT_PLANNERS = ("none", "nc", "fifo")
 DEFAULT_CAV_SHARES = tuple(round(0.1 * i, 10) for i in range(11))  # 0 %, 10 %, ..., 100 % as in the paper
 DEFAULT_SEEDS = tuple(range(5))
