@@ -6,6 +6,7 @@
    (40 % CAVs, seed 0) per planner (none, nc, fifo), on ONE core: the script re-executes itself
    under `taskset -c 0` when taskset exists (BLAS/OpenMP pools at 1 thread); without it, it runs
    unpinned and says so. Each planner runs once as a warm-up on a 5 s run first.
+   The same per run when `--batch` runs (seeds) of each planner are stepped together (`simulate_runs`).
 2. Runs per minute of a small sweep (the map x none/nc/fifo x 2 CAV shares x N seeds, 10 s runs)
    through `run_sweep` with 2 loky workers, pinned to cores 0-1 by a child `taskset -c 0,1`.
 
@@ -18,7 +19,8 @@
 
 Prints a table and, as the LAST line, one JSON object
 `{"realtime_factor": {PLANNER: x, ...}, "realtime_factor_sumo": {PLANNER: x, ...} | null,
-"sumo_alone": x | null, "ratio_to_sumo": {PLANNER: x, ...} | null, "sweep_runs_per_min": x}`.
+"sumo_alone": x | null, "ratio_to_sumo": {PLANNER: x, ...} | null, "realtime_factor_batched": {PLANNER: x, ...},
+"ratio_to_sumo_batched": {PLANNER: x, ...} | null, "sweep_runs_per_min": x}`.
 """
 
 from __future__ import annotations
@@ -52,6 +54,24 @@ def realtime_factors(map_path: Path, duration: float) -> dict[str, float]:
         t0 = time.perf_counter()
         simulate_run(scenario, p, 0.4, 0, SimConfig(duration=duration, n_vehicles=10))
         out[p] = duration / (time.perf_counter() - t0)
+    return out
+
+
+def realtime_factors_batched(map_path: Path, duration: float, runs: int) -> dict[str, float]:
+    """Real-time factor PER RUN of `runs` runs (seeds 0..runs-1, 40 % CAVs, 10 vehicles) per planner
+    stepped together (`simulate_runs`, issue 19 item 1): runs x duration / wall time."""
+    from coopcli.map.scenario_io import load_scenario
+    from coopcli.simulation.config import SimConfig
+    from coopcli.simulation.simulate import RunSpec, simulate_runs
+
+    scenario = load_scenario(map_path)
+    out = {}
+    for p in PLANNERS:
+        specs = [RunSpec(p, 0.4, seed) for seed in range(runs)]
+        simulate_runs(scenario, specs[:2], SimConfig(duration=5.0, n_vehicles=10))  # warm-up
+        t0 = time.perf_counter()
+        simulate_runs(scenario, specs, SimConfig(duration=duration, n_vehicles=10))
+        out[p] = runs * duration / (time.perf_counter() - t0)
     return out
 
 
@@ -108,6 +128,7 @@ def main() -> int:
     ap.add_argument("--map", type=Path, default=REPO / "maps" / "t-junction.json")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--sweep-seeds", type=int, default=4)
+    ap.add_argument("--batch", type=int, default=16, help="runs stepped together for the batched factor (default 16)")
     ap.add_argument("--sweep-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.sweep_child:  # the 2-core part, run as a child pinned to 2 cores
@@ -115,10 +136,14 @@ def main() -> int:
         print(json.dumps({"rate": rate, "runs": n, "seconds": secs}))
         return 0
     note = pin("0")
+    if args.batch < 1:
+        ap.error("--batch must be at least 1")
     rtf = realtime_factors(args.map, args.duration)
+    rtf_batch = realtime_factors_batched(args.map, args.duration, args.batch)
     rtf_sumo = realtime_factors_sumo(args.map, args.duration)
     alone = sumo_alone_factor(args.map, args.duration)
     ratio = {p: x / alone for p, x in rtf.items()} if alone else None
+    ratio_batch = {p: x / alone for p, x in rtf_batch.items()} if alone else None
     cmd = [sys.executable, str(Path(__file__).resolve()), "--sweep-child", "--map", str(args.map),
            "--sweep-seeds", str(args.sweep_seeds)]
     taskset = shutil.which("taskset")
@@ -132,11 +157,13 @@ def main() -> int:
         return 1
     sweep = json.loads(child.stdout.strip().splitlines()[-1])
     print(f"map {args.map.name}; real-time runs {note}")
-    print(f"{'planner':<10}{'run [s]':>10}{'real-time factor':>20}{'SUMO co-sim':>14}{'ratio to SUMO alone':>22}")
+    print(f"{'planner':<10}{'run [s]':>10}{'real-time factor':>20}{'SUMO co-sim':>14}{'ratio to SUMO alone':>22}"
+          f"{f'batched x{args.batch}, per run':>24}{'batched / SUMO alone':>22}")
     for p, x in rtf.items():
         xs = f"{rtf_sumo[p]:>14.1f}" if rtf_sumo else f"{'not installed':>14}"
         rs = f"{ratio[p]:>22.3f}" if ratio else f"{'-':>22}"
-        print(f"{p:<10}{args.duration:>10.0f}{x:>20.1f}{xs}{rs}")
+        rb = f"{ratio_batch[p]:>22.3f}" if ratio_batch else f"{'-':>22}"
+        print(f"{p:<10}{args.duration:>10.0f}{x:>20.1f}{xs}{rs}{rtf_batch[p]:>24.1f}{rb}")
     if alone:
         print(f"SUMO alone (every vehicle by SUMO through libsumo, no coop; steps only): {alone:.1f} x real time")
     else:
@@ -148,6 +175,8 @@ def main() -> int:
                       "realtime_factor_sumo": {p: round(x, 2) for p, x in rtf_sumo.items()} if rtf_sumo else None,
                       "sumo_alone": round(alone, 2) if alone else None,
                       "ratio_to_sumo": {p: round(x, 4) for p, x in ratio.items()} if ratio else None,
+                      "realtime_factor_batched": {p: round(x, 2) for p, x in rtf_batch.items()},
+                      "ratio_to_sumo_batched": {p: round(x, 4) for p, x in ratio_batch.items()} if ratio_batch else None,
                       "sweep_runs_per_min": round(sweep["rate"], 2)}))
     return 0
 
