@@ -208,7 +208,7 @@ def test_interrupted_sweep_says_what_is_saved(capsys, tmp_path, monkeypatch) -> 
     monkeypatch.setattr(runner, "simulate_with_options", interrupting)
     store = tmp_path / "r.sqlite"
     code, _, err = run_main(capsys, "simulate", "--map", TJ, "--planners", "none", "--cav-shares", "0", "--seeds", "0-9",
-                            "--duration", "10", "--jobs", "1", "-o", store)
+                            "--duration", "10", "--jobs", "1", "--batch", "1", "-o", store)  # one run per task: each is saved
     assert code == 130, err
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1, err

@@ -43,6 +43,9 @@ def one_error_line(r: subprocess.CompletedProcess[str], code: int = 2) -> str:
 def fake_simulator(monkeypatch):
     monkeypatch.setattr(runner, "check_sim_config", lambda options: None)
     monkeypatch.setattr(runner, "simulate_with_options", fake_run)
+    # a batch of runs is each run of the (patched) single-run simulator
+    monkeypatch.setattr(runner, "simulate_batch_with_options", lambda scenario, keys, options: [
+        runner.simulate_with_options(scenario, k.planner, k.cav_share, k.seed, options) for k in keys])
 
 
 def count_runs(store: Path) -> dict:
