@@ -28,6 +28,10 @@ DRIVER = Driver(IDM(), RuleGapAcceptance())
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(name=st_.sampled_from(sorted(_MAPS)), seed=st_.integers(0, 2**31 - 1), n=st_.integers(2, 8))
 @example(name="crossing", seed=21788349, n=8)  # a CAV past halting for its new partner after the latency: rejected
+# Known: a CAV that yields late (it refuses the ring vehicle's gap 4.8 m before its line at 6.1 m/s) brakes
+# under its jerk limit and stands 0.1 m past the stop line, which counts as inside the zone while the
+# prioritized CAV passes (no overlap). Found by the explore profile; docs/simulation.md, "Known limits".
+@example(name="roundabout-4", seed=134216494, n=5).xfail(raises=AssertionError, reason="CAV stands 0.1 m past its line")
 def test_rollouts_are_collision_free_and_deterministic(name, seed, n):
     m, idx = _MAPS[name], _INDEX[name]
     rng = np.random.default_rng(seed)
