@@ -2,7 +2,8 @@
 
 Table `runs`: run_id (primary key), map, map_path, scene_kind, planner, cav_share, seed, status
 ('ok' | 'error'), error (text of the exception, NULL when ok), one column per `RunMetrics` field,
-elapsed_s (wall time of the run), meta (JSON: the settings `sim_options`, the SimRun's meta, host),
+elapsed_s (wall time of the run; of a batch of runs stepped together, the batch's over its runs, meta
+"batch" its size), meta (JSON: the settings `sim_options`, the SimRun's meta, host),
 created (ISO 8601 UTC). Table `info`: key/value (schema_version, last sweep spec as JSON).
 
 A store is marked at creation: the SQLite header's application_id is `APPLICATION_ID` ('coop'), so
