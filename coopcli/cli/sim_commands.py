@@ -12,7 +12,6 @@ from coopcli.cli.options import (DEFAULT_JOBS, check_inputs, check_output, force
                                  models_option, one_map, output_option, seed_option)
 from coopcli.cli.progress import progress
 from coopcli.errors import UsageError
-from coopcli.experiments.spec import BATCH
 from coopcli.text import plural
 
 
@@ -34,7 +33,7 @@ def simulate_cmd(
     jobs: Annotated[int, jobs_option()] = DEFAULT_JOBS,
     backend: Annotated[Backend, typer.Option(help="loky (this machine) | dask | ray")] = Backend.loky,
     address: Annotated[Optional[str], typer.Option(help="dask scheduler / ray cluster address (with --backend dask|ray)")] = None,
-    batch: Annotated[int, typer.Option(min=1, help="runs of one map a worker steps together (the same results; 1: one run at a time)")] = BATCH,
+    batch: Annotated[Optional[int], typer.Option(min=1, help="runs of one map a worker steps together (the same results; 1: one run at a time; default 8, experiments.spec.BATCH)")] = None,
     realtime: Annotated[bool, typer.Option("--realtime", help="real-time planning: a cycle over the 200 ms wall-clock budget keeps the maneuver in force (enters the run id)")] = False,
     fallback: Annotated[Optional[Fallback], typer.Option(help="with --realtime: what an OPT overrun sends: keep (previous maneuver) | heur (HEUR's set)")] = None,
     log_plans: Annotated[Optional[Path], typer.Option(help="write the planner's maneuvers to FILE (one file per run: FILE.<run id> for sweeps)")] = None,
@@ -85,7 +84,7 @@ def simulate_cmd(
         exec_options["log_plans"] = str(log_plans)
     # every map, planner, setting and model folder is checked before the first run (exit 2, no store)
     summary = _run_with_progress(run_sweep, spec, output, show_progress, jobs=jobs, backend=backend.value, address=address,
-                                 batch=batch, exec_options=exec_options, save_tracks_dir=save_tracks,
+                                 **({"batch": batch} if batch is not None else {}), exec_options=exec_options, save_tracks_dir=save_tracks,
                                  notify=lambda line: typer.echo(f"coop: warning: {line}", err=True))
     typer.echo(
         f"{output}: {plural(summary.total, 'run')} ({summary.skipped} already done, {summary.ok} ok, "
