@@ -63,12 +63,13 @@ class EarlyStop(NamedTuple):
 
 def early_stop(on: bool, b_n: int, held: np.ndarray, pos: np.ndarray, ii: np.ndarray, jj: np.ndarray,
                zz: np.ndarray, line: Callable[[], np.ndarray], shift: np.ndarray, t: np.ndarray, a_max: float,
-               n_t: int) -> EarlyStop:
-    """The record of a pass of b_n worlds: pos, ii, jj, zz (R,) the world, partner, yielding CAV and
-    zone of its pair rows; line() (N, Z) [m] the target lines of exit_times per vehicle and zone (inf:
-    not on its route; called only for a record that is on), shift (N,) [m]; held (b_n,) bool. Off (on False, or fewer than EARLY_STOP_MIN
-    vehicle slots over the worlds: there the roll costs less than this record): empty tables."""
-    if not on or b_n * len(shift) < EARLY_STOP_MIN or not len(pos):
+               n_t: int, rolled: int | None = None) -> EarlyStop:
+    """The record of a pass of b_n worlds of which it rolls `rolled` (None: all): pos, ii, jj, zz (R,)
+    the world, partner, yielding CAV and zone of its pair rows; line() (N, Z) [m] the target lines of
+    exit_times per vehicle and zone (inf: not on its route; called only for a record that is on),
+    shift (N,) [m]; held (b_n,) bool. Off (on False, or fewer than EARLY_STOP_MIN vehicle slots over
+    the worlds rolled: there the roll costs less than this record): empty tables."""
+    if not on or (b_n if rolled is None else rolled) * len(shift) < EARLY_STOP_MIN or not len(pos):
         e_i, e_f = np.zeros(0, dtype=np.intp), np.zeros(0)
         return EarlyStop(on=False, held=np.zeros(b_n, dtype=bool), ent_off=np.zeros(b_n + 1, dtype=np.intp),
                          ent_j=e_i, ent_z=e_i, row_off=np.zeros(1, dtype=np.intp), row_i=e_i, row_line=e_f,

@@ -43,7 +43,8 @@ from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions, build_interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
-from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, new_work, new_world,
+from coopcli.prediction.restart import Marks, is_mark, marks, resume, restart_steps, rewind, take
+from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, new_work, new_world, no_watch,
                                refresh_regions, share_world, step_worlds)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
@@ -118,14 +119,17 @@ def _hold_dynamic(w: World, vp: VehicleParams, tb: StepTables, man: Maneuver, dy
 
 
 def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-          period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, es: EarlyStop, s_out: np.ndarray,
-          v_out: np.ndarray, a_out: np.ndarray, vmax_out: np.ndarray) -> None:
+          period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, es: EarlyStop, start: np.ndarray,
+          mk: Marks, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray, vmax_out: np.ndarray) -> None:
     """The time loop (numba-compiled below; `roll_numpy` is the same loop with the numpy step);
     records s, v, v_max (B, N, T+1) and a (B, N, T) (the layout of `Prediction`). The B worlds start as one
     state (`new_world`): while the previous maneuver applies (k < n_keep) they are one world, stepped once.
     lrn: the HDVs a learned driver moves (their accelerations set before every step); watch: the t_min
-    decisions recorded (`scene.step.TMinWatch`, worlds as candidates); es: when a world's next pass is
-    certain, it is stepped no further (`early_stop`; es.k_stop: where)."""
+    decisions recorded from step n_keep on (`scene.step.TMinWatch`, worlds as candidates; before, the
+    worlds act on the previous maneuver's row); es: when a world's next pass is certain, it is stepped
+    no further (`early_stop`; es.k_stop: where); start (B,): world b is rolled from sample start[b] on
+    (-1: not at all; > 0: from its state marked there by the pass before, whose samples before it it
+    keeps, `restart`); mk: the marks taken (and those resumed from)."""
     # arrays as locals (loads hoisted out of the loops)
     w_a = w.a
     w_s = w.s
@@ -140,11 +144,33 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
     gone = np.zeros((b_n, n), dtype=np.bool_)
     m_grid = tb_grid_vmax.shape[1]
     work = new_work(n, tb.target_u.shape[1])
-    worlds = np.arange(b_n)  # the worlds still stepped (worlds[:b_on], ascending)
-    b_on = b_n
+    idle = no_watch()
+    worlds = np.zeros(b_n, dtype=np.intp)  # the worlds stepped (worlds[:b_on], ascending)
+    b_on = 0
+    k_first = n_t + 1
     for b in range(b_n):
-        refresh_regions(tb, vp, w, b)
-    for k in range(n_t + 1):
+        if start[b] == 0:
+            worlds[b_on] = b
+            b_on += 1
+            refresh_regions(tb, vp, w, b)
+        if start[b] >= 0:
+            k_first = min(k_first, start[b])
+    for k in range(k_first, n_t + 1):
+        if k > 0:  # worlds restarting here take the state marked there (their samples before it are kept)
+            b_was = b_on
+            for b in range(b_n):
+                if start[b] == k:
+                    resume(mk, w, gone, gone_v, b, k)
+                    if es.on:
+                        for q in range(k):
+                            track_exits(es, s_out, v_out, b, q, n_t, c.dt)
+                    worlds[b_on] = b
+                    b_on += 1
+            if b_on > b_was:
+                worlds[:b_on] = np.sort(worlds[:b_on])
+        if is_mark(mk, k):
+            for wb in range(b_on):
+                take(mk, w, gone, gone_v, worlds[wb], k)
         for wb in range(b_on):
             b = worlds[wb]
             for i in range(n):
@@ -156,7 +182,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
                 track_exits(es, s_out, v_out, b, k, n_t, c.dt)
         if k == n_t:
             break
-        if es.on and k >= n_keep:  # (while the worlds are one, world 0 carries them all)
+        if es.on and k >= n_keep:  # (while the worlds are one, the first carries them all)
             kept = 0
             for wb in range(b_on):
                 b = worlds[wb]
@@ -174,12 +200,12 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
             mrow[b] = 0 if k < n_keep else b + 1
         if dyn.shape[0]:
             _hold_dynamic(w, vp, tb, man, dyn)
-        b_step = 1 if k < n_keep else b_on  # worlds stepped: one while they are one world
+        b_step = min(b_on, 1) if k < n_keep else b_on  # worlds stepped: one while they are one world
         if lrn.on:
             _learned_commands(lrn, w, worlds, b_step)
-        step_worlds(tb, vp, c, w, man, mrow, pf, k * c.dt, k, worlds, b_step, work, watch)
-        if k < n_keep:
-            share_world(w, 0)
+        step_worlds(tb, vp, c, w, man, mrow, pf, k * c.dt, k, worlds, b_step, work, watch if k >= n_keep else idle)
+        if k < n_keep and b_on:
+            share_world(w, worlds[0])
         for wb in range(b_on):
             b = worlds[wb]
             for i in range(n):
@@ -195,11 +221,33 @@ roll = njit(cache=True)(_roll)
 
 
 def roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
-               period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, es: EarlyStop, s_out: np.ndarray,
-               v_out: np.ndarray, a_out: np.ndarray, vmax_out: np.ndarray) -> None:
-    """`roll` with the numpy reference step (all B worlds as arrays; the loop is over time); the
-    learned HDVs' accelerations by `rollout.NumpyCommands` (lrn.work holds it); watch, es: unused (the
-    numpy step records nothing, every pass runs to the end)."""
+               period: int, dyn: np.ndarray, lrn: LearnedHDVs, watch: TMinWatch, es: EarlyStop, start: np.ndarray,
+               mk: Marks, s_out: np.ndarray, v_out: np.ndarray, a_out: np.ndarray, vmax_out: np.ndarray) -> None:
+    """`roll` with the numpy reference step (the worlds rolled as arrays; the loop is over time); the
+    learned HDVs' accelerations by `rollout.NumpyCommands` (lrn.work holds it); watch, es, mk: unused
+    (the numpy step records nothing, every pass runs to the end from sample 0: start 0 or -1)."""
+    if np.any(start > 0):
+        raise ValueError("the numpy roll restarts no world: start must be 0 or -1")
+    sel = np.nonzero(start == 0)[0]
+    if len(sel) == len(start):
+        _roll_numpy(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, s_out, v_out, a_out, vmax_out)
+        return
+    pos = np.full(len(start), -1, dtype=np.intp)
+    pos[sel] = np.arange(len(sel))
+    mine = pos[dyn[:, 0] - 1] >= 0
+    dyn_sel = np.concatenate([pos[dyn[mine, 0] - 1, None] + 1, dyn[mine, 1:]], axis=1)
+    rows = np.concatenate([[0], sel + 1])
+    outs = [x[sel] for x in (s_out, v_out, a_out, vmax_out)]
+    _roll_numpy(tb, vp, c, World(*(x[sel] for x in w)), Maneuver(*(x[rows] for x in man)), n_keep, n_t, period,
+                dyn_sel, lrn, *outs)
+    for x, y in zip((s_out, v_out, a_out, vmax_out), outs):
+        x[sel] = y
+
+
+def _roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, n_keep: int, n_t: int,
+                period: int, dyn: np.ndarray, lrn: LearnedHDVs, s_out: np.ndarray, v_out: np.ndarray,
+                a_out: np.ndarray, vmax_out: np.ndarray) -> None:
+    """`roll_numpy` of every world of w."""
     b_n, n = w.s.shape
     gone_v = np.zeros((b_n, n))
     gone = np.zeros((b_n, n), dtype=bool)
@@ -284,40 +332,53 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
             lines_once.append(exit_lines(idx, route, valid, n_z))
         return lines_once[0]
 
-    def one_pass(sel: np.ndarray, t_min: np.ndarray, dyn_rows: np.ndarray, last: bool) -> tuple[np.ndarray, ...]:
-        """Roll out candidates sel with t_min (len(sel), N, Z) and the rows dyn_rows (indices into the
-        pair rows, of candidates in sel) held until the partner has left instead; last: no pass follows
-        (else a candidate whose next pass is certain stops early, `early_stop`)."""
-        k = len(sel)
-        w = new_world(k, s0, v0, a0, valid, 1, state.t_slow)
-        man = Maneuver(priority=np.concatenate([prev[None], cand[sel]]), nc=np.empty((k + 1, n, n), dtype=bool),
-                       t_min=np.concatenate([tm_prev[None], t_min]))
-        man.nc[0] = nc
-        man.nc[1:] = state.nc
-        pos = np.full(b_n, -1, dtype=np.intp)
-        pos[sel] = np.arange(k)
-        d = dyn_rows
-        dyn = np.stack([pos[bb[d]] + 1, ii[d], jj[d], zz[d]], axis=1).astype(np.intp)
-        out = (np.empty((k, n, n_t + 1)), np.empty((k, n, n_t + 1)), np.empty((k, n, n_t)), np.empty((k, n, n_t + 1)))
-        watched = np.zeros((k, n, n_z), dtype=bool)
-        mine = pos[bb] >= 0  # the pair rows of candidates in sel
-        watched[pos[bb[mine]], jj[mine], zz[mine]] = True
-        watch = TMinWatch(on=compiled, watched=watched, lo=np.full((k, n, n_z), -np.inf), hi=np.full((k, n, n_z), np.inf))
-        held_w = np.zeros(k, dtype=bool)
-        held_w[dyn[:, 0] - 1] = True
-        es = early_stop(compiled and not last, k, held_w, pos[bb[mine]], ii[mine], jj[mine], zz[mine], lines, -hl, t,
-                        consts.a_max_cav, n_t)
-        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, watch, es, *out)
-        # (T(+1), N, B), the layout of `predict`, as views of (B, N, T(+1)) buffers (Prediction's)
-        return (*(x.transpose(2, 1, 0) for x in out), watch)
+    # the records of every pass: the worlds are the B candidates, each pass rolls (and overwrites) some of them
+    s_b, v_b, vm_b = (np.empty((b_n, n, n_t + 1)) for _ in range(3))
+    a_b = np.empty((b_n, n, n_t))
+    man = Maneuver(priority=np.concatenate([prev[None], cand]), nc=np.empty((b_n + 1, n, n), dtype=bool),
+                   t_min=np.full((b_n + 1, n, n_z), -np.inf))
+    man.nc[0] = nc
+    man.nc[1:] = state.nc
+    man.t_min[0] = tm_prev
+    watched = np.zeros((b_n, n, n_z), dtype=bool)
+    watched[bb, jj, zz] = True
+    entry = np.full(watched.shape, -1, dtype=np.intp)
+    entry[watched] = np.arange(int(watched.sum()))
+    watch = TMinWatch(on=compiled, watched=watched, lo=np.full((b_n, n, n_z), -np.inf), hi=np.full((b_n, n, n_z), np.inf),
+                      entry=entry, thr=np.full((int(watched.sum()), n_t), np.nan),
+                      halt=np.zeros((int(watched.sum()), n_t), dtype=bool))
+    mk = marks(compiled and max_passes > 1, b_n, n, n_keep, n_t)
+    k_last = np.full(b_n, n_t, dtype=np.intp)  # the last sample each candidate's last pass recorded
 
-    def same_rollout(watch: TMinWatch, t_new: np.ndarray) -> np.ndarray:
-        """(B',) bool: t_new (B', N, Z) gives every t_min decision of the pass just rolled (watch) as it was,
-        so a pass with it would roll out exactly the same (compiled only: the numpy step records nothing)."""
+    def one_pass(sel: np.ndarray, start: np.ndarray, t_min: np.ndarray, dyn_rows: np.ndarray, last: bool) -> np.ndarray:
+        """Roll out candidates sel from samples start (len(sel),) (`restart`) with t_min (B, N, Z) and the
+        rows dyn_rows (indices into the pair rows, of candidates in sel) held until the partner has left
+        instead; last: no pass follows (else a candidate whose next pass is certain stops early,
+        `early_stop`). Their samples land in the records (s_b, ...); returns them (T+1, N, len(sel))."""
+        w = new_world(b_n, s0, v0, a0, valid, 1, state.t_slow)
+        man.t_min[1:] = t_min
+        dyn = np.stack([bb[dyn_rows] + 1, ii[dyn_rows], jj[dyn_rows], zz[dyn_rows]], axis=1).astype(np.intp)
+        on = np.full(b_n, -1, dtype=np.intp)
+        on[sel] = start
+        rewind(watch, sel, start)
+        mine = on[bb] >= 0  # the pair rows of candidates in sel
+        held_w = np.zeros(b_n, dtype=bool)
+        held_w[dyn[:, 0] - 1] = True
+        es = early_stop(compiled and not last, b_n, held_w, bb[mine], ii[mine], jj[mine], zz[mine], lines, -hl, t,
+                        consts.a_max_cav, n_t, rolled=len(sel))
+        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, watch, es, on, mk,
+            s_b, v_b, a_b, vm_b)
+        k_last[sel] = es.k_stop[sel]
+        return s_b[sel].transpose(2, 1, 0)
+
+    def same_rollout(sel: np.ndarray, t_new: np.ndarray) -> np.ndarray:
+        """(len(sel),) bool: t_new (B, N, Z) gives every t_min decision of sel's pass just rolled (watch) as it
+        was, so a pass with it would roll out exactly the same (compiled only: the numpy step records nothing)."""
         if not watch.on:
-            return np.zeros(len(t_new), dtype=bool)
-        ok = ((watch.lo == -np.inf) | (t_new > watch.lo)) & (t_new <= watch.hi)
-        return np.all(ok | ~watch.watched, axis=(1, 2))
+            return np.zeros(len(sel), dtype=bool)
+        lo, hi, tn = watch.lo[sel], watch.hi[sel], t_new[sel]
+        ok = ((lo == -np.inf) | (tn > lo)) & (tn <= hi)
+        return np.all(ok | ~watched[sel], axis=(1, 2))
 
     def exits(s_tnb: np.ndarray) -> np.ndarray:
         """(B', N, Z) [s] predicted exit times (rear past the target line; inf: not in the horizon)."""
@@ -334,31 +395,33 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     guess = ~fresh[key]
     t_in[bb[guess], jj[guess], zz[guess]] = tm_prev[jj[guess], zz[guess]]
     everyone = np.arange(b_n)
-    s_o, v_o, a_o, vm_o, watch = one_pass(everyone, t_in, dyn_rows, max_passes <= 1)
+    s_all = one_pass(everyone, np.zeros(b_n, dtype=np.intp), t_in, dyn_rows, max_passes <= 1)
     t_used = t_in.copy()
-    t_next = t_min_of_exits(bb, ii, jj, zz, exits(s_o), b_n, n, n_z)
+    t_next = t_min_of_exits(bb, ii, jj, zz, exits(s_all), b_n, n, n_z)
     held = np.zeros(b_n, dtype=bool)
     held[bb[dyn_rows]] = True
     # a candidate whose decisions t_next leaves as they were is done: the next pass would roll out the
     # same and find the same exits (it converged, with t_next as the t_min used)
-    done = same_rollout(watch, t_next) if max_passes > 1 else np.zeros(b_n, dtype=bool)
+    done = same_rollout(everyone, t_next) if max_passes > 1 else np.zeros(b_n, dtype=bool)
     t_used[done] = t_next[done]
     todo = everyone[~done & (held | np.any(t_next != t_in, axis=(1, 2)))]
     t_in = t_next
     for p in range(2, max_passes + 1):
         if not len(todo):
             break
-        s_k, v_k, a_k, vm_k, watch = one_pass(todo, t_in[todo], np.zeros(0, dtype=np.intp), p >= max_passes)
-        s_o[..., todo], v_o[..., todo], a_o[..., todo], vm_o[..., todo] = s_k, v_k, a_k, vm_k
+        start = restart_steps(watch, mk, t_in, todo, k_last)
+        s_k = one_pass(todo, start, t_in, np.zeros(0, dtype=np.intp), p >= max_passes)
         t_used[todo] = t_in[todo]
         e = np.full((b_n, n, n_z), np.inf)
         e[todo] = exits(s_k)
         t_next = t_min_of_exits(bb, ii, jj, zz, e, b_n, n, n_z)
-        done = same_rollout(watch, t_next[todo]) if p < max_passes else np.zeros(len(todo), dtype=bool)
+        done = same_rollout(todo, t_next) if p < max_passes else np.zeros(len(todo), dtype=bool)
         t_used[todo[done]] = t_next[todo[done]]
         changed = todo[~done & np.any(t_next[todo] != t_in[todo], axis=(1, 2))]
         t_in[todo] = t_next[todo]
         todo = changed
+    # (T(+1), N, B), the layout of `predict`, as views of the (B, N, T(+1)) records (Prediction's)
+    s_o, v_o, a_o, vm_o = (x.transpose(2, 1, 0) for x in (s_b, v_b, a_b, vm_b))
     return s_o, v_o, vm_o, a_o, t_used
 
 

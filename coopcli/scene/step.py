@@ -162,18 +162,26 @@ class TMinWatch(NamedTuple):
     for world b, CAV i, zone z with watched[b, i, z], the step compares its earliest arrival thr = t +
     earliest_time(a_max) with the t_min in force; lo [s] is the latest thr below it (the CAV halted),
     hi [s] the earliest at or above it (it went on). Any other t_min a' with lo < a' <= hi (lo = -inf:
-    no halt) gives the same decisions, hence the same rollout. on False: nothing recorded (1-sized arrays)."""
+    no halt) gives the same decisions, hence the same rollout. Per step, too: entry (B, N, Z) int the
+    row of (b, i, z) in thr, halt (E, T) (-1 where not watched); thr [s] the earliest arrival compared at
+    step k (NaN: not compared, or the step's outcome is the same either way), halt whether the CAV halted for it; a t_min a' that keeps every
+    halt[e, k] == (thr[e, k] < a') for k < k' rolls out the same up to step k' (`prediction.restart`).
+    on False: nothing recorded (1-sized arrays)."""
 
     on: bool
     watched: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
+    entry: np.ndarray
+    thr: np.ndarray
+    halt: np.ndarray
 
 
 @njit(cache=True)
 def no_watch() -> TMinWatch:
     """A TMinWatch that records nothing."""
-    return TMinWatch(False, np.zeros((1, 1, 1), dtype=np.bool_), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)))
+    return TMinWatch(False, np.zeros((1, 1, 1), dtype=np.bool_), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)),
+                     np.zeros((1, 1, 1), dtype=np.intp), np.zeros((1, 1)), np.zeros((1, 1), dtype=np.bool_))
 
 
 class StepWork(NamedTuple):
@@ -274,6 +282,9 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     watch_watched = watch.watched
     watch_lo = watch.lo
     watch_hi = watch.hi
+    watch_entry = watch.entry
+    watch_thr = watch.thr
+    watch_halt = watch.halt
     w_a = w.a
     w_a_buf = w.a_buf
     w_a_ext = w.a_ext
@@ -462,6 +473,12 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                         # the earliest arrival is >= 0: the sqrt only where a t_min can bind (t < t_min) or is watched
                         if watched or t < tm:
                             thr = t + _earliest(d_stop_i, w_v[b, i], c_a_max_cav, tb_v_cap[ri])
+                            # logged where the decision can change the step: unless another halt line
+                            # here or nearer and another cause of waiting decide the same already
+                            if watched and not (dl_other and (stop or vmin_i <= d_line)):
+                                e_w = watch_entry[b, i, z]
+                                watch_thr[e_w, k] = thr
+                                watch_halt[e_w, k] = thr < tm
                             if thr < tm:
                                 stop = True
                                 dl_other = True

@@ -1,0 +1,144 @@
+"""Restarting a pass of the t_min fixed point where it can first differ from the pass before (`prediction.exact`).
+
+A candidate rolled out again with new t_min steps exactly as in its pass before up to the first step
+whose t_min decision flips under them (`scene.step.TMinWatch` logs every watched decision per step:
+the earliest arrival compared and whether the CAV halted); every other part of the step reads the
+world's state only. So the compiled roll starts that candidate's next pass from the previous pass's
+world state at the last mark at or before that step: its samples and decisions before it are kept
+(they are those the full pass would record), and its watch's lo / hi are rebuilt from the kept
+decisions (`rewind`). Marks are taken at samples n_keep, n_keep + EVERY, ... (before n_keep the worlds
+are one and act on the previous maneuver; a restart before the first mark starts from 0).
+
+A mark holds the parts of `World` a step reads before writing them, and the roll's own leaving
+record: s, v, a, t_slow, valid, yields, t_wait, release, release_until, region, n_deadlocks, gone,
+gone_v. Not held: a_buf (the predictor's one row, written by every step before it is read), a_ext
+(set before every step), lead (only written).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from coopcli.compiled import njit
+
+from coopcli.scene.step import TMinWatch, World
+
+EVERY = 4  # [steps] between marks (measured at B100_N40, IDM: a restart falls ~1.5 steps before its flip)
+
+
+class Marks(NamedTuple):
+    """The world states of a roll at its marks (module docstring). on: marks are taken (a next pass
+    may restart from them); k0 the first mark's sample, every [steps] between marks; the fields
+    (C, B, N) (n_deadlocks (C, B)) at mark c = sample k0 + c * every."""
+
+    on: bool
+    k0: int
+    every: int
+    s: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    t_slow: np.ndarray
+    t_wait: np.ndarray
+    release_until: np.ndarray
+    gone_v: np.ndarray
+    valid: np.ndarray
+    yields: np.ndarray
+    release: np.ndarray
+    gone: np.ndarray
+    region: np.ndarray
+    n_deadlocks: np.ndarray
+
+
+def marks(on: bool, b_n: int, n: int, n_keep: int, n_t: int, every: int = EVERY) -> Marks:
+    """The marks of a roll of b_n worlds of n slots over n_t steps (off: 1-sized arrays, nothing taken)."""
+    c = (n_t - n_keep) // every + 1 if on and n_keep <= n_t else 0
+    shape = (max(c, 1), b_n, n) if c else (1, 1, 1)
+
+    def f(dtype=np.float64):
+        return np.empty(shape, dtype=dtype)
+
+    return Marks(on=c > 0, k0=n_keep, every=every, s=f(), v=f(), a=f(), t_slow=f(), t_wait=f(), release_until=f(),
+                 gone_v=f(), valid=f(bool), yields=f(bool), release=f(bool), gone=f(bool), region=f(np.intp),
+                 n_deadlocks=np.empty(shape[:2], dtype=np.intp))
+
+
+@njit(cache=True, inline="always")
+def is_mark(mk: Marks, k: int) -> bool:
+    """Sample k is a mark."""
+    return mk.on and k >= mk.k0 and (k - mk.k0) % mk.every == 0
+
+
+@njit(cache=True, inline="always")
+def take(mk: Marks, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int, k: int) -> None:
+    """Mark world b's state at sample k (a mark)."""
+    c = (k - mk.k0) // mk.every
+    for i in range(w.s.shape[1]):
+        mk.s[c, b, i] = w.s[b, i]
+        mk.v[c, b, i] = w.v[b, i]
+        mk.a[c, b, i] = w.a[b, i]
+        mk.t_slow[c, b, i] = w.t_slow[b, i]
+        mk.t_wait[c, b, i] = w.t_wait[b, i]
+        mk.release_until[c, b, i] = w.release_until[b, i]
+        mk.gone_v[c, b, i] = gone_v[b, i]
+        mk.valid[c, b, i] = w.valid[b, i]
+        mk.yields[c, b, i] = w.yields[b, i]
+        mk.release[c, b, i] = w.release[b, i]
+        mk.gone[c, b, i] = gone[b, i]
+        mk.region[c, b, i] = w.region[b, i]
+    mk.n_deadlocks[c, b] = w.n_deadlocks[b]
+
+
+@njit(cache=True, inline="always")
+def resume(mk: Marks, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int, k: int) -> None:
+    """World b takes its state marked at sample k (a mark)."""
+    c = (k - mk.k0) // mk.every
+    for i in range(w.s.shape[1]):
+        w.s[b, i] = mk.s[c, b, i]
+        w.v[b, i] = mk.v[c, b, i]
+        w.a[b, i] = mk.a[c, b, i]
+        w.t_slow[b, i] = mk.t_slow[c, b, i]
+        w.t_wait[b, i] = mk.t_wait[c, b, i]
+        w.release_until[b, i] = mk.release_until[c, b, i]
+        gone_v[b, i] = mk.gone_v[c, b, i]
+        w.valid[b, i] = mk.valid[c, b, i]
+        w.yields[b, i] = mk.yields[c, b, i]
+        w.release[b, i] = mk.release[c, b, i]
+        gone[b, i] = mk.gone[c, b, i]
+        w.region[b, i] = mk.region[c, b, i]
+    w.n_deadlocks[b] = mk.n_deadlocks[c, b]
+
+
+def restart_steps(watch: TMinWatch, mk: Marks, t_new: np.ndarray, worlds: np.ndarray, k_last: np.ndarray) -> np.ndarray:
+    """(len(worlds),) the sample each of worlds starts its next pass at with t_new (B, N, Z) [s]: the
+    last mark at or before its first step whose logged t_min decision flips (none: k_last (B,), the
+    last sample its pass recorded); 0 before the first mark or without marks."""
+    if not (watch.on and mk.on):
+        return np.zeros(len(worlds), dtype=np.intp)
+    b_e, i_e, z_e = np.nonzero(watch.entry >= 0)
+    e = watch.entry[b_e, i_e, z_e]
+    # flip[e, k]: the decision logged at step k would go the other way with t_new (never where none was logged)
+    flip = (watch.thr[e] < t_new[b_e, i_e, z_e][:, None]) != watch.halt[e]
+    first = np.where(flip.any(axis=1), flip.argmax(axis=1), np.iinfo(np.intp).max)
+    k_flip = k_last.astype(np.intp).copy()
+    np.minimum.at(k_flip, b_e, first)
+    k = k_flip[worlds]
+    return np.where(k < mk.k0, 0, mk.k0 + (k - mk.k0) // mk.every * mk.every).astype(np.intp)
+
+
+def rewind(watch: TMinWatch, worlds: np.ndarray, start: np.ndarray) -> None:
+    """The watch of worlds as a pass starting them at start (len(worlds),) holds it: the decisions
+    logged before start kept, lo / hi theirs, the rest of the log cleared."""
+    if not watch.on:
+        return
+    k_of = np.full(watch.entry.shape[0], -1, dtype=np.intp)
+    k_of[worlds] = start
+    b_e, i_e, z_e = np.nonzero((watch.entry >= 0) & (k_of >= 0)[:, None, None])
+    e = watch.entry[b_e, i_e, z_e]
+    kept = np.arange(watch.thr.shape[1])[None, :] < k_of[b_e][:, None]
+    thr, halt = watch.thr[e], watch.halt[e]
+    logged = kept & ~np.isnan(thr)
+    watch.lo[b_e, i_e, z_e] = np.max(np.where(logged & halt, thr, -np.inf), axis=1, initial=-np.inf)
+    watch.hi[b_e, i_e, z_e] = np.min(np.where(logged & ~halt, thr, np.inf), axis=1, initial=np.inf)
+    watch.thr[e] = np.where(kept, thr, np.nan)
+    watch.halt[e] = halt & kept
