@@ -203,9 +203,9 @@ def test_a_pass_whose_t_min_decisions_stay_is_skipped_exactly(name, monkeypatch)
     worlds = {"numba": 0, "numpy": 0}
 
     def counted(run, key):
-        def wrapped(tb, vp, c, w, *rest):
-            worlds[key] += w.s.shape[0]
-            return run(tb, vp, c, w, *rest)
+        def wrapped(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, watch, es, start, *rest):
+            worlds[key] += int(np.sum(start >= 0))  # the worlds the pass rolls (of the B candidates)
+            return run(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, watch, es, start, *rest)
         return wrapped
 
     rng = np.random.default_rng(3)
@@ -247,6 +247,33 @@ def test_a_pass_ended_early_changes_no_result(name, drv, monkeypatch):
         for f in ("s", "v", "a", "t_min"):
             assert np.array_equal(getattr(a, f), getattr(b, f)), (seed, f)
     assert sum(stopped) > 0
+
+
+@pytest.mark.parametrize("drv", ["idm", "mlp"])
+@pytest.mark.parametrize("name", ["main-road", "t-junction", "roundabout-4"])
+def test_a_pass_restarted_at_a_mark_changes_no_result(name, drv, monkeypatch):
+    """A pass after the first restarts a candidate at the last mark before its first t_min decision
+    that can flip (`prediction.restart`), keeping the samples of the pass before up to there; the numpy
+    reference rolls every pass from 0. Same rollouts and t_min on the random scenes (fresh and with a
+    previous plan, whose pass 1 holds, and with passes that end early), and some worlds did restart
+    past sample 0."""
+    from coopcli.prediction import early_stop, exact
+
+    monkeypatch.setattr(early_stop, "EARLY_STOP_MIN", 0)
+    run, restarted = exact.roll, []
+
+    def counted(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, watch, es, start, *out):
+        run(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, watch, es, start, *out)
+        restarted.append(int(np.sum(start > 0)))
+
+    monkeypatch.setattr(exact, "roll", counted)
+    for seed in SEEDS:
+        idx, st, sets, kw = _random_case(name, seed)
+        for case in (kw, dict(kw, previous_set=None)):
+            a, b = both_engines(idx, st, sets, DRIVERS[drv], **case)
+            for f in ("s", "v", "a", "v_max", "t_min"):
+                assert np.array_equal(getattr(a, f), getattr(b, f)), (seed, f)
+    assert sum(restarted) > 0
 
 
 def test_invalid_slots_and_a_general_idm_exponent():
