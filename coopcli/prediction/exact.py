@@ -20,6 +20,9 @@ compiled roll only) is done: the next pass would roll out the same and find the 
 has converged with the new t_min, bit for bit what that pass would return. Conversely, a pass
 (not the last) stops stepping a candidate once its next pass is certain and its partners' exit
 times are all known (`early_stop`, compiled roll only): the rest of that pass would be overwritten.
+And a further pass starts a candidate at the last mark before the first step whose t_min decision
+can flip under its new t_min (`restart`, compiled roll only): up to there it would step as the pass
+before did, whose samples it keeps. The passes roll in place on the B candidates' records.
 The t_min a pass *used* is returned with it: the plan sends exactly those, so the CAVs reproduce the
 final pass whether or not the iteration converged (converged: t_min equals the partner's predicted
 exit, the tightest feasible order).
@@ -369,7 +372,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
         run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, watch, es, on, mk,
             s_b, v_b, a_b, vm_b)
         k_last[sel] = es.k_stop[sel]
-        return s_b[sel].transpose(2, 1, 0)
+        return (s_b if len(sel) == b_n else s_b[sel]).transpose(2, 1, 0)  # (all: a view, no copy)
 
     def same_rollout(sel: np.ndarray, t_new: np.ndarray) -> np.ndarray:
         """(len(sel),) bool: t_new (B, N, Z) gives every t_min decision of sel's pass just rolled (watch) as it
