@@ -115,30 +115,58 @@ def restart_steps(watch: TMinWatch, mk: Marks, t_new: np.ndarray, worlds: np.nda
     last sample its pass recorded); 0 before the first mark or without marks."""
     if not (watch.on and mk.on):
         return np.zeros(len(worlds), dtype=np.intp)
-    b_e, i_e, z_e = np.nonzero(watch.entry >= 0)
-    e = watch.entry[b_e, i_e, z_e]
-    # flip[e, k]: the decision logged at step k would go the other way with t_new (never where none was logged)
-    flip = (watch.thr[e] < t_new[b_e, i_e, z_e][:, None]) != watch.halt[e]
-    first = np.where(flip.any(axis=1), flip.argmax(axis=1), np.iinfo(np.intp).max)
-    k_flip = k_last.astype(np.intp).copy()
-    np.minimum.at(k_flip, b_e, first)
-    k = k_flip[worlds]
-    return np.where(k < mk.k0, 0, mk.k0 + (k - mk.k0) // mk.every * mk.every).astype(np.intp)
+    return _restart_steps(watch, mk.k0, mk.every, t_new, np.asarray(worlds, dtype=np.intp), k_last)
+
+
+@njit(cache=True)
+def _restart_steps(watch: TMinWatch, k0: int, every: int, t_new: np.ndarray, worlds: np.ndarray,
+                   k_last: np.ndarray) -> np.ndarray:
+    out = np.zeros(len(worlds), dtype=np.intp)
+    n, n_z = watch.entry.shape[1], watch.entry.shape[2]
+    for q in range(len(worlds)):
+        b = worlds[q]
+        k = k_last[b]
+        for i in range(n):
+            for z in range(n_z):
+                e = watch.entry[b, i, z]
+                if e < 0:
+                    continue
+                tn = t_new[b, i, z]
+                for s in range(k):  # the decision at step s would go the other way (never where none was logged)
+                    if (watch.thr[e, s] < tn) != watch.halt[e, s]:
+                        k = s
+                        break
+        out[q] = 0 if k < k0 else k0 + (k - k0) // every * every
+    return out
 
 
 def rewind(watch: TMinWatch, worlds: np.ndarray, start: np.ndarray) -> None:
     """The watch of worlds as a pass starting them at start (len(worlds),) holds it: the decisions
     logged before start kept, lo / hi theirs, the rest of the log cleared."""
-    if not watch.on:
-        return
-    k_of = np.full(watch.entry.shape[0], -1, dtype=np.intp)
-    k_of[worlds] = start
-    b_e, i_e, z_e = np.nonzero((watch.entry >= 0) & (k_of >= 0)[:, None, None])
-    e = watch.entry[b_e, i_e, z_e]
-    kept = np.arange(watch.thr.shape[1])[None, :] < k_of[b_e][:, None]
-    thr, halt = watch.thr[e], watch.halt[e]
-    logged = kept & ~np.isnan(thr)
-    watch.lo[b_e, i_e, z_e] = np.max(np.where(logged & halt, thr, -np.inf), axis=1, initial=-np.inf)
-    watch.hi[b_e, i_e, z_e] = np.min(np.where(logged & ~halt, thr, np.inf), axis=1, initial=np.inf)
-    watch.thr[e] = np.where(kept, thr, np.nan)
-    watch.halt[e] = halt & kept
+    if watch.on:
+        _rewind(watch, np.asarray(worlds, dtype=np.intp), np.asarray(start, dtype=np.intp))
+
+
+@njit(cache=True)
+def _rewind(watch: TMinWatch, worlds: np.ndarray, start: np.ndarray) -> None:
+    n, n_z, n_t = watch.entry.shape[1], watch.entry.shape[2], watch.thr.shape[1]
+    for q in range(len(worlds)):
+        b = worlds[q]
+        for i in range(n):
+            for z in range(n_z):
+                e = watch.entry[b, i, z]
+                if e < 0:
+                    continue
+                lo, hi = -np.inf, np.inf
+                for s in range(start[q]):
+                    thr = watch.thr[e, s]
+                    if thr == thr:  # logged (as the step tightens them)
+                        if watch.halt[e, s]:
+                            lo = max(lo, thr)
+                        else:
+                            hi = min(hi, thr)
+                for s in range(start[q], n_t):
+                    watch.thr[e, s] = np.nan
+                    watch.halt[e, s] = False
+                watch.lo[b, i, z] = lo
+                watch.hi[b, i, z] = hi
