@@ -109,7 +109,8 @@ def pair_overlap(x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: np.n
 def pair_overlap_blocks(x: np.ndarray, y: np.ndarray, heading: np.ndarray, length: np.ndarray, width: np.ndarray,
                         valid: np.ndarray | None, block: int) -> tuple[np.ndarray, ...]:
     """`pair_overlap` as the list of hits, for samples that come in blocks of nearby positions
-    (e.g. the B candidates of one time step): L = K * block. Returns (p, l, ia, ib): pair p =
+    (e.g. the B candidates of one time step, or a few consecutive steps of one candidate): blocks
+    of `block` consecutive samples, the last one shorter when block does not divide L. Returns (p, l, ia, ib): pair p =
     (ia[p], ib[p]) overlaps at sample l, for every hit of `pair_overlap` (the same pairs, order
     by p then l). Only blocks where the pair's bounding boxes over the block come within the
     bounding circles are tested sample by sample; in the dtype of x, the box gap never exceeds a
@@ -126,16 +127,17 @@ def _near_samples(x: np.ndarray, y: np.ndarray, ia: np.ndarray, ib: np.ndarray, 
                   block: int) -> tuple[np.ndarray, np.ndarray]:
     """(p, l): the samples l where pair p's bounding circles touch (squared centre distance <= r2[p]),
     by p then l, testing only the blocks where the pair's bounding boxes over the block come that
-    close. x, y (N, L) [m], all arithmetic in their dtype (as numpy's would be)."""
+    close (the last block holds the rest when block does not divide L). x, y (N, L) [m], all
+    arithmetic in their dtype (as numpy's would be)."""
     n, n_l = x.shape
-    n_k = n_l // block
+    n_k = (n_l + block - 1) // block
     x_lo, x_hi = np.empty((n, n_k), dtype=x.dtype), np.empty((n, n_k), dtype=x.dtype)
     y_lo, y_hi = np.empty((n, n_k), dtype=y.dtype), np.empty((n, n_k), dtype=y.dtype)
     for i in range(n):
         for k in range(n_k):
             x_lo[i, k] = x_hi[i, k] = x[i, k * block]
             y_lo[i, k] = y_hi[i, k] = y[i, k * block]
-            for o in range(1, block):
+            for o in range(1, min(block, n_l - k * block)):
                 xv, yv = x[i, k * block + o], y[i, k * block + o]
                 x_lo[i, k], x_hi[i, k] = min(x_lo[i, k], xv), max(x_hi[i, k], xv)
                 y_lo[i, k], y_hi[i, k] = min(y_lo[i, k], yv), max(y_hi[i, k], yv)
@@ -153,8 +155,7 @@ def _near_samples(x: np.ndarray, y: np.ndarray, ia: np.ndarray, ib: np.ndarray, 
                 g2 = (gx * gx if gx > 0 else gx * 0) + (gy * gy if gy > 0 else gy * 0)
                 if not g2 <= r2[p]:
                     continue
-                for o in range(block):
-                    ll = k * block + o
+                for ll in range(k * block, min((k + 1) * block, n_l)):
                     dx = x[b, ll] - x[a, ll]
                     dy = y[b, ll] - y[a, ll]
                     if dx * dx + dy * dy <= r2[p]:

@@ -52,6 +52,7 @@ from coopcli.scene.world import EXIT_MARGIN, WorldModel, leave_at
 HORIZON = 12.0  # [s] prediction horizon (DESIGN.md)
 DT = 0.2  # [s] default prediction step (the simulator's planners predict at its dt: docs/prediction.md)
 KEEP_PREVIOUS_FOR = 1.0  # [s] the previous best set applies this long (DESIGN.md: delays)
+OVERLAP_BLOCK = 8  # samples per bounding-box block of the collision prefilter (speed only; hits are exact)
 
 
 @dataclass(frozen=True)
@@ -349,7 +350,9 @@ def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.n
     # x, y, h (N, (T+1) * B): every vehicle at every sample of every candidate
     s_flat = s_tnb.transpose(1, 0, 2).reshape(n, -1)
     x, y, h = idx.pose_nearest(route[:, None], s_flat)
-    p, ll, ia, ib = pair_overlap_blocks(x, y, h, state.length, state.width, state.valid, b_n)  # blocks: one step
+    # blocks of at least OVERLAP_BLOCK samples: the candidates of one step, or of a few steps when B is small
+    block = b_n * -(-OVERLAP_BLOCK // b_n)
+    p, ll, ia, ib = pair_overlap_blocks(x, y, h, state.length, state.width, state.valid, block)
     s_exit = idx.s_exit if idx.s_exit is not None else idx.length
     in_world = s_flat <= leave_at(s_exit[route], idx.length[route], EXIT_MARGIN)[:, None]  # (N, (T+1) * B)
     keep = in_world[ia[p], ll] & in_world[ib[p], ll]

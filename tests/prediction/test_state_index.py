@@ -131,7 +131,8 @@ def test_pairwise_overlap_is_symmetric_and_masked():
 @pytest.mark.parametrize("seed", range(5))
 def test_block_prefilter_finds_every_hit(seed):
     """pair_overlap_blocks (bounding boxes per block first) reports exactly pair_overlap's hits, also
-    for rectangles at the very edge of their bounding circles (float32, as the predictor's poses)."""
+    for rectangles at the very edge of their bounding circles (float32, as the predictor's poses)
+    and for blocks that do not divide the samples (a shorter last block)."""
     rng = np.random.default_rng(seed)
     n, k, block = 12, 20, 7
     x = (rng.uniform(0, 30, (n, k, 1)) + rng.normal(0, 2, (n, k, block))).astype(np.float32)
@@ -142,6 +143,7 @@ def test_block_prefilter_finds_every_hit(seed):
     valid = rng.uniform(size=n) < 0.9
     x, y, h = (a.reshape(n, k * block) for a in (x, y, h))
     hit, ia, ib = pair_overlap(x, y, h, length, width, valid)
-    p, ll, ja, jb = pair_overlap_blocks(x, y, h, length, width, valid, block)
-    assert np.array_equal(ia, ja) and np.array_equal(ib, jb)
-    assert hit.any() and np.array_equal(np.stack(np.nonzero(hit)), np.stack([p, ll]))
+    for blk in (block, 3 * block - 2, k * block + 5):  # 140 samples: 20 blocks of 7, 7 of 19 + 7, one
+        p, ll, ja, jb = pair_overlap_blocks(x, y, h, length, width, valid, blk)
+        assert np.array_equal(ia, ja) and np.array_equal(ib, jb)
+        assert hit.any() and np.array_equal(np.stack(np.nonzero(hit)), np.stack([p, ll]))
