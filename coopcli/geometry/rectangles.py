@@ -196,10 +196,26 @@ def _dist2(x: np.ndarray, y: np.ndarray, a, b, cols) -> np.ndarray:
 
 
 def _sat(x, y, heading, length, width, a: np.ndarray, b: np.ndarray, ll: np.ndarray) -> np.ndarray:
-    """`overlap` of rectangles a and b (index arrays) at samples ll."""
-    length = np.asarray(length, dtype=float)
-    width = np.asarray(width, dtype=float)
-    return overlap(
-        np.stack([x[a, ll], y[a, ll]], axis=-1), heading[a, ll], length[a], width[a],
-        np.stack([x[b, ll], y[b, ll]], axis=-1), heading[b, ll], length[b], width[b],
-    )
+    """`overlap` of rectangles a and b (index arrays) at samples ll: cos / sin in numpy, as `overlap`
+    takes them, the separating-axis test compiled over the samples (the same arithmetic, in the
+    same dtypes: a per-sample numpy call costs more than the test for the few samples here)."""
+    ha, hb = heading[a, ll], heading[b, ll]
+    hl = 0.5 * np.asarray(length, dtype=float)
+    hw = 0.5 * np.asarray(width, dtype=float)
+    return ~_separated_at(x, y, np.cos(ha), np.sin(ha), np.cos(hb), np.sin(hb), hl, hw, a, b, ll)
+
+
+_separated_jit = njit(cache=True, inline="always")(separated)
+
+
+@njit(cache=True)
+def _separated_at(x: np.ndarray, y: np.ndarray, ca: np.ndarray, sa: np.ndarray, cb: np.ndarray, sb: np.ndarray,
+                  hl: np.ndarray, hw: np.ndarray, a: np.ndarray, b: np.ndarray, ll: np.ndarray) -> np.ndarray:
+    """(P,) bool `separated` of rectangles a[p] and b[p] at sample ll[p]: x, y (N, L) [m]; ca .. sb (P,)
+    cos / sin of their headings there; hl, hw (N,) [m] half lengths / widths."""
+    out = np.empty(len(a), dtype=np.bool_)
+    for p in range(len(a)):
+        i, j, k = a[p], b[p], ll[p]
+        out[p] = _separated_jit(x[j, k] - x[i, k], y[j, k] - y[i, k], ca[p], sa[p], cb[p], sb[p], hl[i], hw[i],
+                                hl[j], hw[j])
+    return out

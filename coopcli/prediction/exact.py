@@ -38,6 +38,7 @@ from coopcli.models.protocol import Driver, DriverModel
 from coopcli.prediction import rollout_numba
 from coopcli.prediction.early_stop import EarlyStop, early_stop, freeze, next_pass_certain, track_exits
 from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, commands
+from coopcli.scene.cav import CAVParams
 from coopcli.scene.constraints import pair_rows, t_min_of_exits
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions, build_interactions
@@ -263,8 +264,8 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
                     speed_factor=1.0, t_c=gap.critical_gap, t_f=gap.follow_up, a_reach=gap.a_reach)
     s_exit = idx.s_exit if idx.s_exit is not None else idx.length
     ext = ~cav & valid if learned else np.zeros(n, dtype=bool)
-    vp = vehicle_params(cav, world.cav, hdv, route, state.length, np.zeros(n, dtype=np.intp),
-                        leave_at(s_exit[route], idx.length[route], world.exit_margin), tb, external=ext)
+    vp = _vehicle_params(tb, cav, world.cav, hdv, route, state.length,
+                         leave_at(s_exit[route], idx.length[route], world.exit_margin), ext)
     lrn = _learned_hdvs(idx, state, inter, driver if learned else None, ext, compiled)
     consts = step_consts(world, dt, v_floor=gap.v_floor_major)
     period = max(int(round(world.perception_period / dt)), 1)
@@ -360,6 +361,27 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
         t_in[todo] = t_next[todo]
         todo = changed
     return s_o, v_o, vm_o, a_o, t_used
+
+
+VP_CACHE = 8  # vehicle parameter records remembered (oldest dropped first)
+_VP: dict[tuple, tuple[StepTables, VehicleParams]] = {}
+
+
+def _vehicle_params(tb: StepTables, cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.ndarray, length: np.ndarray,
+                    s_leave: np.ndarray, ext: np.ndarray) -> VehicleParams:
+    """`vehicle_params` of a prediction (no reaction lag), read-only. The planner predicts scenes
+    whose kinds, routes and lengths change only when a vehicle enters, so the record (its neighbour
+    lists above all) is remembered for the last few, keyed on the values it is built from."""
+    arrays = (cav, route, length, s_leave, ext)
+    key = (cp, hdv) + tuple(a.dtype.char for a in arrays) + tuple(a.tobytes() for a in arrays)
+    hit = _VP.get(key)
+    if hit is None or hit[0] is not tb:
+        if len(_VP) >= VP_CACHE:
+            _VP.pop(next(iter(_VP)))
+        hit = (tb, vehicle_params(cav, cp, hdv, route, length, np.zeros(len(route), dtype=np.intp), s_leave, tb,
+                                  external=ext))
+        _VP[key] = hit
+    return hit[1]
 
 
 def _learned_hdvs(idx: SceneIndex, state: SceneState, inter: Interactions | None, driver: DriverModel | None,
