@@ -62,9 +62,9 @@ def rejected_sets(idx: SceneIndex, st: SceneState, sets: np.ndarray, pred: Predi
     k = min(k, pred.s.shape[2] - 1)
     hl = 0.5 * st.length
     s, v = pred.s[:, :, k], pred.v[:, :, k]  # (B, N) at receipt
-    v_cap = np.tile(step_tables(idx).v_cap[st.route], b_n)
     bb, ii, jj, kk, z = pair_rows(idx, st, sets)
     if len(bb):
+        v_cap = np.tile(step_tables(idx).v_cap[st.route], b_n)
         ri, rj = st.route[ii], st.route[jj]
         inf = np.full(len(bb), np.inf)
         bad = rejects(cp, k * dt, (s + hl).ravel(), (s - hl).ravel(), v.ravel(), v_cap,

@@ -298,7 +298,8 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
         pos = np.full(b_n, -1, dtype=np.intp)
         pos[sel] = np.arange(k)
         d = dyn_rows
-        dyn = np.stack([pos[bb[d]] + 1, ii[d], jj[d], zz[d]], axis=1).astype(np.intp)
+        dyn = np.empty((len(d), 4), dtype=np.intp)  # rows (maneuver row, i, j, z)
+        dyn[:, 0], dyn[:, 1], dyn[:, 2], dyn[:, 3] = pos[bb[d]] + 1, ii[d], jj[d], zz[d]
         out = (np.empty((k, n, n_t + 1)), np.empty((k, n, n_t + 1)), np.empty((k, n, n_t)), np.empty((k, n, n_t + 1)))
         watched = np.zeros((k, n, n_z), dtype=bool)
         mine = pos[bb] >= 0  # the pair rows of candidates in sel
@@ -308,7 +309,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
         held_w[dyn[:, 0] - 1] = True
         es = early_stop(compiled and not last, k, held_w, pos[bb[mine]], ii[mine], jj[mine], zz[mine], lines, -hl, t,
                         consts.a_max_cav, n_t)
-        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, watch, es, *out)
+        run(tb, vp, consts, w, man, n_keep, n_t, period, dyn, lrn, watch, es, *out)
         # (T(+1), N, B), the layout of `predict`, as views of (B, N, T(+1)) buffers (Prediction's)
         return (*(x.transpose(2, 1, 0) for x in out), watch)
 

@@ -20,7 +20,7 @@ acceleration (IDM: the line is a standing leader). Integration is ballistic (Tre
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,7 +29,7 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLPAcc, MLPGap
 from coopcli.models.protocol import Driver, DriverModel
-from coopcli.prediction.crossings import first_crossings
+from coopcli.prediction.crossings import first_crossings, pair_zone_events
 from coopcli.prediction.cost import switching_cost, time_loss, weights
 from coopcli.scene.features import (
     acc_features,
@@ -201,9 +201,8 @@ def predict(
         return np.ascontiguousarray(x.transpose(2, 1, 0), dtype=np.float64)
 
     overlap = _overlaps(idx, state, route, s_out) if check_collisions else np.zeros((b_n, n, n), dtype=bool)
-    pred = _evaluate(idx, state, route, pz_zone, pz_valid, cand, t, bnt(s_out), bnt(v_out), bnt(vmax_out), bnt(a_out),
-                     previous_order, overlap, s_out)
-    return pred if t_min_used is None else replace(pred, t_min=t_min_used)
+    return _evaluate(idx, state, route, pz_zone, pz_valid, cand, t, bnt(s_out), bnt(v_out), bnt(vmax_out), bnt(a_out),
+                     previous_order, overlap, s_out, t_min_used)
 
 
 ENGINES = ("auto", "numpy", "numba")
@@ -376,7 +375,8 @@ def _crossings(line: np.ndarray, x: np.ndarray, t: np.ndarray,
 def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndarray, pv: np.ndarray,
               cand: np.ndarray, t: np.ndarray,
               s: np.ndarray, v: np.ndarray, v_max: np.ndarray, a: np.ndarray,
-              previous_order: np.ndarray | None, overlap: np.ndarray, s_tnb: np.ndarray) -> Prediction:
+              previous_order: np.ndarray | None, overlap: np.ndarray, s_tnb: np.ndarray,
+              t_min: np.ndarray | None) -> Prediction:
     b_n, n, n_t1 = s.shape
     n_z = idx.n_zones
     hl = 0.5 * state.length
@@ -406,22 +406,11 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndar
     order_in_zone = np.argsort(entry_t, axis=1, kind="stable")
     rank = np.argsort(order_in_zone, axis=1, kind="stable")[..., :n_z]
 
-    # pair-zone step intervals [e, x): e_i[b, i, j, k] for the k-th zone vehicles i and j share
-    # (pz, pv (N, N, Kp): `interactions.pair_zones`)
-    ar = np.arange(n)
-    ei = e_idx[:, ar[:, None, None], pz]
-    xi = x_idx[:, ar[:, None, None], pz]
-    ej = e_idx[:, ar[None, :, None], pz]
-    xj = x_idx[:, ar[None, :, None], pz]
+    # the pair-zone step intervals [e, x) (pz, pv (N, N, Kp): `interactions.pair_zones`)
+    zone_conflict, order, unfulfilled = pair_zone_events(e_idx, x_idx, pz, pv, cand, n_t1)
     entry_t, exit_t, on_zone = entry_t[..., :n_z], exit_t[..., :n_z], on_zone[:, :n_z]
     entered = np.isfinite(entry_t)
     exited = np.isfinite(exit_t)
-    live = pv & (xi > 0) & (xj > 0)  # zones neither vehicle had left at t = 0
-    zone_conflict = np.any(live & (np.maximum(ei, ej) < np.minimum(xi, xj)), axis=-1)
-    order = np.any(live & (ei < ej), axis=-1)
-    # unfulfilled[b, i, j]: <i, j> in the set, and j enters before i left, or i never enters
-    bad = live & ((ej < xi) | (ei >= n_t1))
-    unfulfilled = cand & np.any(bad, axis=-1)
 
     collision = np.any(overlap | zone_conflict, axis=(1, 2))
     any_unf = np.any(unfulfilled, axis=(1, 2))
@@ -434,5 +423,5 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndar
         zone_entry_t=entry_t, zone_exit_t=exit_t, zone_entered=entered, zone_exited=exited, on_zone=on_zone,
         zone_rank=rank, overlap=overlap, zone_conflict=zone_conflict, collision=collision,
         unfulfilled=unfulfilled, any_unfulfilled=any_unf, order=order, weights=w,
-        time_loss=loss, switching_cost=switch, cost=loss + switch, feasible=~collision & ~any_unf,
+        time_loss=loss, switching_cost=switch, cost=loss + switch, feasible=~collision & ~any_unf, t_min=t_min,
     )

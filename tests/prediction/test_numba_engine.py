@@ -322,3 +322,23 @@ def test_kernel_feeds_the_follow_up_flag_to_mlp_gap():
             c = predict(idx, st, sets, never, engine="numpy", **kw)
             differs |= not np.allclose(a.s, c.s)
     assert differs
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pair_zone_events_match_their_reference(seed):
+    """The compiled pair-zone evaluation (conflict, order, unfulfilled) equals the array expressions,
+    with intervals that start before t = 0, never end, touch or nest, and padding zones (-1)."""
+    from coopcli.prediction.crossings import pair_zone_events, pair_zone_events_numpy
+
+    rng = np.random.default_rng(seed)
+    b_n, n, n_z, kp, n_t1 = 5, 7, 4, 3, 13
+    e_idx = rng.integers(0, n_t1 + 1, (b_n, n, n_z))
+    x_idx = np.minimum(e_idx + rng.integers(0, 6, (b_n, n, n_z)), n_t1)
+    pv = rng.uniform(size=(n, n, kp)) < 0.5
+    pz = np.where(pv, rng.integers(0, n_z, (n, n, kp)), -1)
+    cand = rng.uniform(size=(b_n, n, n)) < 0.4
+    got = pair_zone_events(e_idx, x_idx, pz, pv, cand, n_t1)
+    want = pair_zone_events_numpy(e_idx, x_idx, pz, pv, cand, n_t1)
+    assert all(g.any() for g in got)
+    for g, w in zip(got, want):
+        assert g.dtype == w.dtype and np.array_equal(g, w)
