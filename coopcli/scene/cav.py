@@ -109,9 +109,13 @@ def revokes_commitment(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.
 def lost_priorities(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.ndarray, i_stop: np.ndarray,
                     i_target: np.ndarray, conflict: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
     """(..., N, N) bool: the pairs <i, j> of `revokes_commitment` (arguments as there)."""
+    dropped = old & ~new  # (..., N, N) pairs taken away
+    if not dropped.any():  # nothing taken away, nothing lost (the common case: the set keeps its pairs)
+        lead = np.broadcast_shapes(front.shape[:-1], rear.shape[:-1], v.shape[:-1])
+        return np.zeros(np.broadcast_shapes(dropped.shape, conflict.shape[:-1], lead + (1, 1)), dtype=bool)
     d = i_stop - front[..., :, None]  # (..., N, Z)
     committed = (v[..., :, None] ** 2 / (2.0 * p.b_reject) > d) & (rear[..., :, None] <= i_target)
     open_j = rear[..., :, None] <= i_target  # (..., N, Z): j has not left the zone
     # lost[..., i, j, z]: i's priority over j in z is taken away while i is committed to z
-    lost = (old & ~new)[..., None] & conflict & committed[..., :, None, :] & open_j[..., None, :, :]
+    lost = dropped[..., None] & conflict & committed[..., :, None, :] & open_j[..., None, :, :]
     return lost.any(axis=-1)
