@@ -72,7 +72,8 @@ def rejected_sets(idx: SceneIndex, st: SceneState, sets: np.ndarray, pred: Predi
                       np.concatenate([idx.rp_target_a[ri, rj, kk], idx.rp_stop_b[ri, rj, kk]]),
                       np.concatenate([-inf, pred.t_min[bb, jj, z]]), np.concatenate([pred.zone_exit_t[bb, ii, z], inf]),
                       np.tile(hl, b_n))
-        np.logical_or.at(rej, np.concatenate([bb, bb]), bad)
+        if bad.any():
+            np.logical_or.at(rej, np.concatenate([bb, bb]), bad)
     if previous is not None and previous.any():
         mt = map_tables(idx)
         r = st.route

@@ -61,5 +61,6 @@ def t_min_of_exits(b: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray, e
     tm = np.full((n_sets, n, n_z), -np.inf)
     e = exit_t[b, i, z]
     fin = np.isfinite(e)
-    np.maximum.at(tm, (b[fin], j[fin], z[fin]), e[fin])
+    if fin.any():  # (ufunc.at costs more than the rest, even with no rows)
+        np.maximum.at(tm, (b[fin], j[fin], z[fin]), e[fin])
     return tm

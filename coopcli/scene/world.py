@@ -179,5 +179,6 @@ def t_min_table(vehicle: np.ndarray, zone: np.ndarray, t_min: np.ndarray, n: int
     -inf: none): how the CAVs read a plan and how the predictor applies one."""
     tm = np.full((n, n_z), -np.inf)
     fin = np.isfinite(t_min)
-    np.maximum.at(tm, (vehicle[fin], zone[fin]), t_min[fin])
+    if fin.any():  # (ufunc.at costs more than the rest, even with no rows)
+        np.maximum.at(tm, (vehicle[fin], zone[fin]), t_min[fin])
     return tm

@@ -202,7 +202,7 @@ def simulate_run(scenario: ScenarioMap, planner: str | Planner, cav_share: float
             x, y, h = idx.pose_xyh(route, s)
         else:
             x, y, h, beyond = pose(gx, gy, gh, idx.length, idx.ds, route, s)
-            if np.any(beyond > 0):  # beyond the route's end the last piece goes on straight
+            if (beyond > 0).any():  # beyond the route's end the last piece goes on straight
                 x += beyond * np.cos(h)
                 y += beyond * np.sin(h)
         rec["s"][step], rec["v"][step], rec["a"][step] = s, v, a
