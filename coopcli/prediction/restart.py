@@ -30,7 +30,7 @@ EVERY = 4  # [steps] between marks (measured at B100_N40, IDM: a restart falls ~
 class Marks(NamedTuple):
     """The world states of a roll at its marks (module docstring). on: marks are taken (a next pass
     may restart from them); k0 the first mark's sample, every [steps] between marks; the fields
-    (C, B, N) (n_deadlocks (C, B)) at mark c = sample k0 + c * every."""
+    (C, B, N) (n_deadlocks: the breaker's picks per slot, as World) at mark c = sample k0 + c * every."""
 
     on: bool
     k0: int
@@ -60,7 +60,7 @@ def marks(on: bool, b_n: int, n: int, n_keep: int, n_t: int, every: int = EVERY)
 
     return Marks(on=c > 0, k0=n_keep, every=every, s=f(), v=f(), a=f(), t_slow=f(), t_wait=f(), release_until=f(),
                  gone_v=f(), valid=f(bool), yields=f(bool), release=f(bool), gone=f(bool), region=f(np.intp),
-                 n_deadlocks=np.empty(shape[:2], dtype=np.intp))
+                 n_deadlocks=f(np.intp))
 
 
 @njit(cache=True, inline="always")
@@ -86,7 +86,7 @@ def take(mk: Marks, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int, k: i
         mk.release[c, b, i] = w.release[b, i]
         mk.gone[c, b, i] = gone[b, i]
         mk.region[c, b, i] = w.region[b, i]
-    mk.n_deadlocks[c, b] = w.n_deadlocks[b]
+        mk.n_deadlocks[c, b, i] = w.n_deadlocks[b, i]
 
 
 @njit(cache=True, inline="always")
@@ -106,7 +106,7 @@ def resume(mk: Marks, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int, k:
         w.release[b, i] = mk.release[c, b, i]
         gone[b, i] = mk.gone[c, b, i]
         w.region[b, i] = mk.region[c, b, i]
-    w.n_deadlocks[b] = mk.n_deadlocks[c, b]
+        w.n_deadlocks[b, i] = mk.n_deadlocks[c, b, i]
 
 
 def restart_steps(watch: TMinWatch, mk: Marks, t_new: np.ndarray, worlds: np.ndarray, k_last: np.ndarray) -> np.ndarray:
