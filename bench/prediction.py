@@ -156,7 +156,9 @@ def bench(repeats: int) -> dict:
                 # the numpy reference of the step engine is dense (B, N, N, Z): small cases only
                 ref = _time(idx, st, sets, d, "numpy", min(repeats, 3)) if b * n <= NUMPY_MAX else [float("nan")]
                 med = statistics.median(auto)
-                fl = floor_ms(name, d, b * n * n_t, repeats, rng)
+                # the floor's inputs come from their own stream: the scenes stay those of earlier versions of
+                # this bench, so an older tree's run of it times the same scenes
+                fl = floor_ms(name, d, b * n * n_t, repeats, np.random.default_rng([b, n]))
                 key = f"B{b}_N{n}"
                 out[name][key] = round(med, 2)
                 floor[name][key] = round(fl, 3)
