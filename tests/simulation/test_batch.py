@@ -3,9 +3,6 @@ by run, exactly what each gives alone (issue 19, item 1)."""
 
 from __future__ import annotations
 
-import dataclasses
-
-import numpy as np
 import pytest
 
 from coopcli.map.scenario_io import load_scenario
@@ -13,22 +10,7 @@ from coopcli.simulation.config import SimConfig
 from coopcli.simulation.scenario_sampling import sample_scenario
 from coopcli.simulation.simulate import RunSpec, route_exits, scene_index, simulate_run, simulate_runs
 from tests.conftest import REPO
-
-
-def _differences(a, b) -> list[str]:
-    """The SimRun fields in which a and b differ (planner run times aside: they are measured)."""
-    out = []
-    for f in dataclasses.fields(a):
-        if f.name in ("cycle_ms", "cycle_overrun"):
-            continue
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(x, np.ndarray):
-            same = x.shape == y.shape and (np.array_equal(x, y, equal_nan=True) if x.dtype.kind == "f" else np.array_equal(x, y))
-        else:
-            same = x == y
-        if not same:
-            out.append(f.name)
-    return out
+from tests.simulation.same_runs import run_differences
 
 
 def test_each_run_of_a_batch_is_the_run_alone():
@@ -43,7 +25,7 @@ def test_each_run_of_a_batch_is_the_run_alone():
     alone = [simulate_run(m, s.planner, s.cav_share, s.seed, cfg, sim_scenario=s.sim_scenario) for s in specs]
     assert batch[0].n_deadlocks > 0 and batch[1].n_deadlocks > 0  # the case the test is about
     for k, (b, a) in enumerate(zip(batch, alone)):
-        assert _differences(b, a) == [], f"run {k} ({specs[k]})"
+        assert run_differences(b, a) == [], f"run {k} ({specs[k]})"
 
 
 @pytest.mark.parametrize("name", ["t-junction", "roundabout-4"])
@@ -53,4 +35,4 @@ def test_the_numpy_reference_batches_alike(name):
     specs = [RunSpec("none", 0.0, 1), RunSpec("fifo", 1.0, 2)]
     ref = simulate_runs(m, specs, cfg, reference=True)
     for s, r in zip(specs, ref):
-        assert _differences(r, simulate_run(m, s.planner, s.cav_share, s.seed, cfg)) == []
+        assert run_differences(r, simulate_run(m, s.planner, s.cav_share, s.seed, cfg)) == []

@@ -18,6 +18,7 @@ from coopcli.simulation.run import CollisionKind
 from coopcli.simulation.scenario_sampling import first_stop, sample_scenario
 from coopcli.simulation.simulate import route_exits, scene_index, simulate_run
 from tests.conftest import REPO
+from tests.simulation.same_runs import MEASURED, run_differences
 
 MAPS = {name: load_scenario(REPO / "maps" / f"{name}.json")
         for name in ("main-road", "right-before-left", "roundabout-4", "t-junction", "narrowing")}
@@ -152,19 +153,7 @@ def test_config_checks():
 
 
 def _same_run(a, b) -> bool:
-    import dataclasses
-
-    for f in dataclasses.fields(a):
-        if f.name in ("cycle_ms", "cycle_overrun", "meta"):
-            continue
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(x, np.ndarray):
-            same = x.shape == y.shape and (np.array_equal(x, y, equal_nan=True) if x.dtype.kind == "f" else np.array_equal(x, y))
-        else:
-            same = x == y
-        if not same:
-            return False
-    return True
+    return run_differences(a, b, skip=(*MEASURED, "meta")) == []
 
 
 @pytest.mark.parametrize("name,planner,share", [("right-before-left", "none", 1.0), ("t-junction", "fifo", 0.4),
