@@ -103,7 +103,6 @@ def simulate_with_options(scenario: ScenarioMap, planner: str, cav_share: float,
 
     options["log_plans"]: a file for the planner's per-cycle records (JSON lines, written at the end).
     """
-    from coopcli.simulation.config import SimConfig
     from coopcli.simulation.simulate import simulate_run
 
     options = dict(options)

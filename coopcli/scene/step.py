@@ -71,7 +71,7 @@ class VehicleParams(NamedTuple):
     ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
     those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending); asked_z (N, A) the
     zones in which some vehicle's entries read j (first asked_n[j]). group (N,) int: the run a slot
-    belongs to when several independent runs share one world (`simulation.batch`; 0 otherwise): the
+    belongs to when several independent runs share one world (`simulation.simulate.simulate_runs`; 0 otherwise): the
     deadlock breaker picks per group, and the neighbour lists never cross groups."""
 
     route: np.ndarray
@@ -167,9 +167,10 @@ class TMinWatch(NamedTuple):
     earliest_time(a_max) with the t_min in force; lo [s] is the latest thr below it (the CAV halted),
     hi [s] the earliest at or above it (it went on). Any other t_min a' with lo < a' <= hi (lo = -inf:
     no halt) gives the same decisions, hence the same rollout. Per step, too: entry (B, N, Z) int the
-    row of (b, i, z) in thr, halt (E, T) (-1 where not watched); thr [s] the earliest arrival compared at
-    step k (NaN: not compared, or the step's outcome is the same either way), halt whether the CAV halted for it; a t_min a' that keeps every
-    halt[e, k] == (thr[e, k] < a') for k < k' rolls out the same up to step k' (`prediction.restart`).
+    row e of (b, i, z) in thr and halt (-1 where not watched); thr (E, T) [s] the earliest arrival
+    compared at step k (NaN: not compared, or the step's outcome is the same either way), halt (E, T)
+    whether the CAV halted for it; a t_min a' that keeps every halt[e, k] == (thr[e, k] < a') for
+    k < k' rolls out the same up to step k' (`prediction.restart`).
     on False: nothing recorded (1-sized arrays)."""
 
     on: bool

@@ -161,12 +161,11 @@ class RunSpec:
 
 
 class _Run:
-    """The per-run part of a batch: its slots lo..hi of the shared world, its planner and plan queue,
-    its records and counters."""
+    """The per-run part of a batch: its slots blk of the shared world, its planner and plan queue,
+    its records (views of the batch's, `RunLog.block`) and counters."""
 
-    def __init__(self, spec: RunSpec, sc: SimScenario, cfg: SimConfig, lo: int, log: RunLog) -> None:
-        self.spec, self.sc, self.lo, self.hi = spec, sc, lo, lo + sc.n
-        self.blk = slice(lo, lo + sc.n)
+    def __init__(self, spec: RunSpec, sc: SimScenario, cfg: SimConfig, blk: slice, log: RunLog) -> None:
+        self.spec, self.sc, self.blk = spec, sc, blk
         self.pl = spec.planner if isinstance(spec.planner, Planner) else make_planner(spec.planner, planner_config(cfg))
         self.name = self.pl.name if isinstance(spec.planner, Planner) else spec.planner  # a name keeps its flags
         self.cav = sc.cav_mask(spec.cav_share)
@@ -212,18 +211,13 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
     runs, vps, lo = [], [], 0
     for sp, sc in zip(specs, scs):
         blk = slice(lo, lo + sc.n)
-        log = RunLog.empty(0, 0, 0)
-        log.rec = {k: a[:, blk] for k, a in glog.rec.items()}
-        log.rec_route, log.rec_trip = glog.rec_route[:, blk], glog.rec_trip[:, blk]
-        log.trip, log.pass_of = glog.trip[blk], glog.pass_of[blk]
-        run = _Run(sp, sc, cfg, lo, log)
+        run = _Run(sp, sc, cfg, blk, glog.block(blk))
         runs.append(run)
-        r_route = sc.route
-        vps.append(sim_vehicle_params(run.cav, cfg, sc.drivers, r_route, sc.length,
-                                      leave_at(s_exit[r_route], route_len[r_route], cfg.exit_margin), tb))
+        vps.append(sim_vehicle_params(run.cav, cfg, sc.drivers, sc.route, sc.length,
+                                      leave_at(s_exit[sc.route], route_len[sc.route], cfg.exit_margin), tb))
         lo += sc.n
-    run_of = np.concatenate([np.full(r.sc.n, k, dtype=np.intp) for k, r in enumerate(runs)])
     vp = batched_params(vps)
+    run_of = vp.group  # the run of each slot
     cav = np.concatenate([r.cav for r in runs])
     length = np.concatenate([r.sc.length for r in runs])
     width = np.concatenate([r.sc.width for r in runs])
@@ -242,7 +236,7 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
     i_stop, i_target = mt.own_stop[route], mt.own_target[route]
 
     def start_trip(k: int, t: float) -> None:
-        runs[run_of[k]].log.start_trip(k - runs[run_of[k]].lo, t, int(route[k]), bool(cav[k]),
+        runs[run_of[k]].log.start_trip(k - runs[run_of[k]].blk.start, t, int(route[k]), bool(cav[k]),
                                        entered_at_insertion(t, float(s[k]), float(s_entry[route[k]])), mt.on_zone[route[k]])
 
     for k in range(n):
@@ -346,18 +340,15 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
             clear_slot(man, 0, int(i))
             changed[run_of[i]] = True
         for k in np.nonzero(changed)[0]:
-            refresh(tb, vp, w, 0, runs[k].lo, runs[k].hi)
+            refresh(tb, vp, w, 0, runs[k].blk.start, runs[k].blk.stop)
         record(step + 1, t1)
 
     out = []
     for r in runs:
         b = r.blk
-        log = r.log
-        log.rec = {k: np.ascontiguousarray(x) for k, x in log.rec.items()}
-        log.rec_route, log.rec_trip = np.ascontiguousarray(log.rec_route), np.ascontiguousarray(log.rec_trip)
         meta = run_meta(scenario, r.name, r.spec.cav_share, r.spec.seed, cfg, driver, r.sc.n, "native", HDV_MODEL_NAME,
                         "constraint-honouring IDM (coopcli.scene.cav)")
-        out.append(log.to_run(dt, r.cav, length[b].copy(), width[b].copy(), meta, r.n_aborts, r.n_violations,
+        out.append(r.log.to_run(dt, r.cav, length[b].copy(), width[b].copy(), meta, r.n_aborts, r.n_violations,
                               int(w.n_deadlocks[0, b].sum())))
     return out
 
@@ -390,6 +381,13 @@ class RunLog:
             colls={k: [] for k in ("t", "a", "b", "kind")},
             cycles={k: [] for k in ("t", "ms", "overrun", "fallback")}, seen_pairs=set())
 
+    def block(self, blk: slice) -> RunLog:
+        """The log of the slots blk (one run of a batch): views of these records, rows of its own."""
+        return RunLog(rec={k: a[:, blk] for k, a in self.rec.items()}, rec_route=self.rec_route[:, blk],
+                      rec_trip=self.rec_trip[:, blk], trip=self.trip[blk], pass_of=self.pass_of[blk],
+                      trips={k: [] for k in self.trips}, passes={k: [] for k in self.passes},
+                      colls={k: [] for k in self.colls}, cycles={k: [] for k in self.cycles}, seen_pairs=set())
+
     def start_trip(self, k: int, t: float, route: int, is_cav: bool, entered: bool, on_zone: np.ndarray) -> None:
         """Slot k starts a new trip at t [s] on `route`; on_zone (Z,) bool: the route's zones (one passage row each)."""
         self.trip[k] = len(self.trips["slot"])
@@ -410,9 +408,11 @@ class RunLog:
             return np.asarray(x, dtype=dtype)
 
         trips, passes, colls, cycles = self.trips, self.passes, self.colls, self.cycles
+        rec = {k: np.ascontiguousarray(x) for k, x in self.rec.items()}  # a block's views become its own arrays
         return SimRun(
-            t=np.arange(len(self.rec_route)) * dt, route=self.rec_route, trip=self.rec_trip, s=self.rec["s"],
-            v=self.rec["v"], a=self.rec["a"], x=self.rec["x"], y=self.rec["y"], heading=self.rec["heading"],
+            t=np.arange(len(self.rec_route)) * dt, route=np.ascontiguousarray(self.rec_route),
+            trip=np.ascontiguousarray(self.rec_trip), s=rec["s"], v=rec["v"], a=rec["a"], x=rec["x"], y=rec["y"],
+            heading=rec["heading"],
             slot_is_cav=cav.copy(), length=length, width=width,
             trip_slot=arr(trips["slot"], np.intp), trip_route=arr(trips["route"], np.intp),
             trip_is_cav=arr(trips["cav"], bool), trip_t_start=arr(trips["t_start"]), trip_t_end=arr(trips["t_end"]),
