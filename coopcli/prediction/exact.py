@@ -30,6 +30,7 @@ exit, the tightest feasible order).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -49,9 +50,9 @@ from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
 from coopcli.prediction.restart import Marks, is_mark, marks, resume, restart_steps, rewind, take
 from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, new_work, new_world, no_watch,
-                               refresh_regions, share_world, step_worlds)
+                               refresh_groups, refresh_regions, share_world, step_worlds)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
-from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
+from coopcli.scene.world import HDVValues, WorldModel, batched_params, leave_at, step_consts, vehicle_params
 
 GONE = 1e9  # [m] where a learned HDV's command sees a vehicle that left the scene (past every line)
 MAX_PASSES = 4  # rollouts of a candidate at most (pass 1: held until the partner left; then t_min)
@@ -121,15 +122,16 @@ def _learned_commands(lrn: LearnedHDVs, w: World, worlds: np.ndarray, b_n: int) 
                 w.a_ext[b, i] = a32[i]
 
 
-def _leave(vp: VehicleParams, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int) -> bool:
+def _leave(vp: VehicleParams, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int, left: np.ndarray) -> bool:
     """Vehicles of world b past their scene exit leave (as in the simulator): no longer in the
-    scene for the others, on at their speed now (gone_v); True if any left."""
+    scene for the others, on at their speed now (gone_v), marked in left (N,); True if any left."""
     out = False
     for i in range(w.s.shape[1]):
         if w.valid[b, i] and w.s[b, i] > vp.s_leave[i]:
             w.valid[b, i] = False
             gone[b, i] = True
             gone_v[b, i] = w.v[b, i]
+            left[i] = True
             out = True
     return out
 
@@ -174,6 +176,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
     pf = np.ones((b_n, n))
     gone_v = np.zeros((b_n, n))
     gone = np.zeros((b_n, n), dtype=np.bool_)
+    left = np.zeros(n, dtype=np.bool_)
     m_grid = tb_grid_vmax.shape[1]
     work = new_work(n, tb.target_u.shape[1])
     idle = no_watch()
@@ -245,8 +248,9 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
                 if gone[b, i]:
                     w_s[b, i] += gone_v[b, i] * c.dt  # beyond the scene: on at its leaving speed
                     a_out[b, i, k] = 0.0
-            if _leave_jit(vp, w, gone, gone_v, b):
-                refresh_regions(tb, vp, w, b)
+            if _leave_jit(vp, w, gone, gone_v, b, left):
+                refresh_groups(tb, vp, w, b, left)
+                left[:] = False
 
 
 roll = njit(cache=True)(_roll)
@@ -314,22 +318,25 @@ def _roll_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             gone_v[leave] = w.v[leave]
             gone |= leave
             w.valid[:] &= ~leave
-            for b in np.nonzero(leave.any(axis=1))[0]:
-                refresh_numpy(tb, vp, w, b)
+            for b, i in zip(*np.nonzero(leave)):  # its own run's slots (`step.refresh_groups`)
+                run = np.nonzero(vp.group == vp.group[i])[0]
+                refresh_numpy(tb, vp, w, b, run[0], run[-1] + 1)
 
 
 def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route: np.ndarray,
                  inter: Interactions | None, driver: DriverModel, cand: np.ndarray,
                  prev: np.ndarray, prev_t_min: np.ndarray | None, prev_nc: np.ndarray | None, world: WorldModel,
                  n_t: int, n_keep: int, dt: float, *, compiled: bool = True, learned: bool = False,
-                 max_passes: int = MAX_PASSES) -> tuple[np.ndarray, ...]:
+                 max_passes: int = MAX_PASSES, scenes: Sequence[slice] | None = None) -> tuple[np.ndarray, ...]:
     """s, v, v_max (T+1, N, B), a (T, N, B) of the B candidates cand (B, N, N) and the t_min (B, N, Z)
     [s] the CAVs honoured (see the module docstring). route, s0_route (N,): the routes predicted on
     and the positions on them (`assumed_routes`); inter: the neighbour lists (learned only, else
     None). prev (N, N): the previous set, with prev_t_min (N, Z) [s] relative to now and prev_nc
     (N, N), applied for the first n_keep steps. learned: the HDVs follow the driver's own command
     (`rollout_numba.commands`; compiled: a driver it `supports`) as external slots of the step; else
-    the driver is IDM + rule and the step drives them itself."""
+    the driver is IDM + rule and the step drives them itself. scenes: the slots hold several independent
+    scenes, these consecutive blocks (`prediction.joined`): no vehicle sees another scene's, the deadlock
+    breaker picks per scene (IDM + rule only; default: one scene)."""
     tb = step_tables(idx)
     b_n, n = cand.shape[0], state.n
     n_z = tb.own_stop.shape[1]
@@ -343,8 +350,14 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
                     speed_factor=1.0, t_c=gap.critical_gap, t_f=gap.follow_up, a_reach=gap.a_reach)
     s_exit = idx.s_exit if idx.s_exit is not None else idx.length
     ext = ~cav & valid if learned else np.zeros(n, dtype=bool)
-    vp = _vehicle_params(tb, cav, world.cav, hdv, route, state.length,
-                         leave_at(s_exit[route], idx.length[route], world.exit_margin), ext)
+    s_leave = leave_at(s_exit[route], idx.length[route], world.exit_margin)
+    if scenes is None:
+        vp = _vehicle_params(tb, cav, world.cav, hdv, route, state.length, s_leave, ext)
+    else:
+        if learned:
+            raise ValueError("rollout_step joins scenes with the IDM + rule driver only")
+        vp = batched_params([_vehicle_params(tb, cav[b], world.cav, hdv, route[b], state.length[b], s_leave[b], ext[b])
+                             for b in scenes])
     lrn = _learned_hdvs(idx, state, inter, driver if learned else None, ext, compiled)
     consts = step_consts(world, dt, v_floor=gap.v_floor_major)
     period = max(int(round(world.perception_period / dt)), 1)

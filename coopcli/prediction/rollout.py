@@ -195,7 +195,17 @@ def predict(
             s_out, v_out, vmax_out, a_out = _rollout_numpy(
                 idx, state, inter, driver, s0, v0, hl, length, front_shift,
                 held_cand, ask_cand, held_prev, ask_prev, n_t, n_keep, dt)
-    t = np.arange(n_t + 1) * dt
+    return scored(idx, state, route, pz_zone, pz_valid, cand, np.arange(n_t + 1) * dt, s_out, v_out, vmax_out, a_out,
+                  previous_order, t_min_used, check_collisions)
+
+
+def scored(idx: SceneIndex, state: SceneState, route: np.ndarray, pz_zone: np.ndarray, pz_valid: np.ndarray,
+           cand: np.ndarray, t: np.ndarray, s_out: np.ndarray, v_out: np.ndarray, vmax_out: np.ndarray,
+           a_out: np.ndarray, previous_order: np.ndarray | None, t_min_used: np.ndarray | None,
+           check_collisions: bool) -> Prediction:
+    """The Prediction of rollouts s, v, v_max (T+1, N, B), a (T, N, B) of the B candidates cand (B, N, N):
+    collisions (2D when check_collisions), zone events, order, costs and feasibility."""
+    b_n, n = cand.shape[0], state.n
 
     def bnt(x: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(x.transpose(2, 1, 0), dtype=np.float64)

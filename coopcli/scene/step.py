@@ -258,6 +258,23 @@ def refresh_slots(tb: StepTables, vp: VehicleParams, w: World, b: int, lo: int, 
         w.region[b, j] = 2 * k + at
 
 
+@njit(cache=True, inline="always")
+def refresh_groups(tb: StepTables, vp: VehicleParams, w: World, b: int, left: np.ndarray) -> None:
+    """`refresh_slots` of every group (run, consecutive slots) of world b holding a slot of `left` (N,)
+    bool: a vehicle leaving changes what its own run perceives only."""
+    n = w.s.shape[1]
+    lo = 0
+    while lo < n:
+        hi = lo
+        hit = False
+        while hi < n and vp.group[hi] == vp.group[lo]:
+            hit |= left[hi]
+            hi += 1
+        if hit:
+            refresh_slots(tb, vp, w, b, lo, hi)
+        lo = hi
+
+
 @njit(cache=True)
 def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuver, mrow: np.ndarray,
          pf: np.ndarray, t: float, k: int) -> None:
