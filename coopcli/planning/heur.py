@@ -17,8 +17,8 @@ from dataclasses import replace
 import numpy as np
 
 from coopcli.planning.constraints import conflicting_cavs, nc_lists
-from coopcli.planning.planners import arrival_times, plan_single_set, warm_up_predict
-from coopcli.planning.problem import Plan, Planner, PlannerConfig, PlanningProblem
+from coopcli.planning.planners import PredictingPlanner, Steps, arrival_times, plan_single_set, warm_up_predict
+from coopcli.planning.problem import PlannerConfig, PlanningProblem
 from coopcli.planning.urgency import UrgencyFn, default_urgency
 
 
@@ -35,7 +35,7 @@ def order_by_urgency(problem: PlanningProblem, u: np.ndarray, window: float) -> 
     return conf & first & (arr[:, None] <= window)
 
 
-class HeurPlanner(Planner):
+class HeurPlanner(PredictingPlanner):
     """Order conflicting CAV pairs by urgency u (higher first); `urgency` None: the shipped MLP_urg
     (read on first use)."""
 
@@ -58,7 +58,7 @@ class HeurPlanner(Planner):
         """HEUR's set (N, N) bool for the problem (not predicted)."""
         return order_by_urgency(problem, self.urgency(problem), self.config.fifo_window)
 
-    def _plan(self, problem: PlanningProblem) -> Plan:
+    def steps(self, problem: PlanningProblem) -> Steps:
         st = replace(problem.state, nc=nc_lists(problem.index, problem.state))
         p = order_by_urgency(replace(problem, state=st), self.urgency(problem), self.config.fifo_window)
-        return plan_single_set(problem, st, p, self.config)
+        return (yield from plan_single_set(problem, st, p, self.config))

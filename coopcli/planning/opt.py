@@ -55,8 +55,8 @@ from coopcli.planning.constraints import (
     with_committed,
 )
 from coopcli.planning.heur import HeurPlanner, order_by_urgency
-from coopcli.planning.planners import arrival_times, plan_cost, predict_sets
-from coopcli.planning.problem import CYCLE_BUDGET, Constraints, Plan, Planner, PlannerConfig, PlanningProblem
+from coopcli.planning.planners import Ask, PredictingPlanner, Steps, arrival_times, plan_cost
+from coopcli.planning.problem import CYCLE_BUDGET, Constraints, Plan, PlannerConfig, PlanningProblem
 from coopcli.planning.urgency import UrgencyFn
 from coopcli.prediction.priority_sets import has_cycle
 from coopcli.prediction.rollout import Prediction
@@ -166,7 +166,7 @@ def complete_set(q: np.ndarray, first: np.ndarray) -> np.ndarray:
     return out
 
 
-class OptPlanner(Planner):
+class OptPlanner(PredictingPlanner):
     """Local search around P*_{k-1} (see the module docstring). `urgency`: HEUR's urgency for
     `fallback="heur"` (None: the shipped MLP_urg)."""
 
@@ -290,7 +290,11 @@ class OptPlanner(Planner):
         return list(m.ranked)
 
     # --- the cycle
-    def _plan(self, problem: PlanningProblem) -> Plan:
+    @property
+    def joinable(self) -> bool:
+        return not self.params.realtime  # its realtime budget reads the clock
+
+    def steps(self, problem: PlanningProblem) -> Steps:
         t0 = time.perf_counter()
         cfg, prm = self.config, self.params
         idx = problem.index
@@ -309,14 +313,14 @@ class OptPlanner(Planner):
         if prm.budget_predictions is not None and len(c) > prm.budget_predictions:
             if not prm.cut:
                 self._memory = None
-                return self._over_budget(problem, conf, c, None)
+                return (yield from self._over_budget(problem, conf, c, None))
             c = _first(c, prm.budget_predictions)
         if prm.realtime and prm.cut and self._ms_per_candidate is not None:
             left = prm.budget * 1e3 - (time.perf_counter() - t0) * 1e3
             c = _first(c, max(2 if c.heur_at is None else c.heur_at + 1, int(0.8 * left / self._ms_per_candidate)))
         cand, changes = c.sets, c.changes
         t1 = time.perf_counter()
-        pred = predict_sets(problem, cand, cfg, st)
+        pred = yield Ask(problem, cand, cfg, st)
         ms = (time.perf_counter() - t1) * 1e3 / len(cand)
         e = prm.ema
         self._ms_per_candidate = ms if self._ms_per_candidate is None else (1 - e) * self._ms_per_candidate + e * ms
@@ -326,7 +330,7 @@ class OptPlanner(Planner):
         b_n = len(cand)
         if prm.realtime and time.perf_counter() - t0 > prm.budget:
             self._memory = None
-            return self._over_budget(problem, conf, c, pred)
+            return (yield from self._over_budget(problem, conf, c, pred))
         src = np.arange(b_n)  # row of each candidate's prediction in `preds[which[b]]`
         which = np.zeros(b_n, dtype=np.intp)
         preds = [pred]
@@ -342,7 +346,7 @@ class OptPlanner(Planner):
             if len(redo):
                 cand = cand.copy()
                 cand[redo] &= ~late[redo]
-                pred2 = predict_sets(problem, cand[redo], cfg, st)
+                pred2 = yield Ask(problem, cand[redo], cfg, st)
                 cost = cost.copy()
                 cost[redo] = plan_cost(pred2, problem, cfg, prev_order)
                 ok = ok.copy()
@@ -371,9 +375,9 @@ class OptPlanner(Planner):
         cons = constraints_of(idx, st, p, pb, rb, problem.t)
         return Plan(priority=p.copy(), constraints=cons, nc=st.nc, order=pb.order[rb], predictions=b_n)
 
-    def _over_budget(self, problem: PlanningProblem, conf: np.ndarray, c: Candidates, pred: Prediction | None) -> Plan:
+    def _over_budget(self, problem: PlanningProblem, conf: np.ndarray, c: Candidates, pred: Prediction | None) -> Steps:
         """The plan of a cycle over budget: the previous maneuver, or HEUR's set (predicted in the
-        batch `pred`; by count, alone: one prediction)."""
+        batch `pred`; by count, alone: one prediction, asked)."""
         st = problem.state
         n = st.n
         z = np.zeros((n, n), dtype=bool)
@@ -382,7 +386,7 @@ class OptPlanner(Planner):
             p = c.sets[c.heur_at]
             row = c.heur_at
             if pred is None:
-                pred, row = predict_sets(problem, p[None], self.config, st), 0
+                pred, row = (yield Ask(problem, p[None], self.config, st)), 0
                 b_n = 1
             if pred.feasible[row]:
                 cons = constraints_of(problem.index, st, p, pred, row, problem.t)

@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from abc import abstractmethod
+from collections.abc import Generator, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,6 +20,7 @@ from coopcli.planning.constraints import (
 )
 from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem
 from coopcli.prediction.cost import predicted_stops, time_loss
+from coopcli.prediction.joined import PredictCall, predict_joined
 from coopcli.prediction.rollout import Prediction, predict
 from coopcli.scene.state import SceneState
 from coopcli.scene.world import t_min_table
@@ -70,7 +73,48 @@ def plan_cost(pred: Prediction, problem: PlanningProblem, config: PlannerConfig,
     return loss + config.switching_cost * np.sum(pred.order & ~previous_order[None], axis=(1, 2))
 
 
-class FifoPlanner(Planner):
+@dataclass(frozen=True)
+class Ask:
+    """A prediction a planner cycle needs: the candidate sets (B, N, N) bool on `state` (the problem's
+    scene with its NC lists filled), at the config's horizon, dt and keep_previous_for."""
+
+    problem: PlanningProblem
+    sets: np.ndarray
+    config: PlannerConfig
+    state: SceneState
+
+
+Steps = Generator[Ask, Prediction, Plan]  # a planner cycle: yields each Ask, receives its prediction, returns the plan
+
+
+def answered(steps: Steps) -> Plan:
+    """The plan of a cycle alone: each Ask predicted as it comes (`predict_sets`)."""
+    try:
+        ask = next(steps)
+        while True:
+            ask = steps.send(predict_sets(ask.problem, ask.sets, ask.config, ask.state))
+    except StopIteration as done:
+        return done.value
+
+
+class PredictingPlanner(Planner):
+    """A planner whose cycle asks for predictions: `steps` is the cycle as a generator of `Ask`s, so
+    the cycles of several runs at one instant can be predicted together (`planning.together`);
+    `plan` answers each Ask alone. joinable: the cycle's choices do not read the clock (a realtime
+    budget does), so its asks may wait for other runs'."""
+
+    @property
+    def joinable(self) -> bool:
+        return True
+
+    def _plan(self, problem: PlanningProblem) -> Plan:
+        return answered(self.steps(problem))
+
+    @abstractmethod
+    def steps(self, problem: PlanningProblem) -> Steps: ...
+
+
+class FifoPlanner(PredictingPlanner):
     """First in, first out: of each conflicting CAV pair the one with the smaller arrival time u goes
     first (ties: lower index), for pairs whose first vehicle arrives within `fifo_window`. The single set is predicted for the constraints; pairs whose
     first vehicle is predicted not to leave the shared zone within the horizon are dropped and the
@@ -82,7 +126,7 @@ class FifoPlanner(Planner):
     def warm_up(self, problem: PlanningProblem) -> None:
         warm_up_predict(problem, self.config)
 
-    def _plan(self, problem: PlanningProblem) -> Plan:
+    def steps(self, problem: PlanningProblem) -> Steps:
         idx, st, cfg = problem.index, problem.state, self.config
         nc = nc_lists(idx, st)
         st = replace(st, nc=nc)
@@ -95,7 +139,7 @@ class FifoPlanner(Planner):
         p = conf & first & (u[:, None] <= cfg.fifo_window)
         if not p.any():
             return Plan.empty(n, nc=nc)
-        return plan_single_set(problem, st, p, cfg)
+        return (yield from plan_single_set(problem, st, p, cfg))
 
 
 def predict_sets(problem: PlanningProblem, sets: np.ndarray, cfg: PlannerConfig, st: SceneState | None = None) -> Prediction:
@@ -103,20 +147,53 @@ def predict_sets(problem: PlanningProblem, sets: np.ndarray, cfg: PlannerConfig,
     state with NC lists filled; default: computed), with the previous plan applied first."""
     if st is None:
         st = replace(problem.state, nc=nc_lists(problem.index, problem.state))
-    prev = problem.previous
-    prev_t_min = None
-    if prev is not None:
-        c = prev.constraints
-        n_z = max(problem.index.n_zones, 1)
-        prev_t_min = t_min_table(c.vehicle, c.zone, c.t_min, st.n, n_z) - problem.t
+    ask = Ask(problem, sets, cfg, st)
+    c = _call(ask)
     pred = predict(problem.index, st, sets, problem.driver, horizon=cfg.horizon, dt=cfg.dt,
-                   keep_previous_for=cfg.keep_previous_for,
-                   previous_set=None if prev is None else prev.priority,
-                   previous_order=None if prev is None else prev.order,
-                   previous_t_min=prev_t_min, previous_nc=None if prev is None else prev.nc, world=problem.world)
-    # a set a CAV would reject on receipt is no maneuver (the simulator aborts it for all)
-    rej = rejected_sets(problem.index, st, sets, pred, problem.world.cav, int(round(cfg.keep_previous_for / cfg.dt)),
-                        cfg.dt, None if prev is None else prev.priority)
+                   keep_previous_for=cfg.keep_previous_for, previous_set=c.previous_set, previous_order=c.previous_order,
+                   previous_t_min=c.previous_t_min, previous_nc=c.previous_nc, world=problem.world)
+    return _checked(ask, pred)
+
+
+def predict_asks(asks: Sequence[Ask]) -> list[Prediction]:
+    """`predict_sets` of every ask; the asks of one set each on one map with one driver, config and
+    world are predicted together (`prediction.joined`: the same predictions as one by one)."""
+    out: list[Prediction | None] = [None] * len(asks)
+    groups: dict[tuple, list[int]] = {}
+    for k, a in enumerate(asks):
+        p, c = a.problem, a.config
+        # asks of several sets go alone: joined, their candidates share worlds, and a candidate's
+        # fixed-point passes roll the others' too (8 OPT runs on rdb3: 16.8 s alone, 36.7 s joined)
+        alone = k if len(a.sets) > 1 else -1
+        groups.setdefault((id(p.index), id(p.driver), c.horizon, c.dt, c.keep_previous_for, p.world, alone),
+                          []).append(k)
+    for ks in groups.values():
+        a0 = asks[ks[0]]
+        p0, c0 = a0.problem, a0.config
+        preds = predict_joined(p0.index, [_call(asks[k]) for k in ks], p0.driver, horizon=c0.horizon, dt=c0.dt,
+                               keep_previous_for=c0.keep_previous_for, world=p0.world)
+        for k, pred in zip(ks, preds):
+            out[k] = _checked(asks[k], pred)
+    return out  # type: ignore[return-value]
+
+
+def _call(ask: Ask) -> PredictCall:
+    """The prediction call of an ask: its sets on its state, after the previous plan of its problem."""
+    problem, st = ask.problem, ask.state
+    prev = problem.previous
+    if prev is None:
+        return PredictCall(st, ask.sets)
+    c = prev.constraints
+    prev_t_min = t_min_table(c.vehicle, c.zone, c.t_min, st.n, max(problem.index.n_zones, 1)) - problem.t
+    return PredictCall(st, ask.sets, previous_set=prev.priority, previous_order=prev.order, previous_t_min=prev_t_min,
+                       previous_nc=prev.nc)
+
+
+def _checked(ask: Ask, pred: Prediction) -> Prediction:
+    """pred with the sets a CAV would reject on receipt made infeasible (the simulator aborts them for all)."""
+    problem, cfg, prev = ask.problem, ask.config, ask.problem.previous
+    rej = rejected_sets(problem.index, ask.state, ask.sets, pred, problem.world.cav,
+                        int(round(cfg.keep_previous_for / cfg.dt)), cfg.dt, None if prev is None else prev.priority)
     return replace(pred, feasible=pred.feasible & ~rej) if rej.any() else pred
 
 
@@ -131,12 +208,12 @@ def warm_up_predict(problem: PlanningProblem, cfg: PlannerConfig) -> None:
     predict_sets(replace(problem, previous=None), np.zeros((1, st.n, st.n), dtype=bool), cfg)
 
 
-def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg: PlannerConfig) -> Plan:
+def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg: PlannerConfig) -> Steps:
     """Predict one priority set p (N, N) on st (NC lists filled) and turn it into a plan (FIFO, HEUR).
     An empty set costs no prediction. Pairs whose first vehicle is predicted not to leave the shared
     zone within the horizon cannot be fulfilled and order nothing yet: they are dropped and the rest
     is predicted again (at most FIFO_PRUNE_ROUNDS times); a set that is still infeasible gives no
-    maneuver (fallback)."""
+    maneuver (fallback). A cycle's steps: yields each prediction it needs (`Ask`)."""
     idx, n = problem.index, st.n
     prev = problem.previous
     committed = committed_pairs(idx, st, None if prev is None else prev.priority, problem.world.cav)
@@ -148,7 +225,7 @@ def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg
     zone = idx.rp_zone[st.route[:, None], st.route[None, :]]  # (N, N, Kp)
     n_pred = 0
     for _ in range(FIFO_PRUNE_ROUNDS + 1):
-        pred = predict_sets(problem, p[None], cfg, st)
+        pred = yield Ask(problem, p[None], cfg, st)
         n_pred += 1
         if pred.feasible[0]:
             cons = constraints_of(idx, st, p, pred, 0, problem.t)

@@ -160,10 +160,14 @@ class Planner(ABC):
         predict run one prediction here, so a compiled rollout kernel's first-call compilation
         (seconds without numba's disk cache) is not measured as a cycle."""
 
-    def plan(self, problem: PlanningProblem) -> Plan:
+    def warm(self, problem: PlanningProblem) -> None:
+        """`warm_up` on the first call only."""
         if not self._warm:
             self._warm = True
             self.warm_up(problem)  # untimed: JIT compilation / cache loading is not planning time
+
+    def plan(self, problem: PlanningProblem) -> Plan:
+        self.warm(problem)
         t0 = time.perf_counter()
         p = self._plan(problem)
         return replace(p, t=problem.t, run_ms=(time.perf_counter() - t0) * 1e3)

@@ -18,6 +18,7 @@ import numpy as np
 
 from coopcli.map.scenario import ScenarioMap
 from coopcli.planning.planners import make_planner
+from coopcli.planning.together import plan_together
 from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem, default_prediction_driver
 from coopcli.scene.cav import CAVParams, rejects, revokes_commitment
 from coopcli.scene.index import SceneIndex, build_scene_index
@@ -275,12 +276,15 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
             refresh(tb, vp, w, 0, 0, n)
             seen = observed_state(idx, mt, route, s, v, a, length, width, cav, valid, w.t_slow[0], np.zeros((0, 0), dtype=bool),
                                   cfg.hdv_routes_known)
-            for r in runs:
+            problems = [PlanningProblem(index=idx, state=SceneState(**{f: getattr(seen, f)[r.blk] for f in _SLOT_FIELDS},
+                                                                    nc=np.zeros((r.sc.n, r.sc.n), dtype=bool)),
+                                        t=t, previous=r.previous, driver=driver, world=world_model(cfg)) for r in runs]
+            # the runs' cycles side by side, their predictions joined (each plan is the one made alone)
+            plans = plan_together([r.pl for r in runs], problems) if len(runs) > 1 else [runs[0].pl.plan(problems[0])]
+            for r, pb, plan in zip(runs, problems, plans):
                 b = r.blk
-                st = SceneState(**{f: getattr(seen, f)[b] for f in _SLOT_FIELDS}, nc=np.zeros((r.sc.n, r.sc.n), dtype=bool))
-                r.previous = plan_cycle(r.pl, PlanningProblem(index=idx, state=st, t=t, previous=r.previous, driver=driver,
-                                                              world=world_model(cfg)),
-                                        cfg, trip[b], cav[b] & valid[b], r.log.cycles, r.pending, r.spec.on_cycle)
+                r.previous = record_cycle(plan, pb, cfg, trip[b], cav[b] & valid[b], r.log.cycles, r.pending,
+                                          r.spec.on_cycle)
         # --- CAVs receive plans
         for r in runs:
             b = r.blk
@@ -478,9 +482,14 @@ def observed_state(idx: SceneIndex, mt, route: np.ndarray, s: np.ndarray, v: np.
 
 def plan_cycle(pl, problem: PlanningProblem, cfg: SimConfig, trip: np.ndarray, cav_valid: np.ndarray,
                cycles: dict[str, list], pending: list, on_cycle: Callable[[dict], None] | None) -> Plan | None:
-    """One planner cycle: plan, record its run time, queue the plan for the CAVs after the V2X latency
-    (realtime mode: an overrun keeps the previous maneuver); returns the new previous plan."""
-    plan = pl.plan(problem)
+    """One planner cycle: plan, then `record_cycle`."""
+    return record_cycle(pl.plan(problem), problem, cfg, trip, cav_valid, cycles, pending, on_cycle)
+
+
+def record_cycle(plan: Plan, problem: PlanningProblem, cfg: SimConfig, trip: np.ndarray, cav_valid: np.ndarray,
+                 cycles: dict[str, list], pending: list, on_cycle: Callable[[dict], None] | None) -> Plan | None:
+    """Record a cycle's plan and run time, queue the plan for the CAVs after the V2X latency (realtime
+    mode: an overrun keeps the previous maneuver); returns the new previous plan."""
     overrun = plan.run_ms > cfg.budget * 1e3
     cycles["t"].append(problem.t)
     cycles["ms"].append(plan.run_ms)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import coopcli.planning.opt as opt_module
+import coopcli.planning.planners as planners_module
 from coopcli.experiments.errors import SweepError
 from coopcli.experiments.runner import check_planners
 from coopcli.experiments.spec import SweepSpec, canonical_planner
@@ -90,13 +91,13 @@ def _counted_run(planner_name: str, cap: int, map_name: str, duration: float, mo
     """Every cycle of a short simulated run (100 % CAVs): (predicted sets counted at predict_sets,
     prediction batches, Plan.predictions)."""
     sizes: list[int] = []
-    real = opt_module.predict_sets
+    real = planners_module.predict_sets
 
     def counting(problem, sets, cfg, st=None):
         sizes.append(len(sets))
         return real(problem, sets, cfg, st)
 
-    monkeypatch.setattr(opt_module, "predict_sets", counting)
+    monkeypatch.setattr(planners_module, "predict_sets", counting)
     cfg = SimConfig(duration=duration, planner=PlannerConfig(candidate_cap=cap))
     planner = make_planner(planner_name, planner_config(cfg))
     inner, cycles = planner._plan, []
