@@ -156,8 +156,9 @@ def predict_sets(problem: PlanningProblem, sets: np.ndarray, cfg: PlannerConfig,
 
 
 def predict_asks(asks: Sequence[Ask]) -> list[Prediction]:
-    """`predict_sets` of every ask; the asks of one set each on one map with one driver, config and
-    world are predicted together (`prediction.joined`: the same predictions as one by one)."""
+    """`predict_sets` of every ask; the asks of one set each whose problems share the index and the
+    driver (the objects, as the runs of a batch do), the config's horizon, dt and keep_previous_for
+    and the world are predicted together (`prediction.joined`: the same predictions as one by one)."""
     out: list[Prediction | None] = [None] * len(asks)
     groups: dict[tuple, list[int]] = {}
     for k, a in enumerate(asks):
