@@ -189,7 +189,8 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
     step's and the loop's Python cost is paid once per time step for all runs. Each run keeps its own
     traffic, noise stream, planner, plan queue and records: every run is what `simulate_run` gives
     alone, bit for bit (tests/simulation/test_batch.py). joined: the runs' planner cycles run side by
-    side, predictions joined (`planning.together`); False: each run plans alone (the same plans)."""
+    side, predictions joined (`planning.together`; not in realtime mode, where a cycle's own run time
+    decides an overrun); False: each run plans alone (the same plans)."""
     step_fn = step_numpy if reference else step_kernel
     refresh = refresh_numpy if reference else refresh_slots
     cfg = config
@@ -281,8 +282,9 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
                                                                     nc=np.zeros((r.sc.n, r.sc.n), dtype=bool)),
                                         t=t, previous=r.previous, driver=driver, world=world_model(cfg)) for r in runs]
             # the runs' cycles side by side, their predictions joined (each plan is the one made alone)
-            plans = plan_together([r.pl for r in runs], problems) if joined and len(runs) > 1 else \
-                [r.pl.plan(pb) for r, pb in zip(runs, problems)]
+            # (realtime: an overrun decides, so every cycle is timed alone)
+            plans = plan_together([r.pl for r in runs], problems) if joined and not cfg.realtime and len(runs) > 1 \
+                else [r.pl.plan(pb) for r, pb in zip(runs, problems)]
             for r, pb, plan in zip(runs, problems, plans):
                 b = r.blk
                 r.previous = record_cycle(plan, pb, cfg, trip[b], cav[b] & valid[b], r.log.cycles, r.pending,
