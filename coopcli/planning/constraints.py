@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from coopcli.planning.problem import Constraints
-from coopcli.scene.cav import CAVParams, lost_priorities, rejects, revokes_commitment
-from coopcli.scene.constraints import live_pair_zones, pair_rows
+from coopcli.scene.cav import CAVParams, lost_priorities, rejected_candidates, revokes_commitment
+from coopcli.scene.constraints import live_pair_zones, scene_pairs  # noqa: F401 (live_pair_zones: the planners')
 from coopcli.scene.perception import map_tables, step_tables
 from coopcli.prediction.rollout import Prediction
 from coopcli.scene.index import SceneIndex
@@ -14,14 +14,15 @@ from coopcli.scene.state import SceneState
 
 
 def conflicting_cavs(idx: SceneIndex, st: SceneState) -> np.ndarray:
-    """(N, N) bool: CAVs i != j whose routes conflict in a zone both still have ahead."""
-    return live_pair_zones(idx, st).any(axis=-1)
+    """(N, N) bool, read-only: CAVs i != j whose routes conflict in a zone both still have ahead."""
+    return scene_pairs(idx, st).conflicting
 
 
 def nc_lists(idx: SceneIndex, st: SceneState) -> np.ndarray:
     """nc[i, j] (N, N) bool: CAV j is on CAV i's NC list (no conflict in any zone both have ahead)."""
     cav = st.valid & st.is_cav
-    pair = cav[:, None] & cav[None, :] & ~np.eye(st.n, dtype=bool)
+    pair = cav[:, None] & cav[None, :]
+    np.fill_diagonal(pair, False)
     return pair & ~conflicting_cavs(idx, st)
 
 
@@ -31,10 +32,9 @@ def constraints_of(idx: SceneIndex, st: SceneState, priority: np.ndarray, pred: 
     line (t + i's predicted exit time of that zone, rollout b) and t_min of j at its stop line: the
     t_min the prediction applied to j there (`Prediction.t_min`, the step engine: exactly what the
     predicted CAV honoured), else t + i's predicted exit time."""
-    live = live_pair_zones(idx, st) & priority[..., None]
-    ii, jj, kk = np.nonzero(live)
-    ri, rj = st.route[ii], st.route[jj]
-    z = idx.rp_zone[ri, rj, kk]
+    sp = scene_pairs(idx, st)
+    ii, jj, kk = np.nonzero(sp.live & priority[..., None])
+    z = sp.zone[ii, jj, kk]
     t_exit = t + pred.zone_exit_t[b, ii, z]  # inf when i does not leave within the horizon
     t_min = t_exit if pred.t_min is None else t + pred.t_min[b, jj, z]
     n = len(ii)
@@ -43,7 +43,7 @@ def constraints_of(idx: SceneIndex, st: SceneState, priority: np.ndarray, pred: 
         vehicle=np.concatenate([ii, jj]),
         zone=np.concatenate([z, z]),
         partner=np.concatenate([jj, ii]),
-        s=np.concatenate([idx.rp_target_a[ri, rj, kk], idx.rp_stop_b[ri, rj, kk]]),
+        s=np.concatenate([sp.target_i[ii, jj, kk], sp.stop_j[ii, jj, kk]]),
         t_min=np.concatenate([-inf, t_min]),
         t_max=np.concatenate([t_exit, inf]),
     )
@@ -52,35 +52,24 @@ def constraints_of(idx: SceneIndex, st: SceneState, priority: np.ndarray, pred: 
 def rejected_sets(idx: SceneIndex, st: SceneState, sets: np.ndarray, pred: Prediction, cp: CAVParams, k: int,
                   dt: float, previous: np.ndarray | None) -> np.ndarray:
     """(B,) bool: a CAV would reject the plan of candidate b when it receives it at sample k (the
-    latency): a constraint it cannot meet (`cav.rejects`) or a priority taken away that it can no
-    longer give up (`cav.revokes_commitment` against the previous set), exactly the simulator's
+    latency): a constraint it cannot meet (`cav.rejected_candidates`) or a priority taken away that it
+    can no longer give up (`cav.revokes_commitment` against the previous set), exactly the simulator's
     `receive_plan` on the predicted state. Only for predictions of the step engine (CAV-exact)."""
-    b_n, n = sets.shape[:2]
-    rej = np.zeros(b_n, dtype=bool)
+    b_n = sets.shape[0]
     if pred.t_min is None:
-        return rej
+        return np.zeros(b_n, dtype=bool)
     k = min(k, pred.s.shape[2] - 1)
     hl = 0.5 * st.length
-    s, v = pred.s[:, :, k], pred.v[:, :, k]  # (B, N) at receipt
-    bb, ii, jj, kk, z = pair_rows(idx, st, sets)
-    if len(bb):
-        v_cap = np.tile(step_tables(idx).v_cap[st.route], b_n)
-        ri, rj = st.route[ii], st.route[jj]
-        inf = np.full(len(bb), np.inf)
-        bad = rejects(cp, k * dt, (s + hl).ravel(), (s - hl).ravel(), v.ravel(), v_cap,
-                      np.concatenate([bb * n + ii, bb * n + jj]),
-                      np.concatenate([idx.rp_target_a[ri, rj, kk], idx.rp_stop_b[ri, rj, kk]]),
-                      np.concatenate([-inf, pred.t_min[bb, jj, z]]), np.concatenate([pred.zone_exit_t[bb, ii, z], inf]),
-                      np.tile(hl, b_n))
-        if bad.any():
-            np.logical_or.at(rej, np.concatenate([bb, bb]), bad)
+    s, v = np.ascontiguousarray(pred.s[:, :, k]), np.ascontiguousarray(pred.v[:, :, k])  # (B, N) at receipt
+    sp = scene_pairs(idx, st)
+    rej = rejected_candidates(cp.b_reject, cp.a_max, cp.t_max_slack, k * dt, np.ascontiguousarray(sets), sp.live,
+                              sp.zone, sp.target_i, sp.stop_j, s, v, hl, step_tables(idx).v_cap[st.route],
+                              pred.t_min, pred.zone_exit_t)
     if previous is not None and previous.any():
         mt = map_tables(idx)
         r = st.route
-        cav = st.valid & st.is_cav
-        cz = mt.conflict[:, r][:, :, r].transpose(1, 2, 0) & cav[:, None, None] & cav[None, :, None]
-        rej |= revokes_commitment(cp, s + hl, s - hl, v, mt.own_stop[r], mt.own_target[r], cz, previous & cz.any(-1),
-                                  sets).any(axis=-1)
+        rej |= revokes_commitment(cp, s + hl, s - hl, v, mt.own_stop[r], mt.own_target[r], sp.cz,
+                                  previous & sp.cz.any(axis=-1), sets).any(axis=-1)
     return rej
 
 
@@ -93,11 +82,9 @@ def committed_pairs(idx: SceneIndex, st: SceneState, previous: np.ndarray | None
         return np.zeros((n, n), dtype=bool)
     mt = map_tables(idx)
     r = st.route
-    cav = st.valid & st.is_cav
     hl = 0.5 * st.length
-    cz = mt.conflict[:, r][:, :, r].transpose(1, 2, 0) & cav[:, None, None] & cav[None, :, None]
-    return lost_priorities(cp, st.s + hl, st.s - hl, st.v, mt.own_stop[r], mt.own_target[r], cz, previous,
-                           np.zeros((n, n), dtype=bool))
+    return lost_priorities(cp, st.s + hl, st.s - hl, st.v, mt.own_stop[r], mt.own_target[r], scene_pairs(idx, st).cz,
+                           previous, np.zeros((n, n), dtype=bool))
 
 
 def with_committed(sets: np.ndarray, committed: np.ndarray) -> np.ndarray:

@@ -204,16 +204,20 @@ class OptPlanner(Planner):
         n = st.n
         prev = problem.previous
         base = np.zeros((n, n), dtype=bool) if prev is None or prev.n != n else prev.priority & conf
-        if has_cycle(base[None])[0]:
+        reach = _closure(base)
+        if np.diagonal(reach).any():  # a cycle (`has_cycle`)
             base = np.zeros((n, n), dtype=bool)
+            reach = base.copy()
         committed = np.zeros((n, n), dtype=bool) if committed is None else committed
-        base = with_committed(base, committed)
+        if committed.any():
+            base = with_committed(base, committed)
+            reach = _closure(base)
         cap, prm = self.config.candidate_cap, self.params
         out: list[np.ndarray] = []
         changes: list[Change | None] = []
         seen: dict[bytes, int] = {}  # packed set -> its index
         arr = arrival_times(problem)
-        fifo_first = order_by_urgency(problem, -arr, self.config.fifo_window)
+        fifo_first = order_by_urgency(problem, -arr, self.config.fifo_window) if prm.complete else None
 
         def push(p: np.ndarray | None, change: Change | None = None) -> int | None:
             """Append p (completed, committed pairs in) unless it is there already; its index."""
@@ -250,8 +254,7 @@ class OptPlanner(Planner):
             for q, bad in zip(combos, has_cycle(np.stack(combos))):
                 if not bad:
                     push(q)
-        # single changes: the previous ranking first, then by pair
-        reach = _closure(base)
+        # single changes: the previous ranking first, then by pair (reach: the closure of base)
         alt = (base.astype(np.int64) @ reach.astype(np.int64)) > 0  # alt[i, j]: i reaches j over >= 2 pairs
 
         def single(ch: Change) -> np.ndarray | None:

@@ -59,10 +59,14 @@ def arrival_times(problem: PlanningProblem) -> np.ndarray:
 def plan_cost(pred: Prediction, problem: PlanningProblem, config: PlannerConfig,
               previous_order: np.ndarray | None) -> np.ndarray:
     """(B,) [s] time loss with the config's weight time plus its switching cost plus
-    `stop_penalty` per vehicle predicted to stop (below 1 km/h) within the horizon."""
+    `stop_penalty` per vehicle predicted to stop (below 1 km/h) within the horizon; pred: a
+    prediction of the problem's scene (its vehicles valid as there)."""
     st = problem.state
     w = 1.0 + st.t_slow / config.weight_time
-    loss = time_loss(pred.v, pred.v_max, w, float(pred.t[1] - pred.t[0]), st.valid)
+    if np.array_equal(w, pred.weights):  # the weights the prediction's own time loss has (weight_time 10 s)
+        loss = pred.time_loss.copy()
+    else:
+        loss = time_loss(pred.v, pred.v_max, w, float(pred.t[1] - pred.t[0]), st.valid)
     if config.stop_penalty > 0:
         loss = loss + config.stop_penalty * predicted_stops(pred.v, st.valid)
     if previous_order is None:

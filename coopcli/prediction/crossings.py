@@ -99,3 +99,67 @@ def pair_zone_events_numpy(e_idx: np.ndarray, x_idx: np.ndarray, pz: np.ndarray,
     order = np.any(live & (ei < ej), axis=-1)
     bad = live & ((ej < xi) | (ei >= n_t1))
     return conflict, order, cand & np.any(bad, axis=-1)
+
+
+@njit(cache=True)
+def zone_times(e_in: np.ndarray, t_in: np.ndarray, e_out: np.ndarray, t_out: np.ndarray, zid: np.ndarray,
+               zr_valid: np.ndarray, n_z: int, n_t1: int) -> tuple[np.ndarray, ...]:
+    """The crossings of each route's zones (B, N, Zr) (`first_crossings` of the stop lines: e_in,
+    t_in; of the target lines: e_out, t_out) per zone index: entry_t, exit_t (B, N, Zp) [s] (inf:
+    not within the horizon or not on the route), e_idx, x_idx (B, N, Zp) int (n_t1: never), on_zone
+    (N, Zp) bool, and rank (B, N, Z) int: the place of each vehicle in the order of entry times per
+    zone (ties: lower index first), as a stable argsort of argsorts. zid (N, Zr) the zone of each
+    entry, zr_valid (N, Zr) which entries are real; Zp = max(Z, 1) (one dummy zone column when the
+    map has none). `zone_times_numpy`: the reference."""
+    b_n, n, n_zr = e_in.shape
+    nzp = max(n_z, 1)
+    entry_t = np.full((b_n, n, nzp), np.inf)
+    exit_t = np.full((b_n, n, nzp), np.inf)
+    e_idx = np.full((b_n, n, nzp), n_t1, dtype=np.intp)
+    x_idx = np.full((b_n, n, nzp), n_t1, dtype=np.intp)
+    on_zone = np.zeros((n, nzp), dtype=np.bool_)
+    for i in range(n):
+        for k in range(n_zr):
+            if not zr_valid[i, k]:
+                continue
+            z = zid[i, k]
+            on_zone[i, z] = True
+            for b in range(b_n):
+                entry_t[b, i, z] = t_in[b, i, k]
+                exit_t[b, i, z] = t_out[b, i, k]
+                e_idx[b, i, z] = e_in[b, i, k]
+                x_idx[b, i, z] = e_out[b, i, k]
+    rank = np.empty((b_n, n, n_z), dtype=np.intp)
+    for b in range(b_n):
+        for z in range(n_z):
+            for i in range(n):
+                ti = entry_t[b, i, z]
+                c = 0
+                for j in range(n):
+                    tj = entry_t[b, j, z]
+                    if tj < ti or (tj == ti and j < i):
+                        c += 1
+                rank[b, i, z] = c
+    return entry_t, exit_t, e_idx, x_idx, on_zone, rank
+
+
+def zone_times_numpy(e_in: np.ndarray, t_in: np.ndarray, e_out: np.ndarray, t_out: np.ndarray, zid: np.ndarray,
+                     zr_valid: np.ndarray, n_z: int, n_t1: int) -> tuple[np.ndarray, ...]:
+    """`zone_times` as array expressions (the reference)."""
+    b_n, n = e_in.shape[:2]
+    ii = np.nonzero(zr_valid)[0]  # the vehicle of each valid (vehicle, zone) entry, row-major
+    zz = zid[zr_valid]
+    nzp = max(n_z, 1)
+    on_zone = np.zeros((n, nzp), dtype=bool)
+    on_zone[ii, zz] = True
+    entry_t = np.full((b_n, n, nzp), np.inf)
+    exit_t = np.full((b_n, n, nzp), np.inf)
+    e_idx = np.full((b_n, n, nzp), n_t1, dtype=np.intp)
+    x_idx = np.full((b_n, n, nzp), n_t1, dtype=np.intp)
+    entry_t[:, ii, zz] = t_in[:, zr_valid]
+    exit_t[:, ii, zz] = t_out[:, zr_valid]
+    e_idx[:, ii, zz] = e_in[:, zr_valid]
+    x_idx[:, ii, zz] = e_out[:, zr_valid]
+    order_in_zone = np.argsort(entry_t, axis=1, kind="stable")
+    rank = np.argsort(order_in_zone, axis=1, kind="stable")[..., :n_z]
+    return entry_t, exit_t, e_idx, x_idx, on_zone, rank

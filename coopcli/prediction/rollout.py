@@ -24,12 +24,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopcli.geometry.rectangles import pair_overlap_blocks
+from coopcli.geometry.rectangles import hits_by_batch, pair_overlap_blocks
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLPAcc, MLPGap
 from coopcli.models.protocol import Driver, DriverModel
-from coopcli.prediction.crossings import first_crossings, pair_zone_events
+from coopcli.prediction.crossings import first_crossings, pair_zone_events, zone_times
 from coopcli.prediction.cost import switching_cost, time_loss, weights
 from coopcli.scene.features import (
     acc_features,
@@ -354,13 +354,7 @@ def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.n
     p, ll, ia, ib = pair_overlap_blocks(x, y, h, state.length, state.width, state.valid, block)
     s_exit = idx.s_exit if idx.s_exit is not None else idx.length
     in_world = s_flat <= leave_at(s_exit[route], idx.length[route], EXIT_MARGIN)[:, None]  # (N, (T+1) * B)
-    keep = in_world[ia[p], ll] & in_world[ib[p], ll]
-    pair_hit = np.zeros((len(ia), b_n), dtype=bool)  # (P, B)
-    pair_hit[p[keep], ll[keep] % b_n] = True
-    overlap = np.zeros((b_n, n, n), dtype=bool)
-    overlap[:, ia, ib] = pair_hit.T
-    overlap[:, ib, ia] = pair_hit.T
-    return overlap
+    return hits_by_batch(p, ll, ia, ib, in_world, b_n, n)
 
 
 def _crossings(line: np.ndarray, x: np.ndarray, t: np.ndarray,
@@ -388,23 +382,9 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndar
     e_out, t_out, hit_out = _crossings(np.nextafter(idx.rz_target[route].astype(s_tnb.dtype), np.float32(np.inf)),
                                        s_tnb, t, -hl_x)
 
-    # scatter (B, N, Zr) -> (B, N, Z)
-    zid = idx.rz_zone[route]
-    ii = np.nonzero(zr_valid)[0]  # the vehicle of each valid (vehicle, zone) entry, row-major
-    zz = zid[zr_valid]
-    nzp = max(n_z, 1)  # one dummy zone column when the map has none
-    on_zone = np.zeros((n, nzp), dtype=bool)
-    on_zone[ii, zz] = True
-    entry_t = np.full((b_n, n, nzp), np.inf)
-    exit_t = np.full((b_n, n, nzp), np.inf)
-    e_idx = np.full((b_n, n, nzp), n_t1, dtype=np.intp)
-    x_idx = np.full((b_n, n, nzp), n_t1, dtype=np.intp)
-    entry_t[:, ii, zz] = t_in[:, zr_valid]
-    exit_t[:, ii, zz] = t_out[:, zr_valid]
-    e_idx[:, ii, zz] = e_in[:, zr_valid]
-    x_idx[:, ii, zz] = e_out[:, zr_valid]
-    order_in_zone = np.argsort(entry_t, axis=1, kind="stable")
-    rank = np.argsort(order_in_zone, axis=1, kind="stable")[..., :n_z]
+    # (B, N, Zr) -> (B, N, Z) and the crossing order per zone
+    entry_t, exit_t, e_idx, x_idx, on_zone, rank = zone_times(e_in, t_in, e_out, t_out, idx.rz_zone[route],
+                                                              zr_valid, n_z, n_t1)
 
     # the pair-zone step intervals [e, x) (pz, pv (N, N, Kp): `interactions.pair_zones`)
     zone_conflict, order, unfulfilled = pair_zone_events(e_idx, x_idx, pz, pv, cand, n_t1)

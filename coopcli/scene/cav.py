@@ -65,28 +65,75 @@ earliest_time_jit = njit(cache=True, inline="always")(earliest_time)
 earliest_arrival = vectorize(cache=True)(earliest_time)
 
 
+def cannot_meet(b_reject: float, a_max: float, t_max_slack: float, t: float, front: float, rear: float, v: float,
+                v_cap: float, s_line: float, t_min: float, t_max: float) -> bool:
+    """THE rejection test of one constraint row at time t [s] (scalars; compiled into `rejects` and
+    `rejected_candidates`): a t_min row (s_line the stop line, t_max = inf) that the vehicle (front,
+    rear [m], speed v [m/s]) is already past too early, or that it cannot stop before at b_reject
+    [m/s^2] and would cross (braking so) before t_min; a t_max row (s_line the target line, t_min =
+    -inf) whose line its rear cannot pass in time (+ t_max_slack) even accelerating at a_max up to
+    v_cap [m/s]."""
+    # finite as abs(x) < inf: numba's isfinite computes inf - inf, which raises the ufunc's invalid-value warning
+    d = s_line - front
+    if abs(t_min) < np.inf and t_min > t:
+        if d < 0:
+            return True
+        braking = v * v / (2.0 * b_reject)
+        disc = max(v * v - 2.0 * b_reject * max(d, 0.0), 0.0)
+        t_cross = (v - np.sqrt(disc)) / b_reject
+        if braking > d and t + t_cross < t_min:
+            return True
+    d_rear = s_line - rear
+    if abs(t_max) < np.inf and d_rear > 0:
+        return t + earliest_time_jit(d_rear, v, a_max, v_cap) > t_max + t_max_slack
+    return False
+
+
+cannot_meet_jit = njit(cache=True, inline="always")(cannot_meet)
+_cannot_meet_rows = vectorize(cache=True)(cannot_meet)  # over broadcast arrays (a compiled ufunc)
+
+
 def rejects(p: CAVParams, t: float, front: np.ndarray, rear: np.ndarray, v: np.ndarray, v_cap: np.ndarray,
             vehicle: np.ndarray, s_line: np.ndarray, t_min: np.ndarray, t_max: np.ndarray,
             hl: np.ndarray) -> np.ndarray:
-    """(C,) bool: constraint row c cannot be met by its vehicle at time t [s].
+    """(C,) bool: constraint row c cannot be met by its vehicle at time t [s] (`cannot_meet`).
 
-    front, rear, v, v_cap (N,) per vehicle; vehicle, s_line, t_min, t_max (C,) rows (s_line: the
-    stop line for t_min rows, the target line for t_max rows); hl (N,) half lengths."""
-    fr, vv = front[vehicle], v[vehicle]
-    d = s_line - fr
-    # t_min: already past the line too early, or it cannot stop before the line at b_reject and
-    # would cross it (braking at b_reject) before t_min
-    braking = vv * vv / (2.0 * p.b_reject)
-    disc = np.maximum(vv * vv - 2.0 * p.b_reject * np.maximum(d, 0.0), 0.0)
-    t_cross = (vv - np.sqrt(disc)) / p.b_reject
-    need_min = np.isfinite(t_min) & (t_min > t)
-    bad_min = need_min & ((d < 0) | ((braking > d) & (t + t_cross < t_min)))
-    # t_max: the rear cannot pass the target line in time even at full acceleration
-    d_rear = s_line - rear[vehicle]
-    need_max = np.isfinite(t_max) & (d_rear > 0)
-    t_reach = earliest_arrival(d_rear, vv, p.a_max, v_cap[vehicle])
-    bad_max = need_max & (t + t_reach > t_max + p.t_max_slack)
-    return bad_min | bad_max
+    front, rear, v, v_cap (N,) per vehicle [m, m, m/s, m/s] (float64); vehicle, s_line, t_min, t_max
+    (C,) rows (s_line: the stop line for t_min rows, the target line for t_max rows); hl (N,) half
+    lengths (unused: front and rear carry them)."""
+    return _cannot_meet_rows(p.b_reject, p.a_max, p.t_max_slack, t, front[vehicle], rear[vehicle], v[vehicle],
+                             v_cap[vehicle], s_line, t_min, t_max)
+
+
+@njit(cache=True)
+def rejected_candidates(b_reject: float, a_max: float, t_max_slack: float, t: float, sets: np.ndarray,
+                        live: np.ndarray, zone: np.ndarray, target_i: np.ndarray, stop_j: np.ndarray, s: np.ndarray,
+                        v: np.ndarray, hl: np.ndarray, v_cap: np.ndarray, t_min: np.ndarray,
+                        exit_t: np.ndarray) -> np.ndarray:
+    """(B,) bool: a CAV of candidate b cannot meet a row of its constraints (`cannot_meet`) at t [s].
+    Rows: per pair <i, j> of sets (B, N, N) and zone k they share ahead (live (N, N, Kp), zone index
+    zone (N, N, Kp)), i's t_max = exit_t[b, i, z] at its target line target_i[i, j, k] and j's
+    t_min[b, j, z] at its stop line stop_j[i, j, k]; s, v (B, N) [m, m/s] the states at t, hl (N,)
+    half lengths, v_cap (N,) [m/s]; t_min, exit_t (B, N, Z) [s]."""
+    b_n, n = sets.shape[0], sets.shape[1]
+    kp = live.shape[2]
+    out = np.zeros(b_n, dtype=np.bool_)
+    for b in range(b_n):
+        for i in range(n):
+            for j in range(n):
+                if out[b] or not sets[b, i, j]:
+                    continue
+                for k in range(kp):
+                    if not live[i, j, k]:
+                        continue
+                    z = zone[i, j, k]
+                    if cannot_meet_jit(b_reject, a_max, t_max_slack, t, s[b, i] + hl[i], s[b, i] - hl[i], v[b, i],
+                                       v_cap[i], target_i[i, j, k], -np.inf, exit_t[b, i, z]) \
+                            or cannot_meet_jit(b_reject, a_max, t_max_slack, t, s[b, j] + hl[j], s[b, j] - hl[j],
+                                               v[b, j], v_cap[j], stop_j[i, j, k], t_min[b, j, z], np.inf):
+                        out[b] = True
+                        break
+    return out
 
 
 def jerk_limit(a_cmd: np.ndarray, a_prev: np.ndarray, p: CAVParams, dt: float) -> np.ndarray:

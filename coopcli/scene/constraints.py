@@ -4,36 +4,59 @@ them (`prediction.exact`)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from coopcli.scene.index import SceneIndex
+from coopcli.scene.perception import map_tables
 from coopcli.scene.state import SceneState
 
 
-def live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
-    """live[i, j, k] (N, N, Kp) bool, read-only: CAVs i and j conflict in their k-th shared zone
-    (idx.rp_*) and neither has left it (rear past the target line).
+@dataclass(frozen=True)
+class ScenePairs:
+    """The CAV pair tables of one scene (N vehicles, Kp zones per route pair, Z zones), read-only.
 
-    A planner cycle asks for it many times on one scene (NC lists, committed pairs, every prediction
-    and its constraints): remembered for the last few scenes, keyed on the map's identity and the
-    values of the state's arrays it reads (so a state changed in place is a new key)."""
+    live (N, N, Kp) bool: CAVs i and j conflict in their k-th shared zone (idx.rp_*) and neither has
+    left it (rear past the target line); conflicting (N, N) bool: live anywhere. zone (N, N, Kp) int
+    the zone of that k-th conflict (idx.rp_zone of the routes); target_i / stop_j (N, N, Kp) [m] i's
+    target line and j's stop line there (idx.rp_target_a / rp_stop_b). cz (N, N, Z) bool: the true
+    routes of CAVs i and j conflict in zone z (the map's conflict, wherever the vehicles are)."""
+
+    live: np.ndarray
+    conflicting: np.ndarray
+    zone: np.ndarray
+    target_i: np.ndarray
+    stop_j: np.ndarray
+    cz: np.ndarray
+
+
+def scene_pairs(idx: SceneIndex, st: SceneState) -> ScenePairs:
+    """The `ScenePairs` of a scene. A planner cycle asks for them many times on one scene (NC lists,
+    committed pairs, every prediction and its constraints): remembered for the last few scenes,
+    keyed on the map's identity and the values of the state's arrays they read (so a state changed
+    in place is a new key)."""
     key = (st.route.dtype.char, st.s.dtype.char, st.length.dtype.char, st.valid.dtype.char, st.is_cav.dtype.char,
            st.route.tobytes(), st.s.tobytes(), st.length.tobytes(), st.valid.tobytes(), st.is_cav.tobytes())
-    hit = _LIVE.get(key)
+    hit = _PAIRS.get(key)
     if hit is None or hit[0] is not idx:
-        if len(_LIVE) >= LIVE_CACHE:
-            _LIVE.pop(next(iter(_LIVE)))
-        hit = (idx, _live_pair_zones(idx, st))
-        hit[1].flags.writeable = False
-        _LIVE[key] = hit
+        if len(_PAIRS) >= PAIRS_CACHE:
+            _PAIRS.pop(next(iter(_PAIRS)))
+        hit = (idx, _scene_pairs(idx, st))
+        _PAIRS[key] = hit
     return hit[1]
 
 
-LIVE_CACHE = 8  # scenes remembered (oldest dropped first)
-_LIVE: dict[tuple, tuple[SceneIndex, np.ndarray]] = {}
+def live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
+    """live[i, j, k] (N, N, Kp) bool, read-only: `ScenePairs.live` of the scene."""
+    return scene_pairs(idx, st).live
 
 
-def _live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
+PAIRS_CACHE = 8  # scenes remembered (oldest dropped first)
+_PAIRS: dict[tuple, tuple[SceneIndex, ScenePairs]] = {}
+
+
+def _scene_pairs(idx: SceneIndex, st: SceneState) -> ScenePairs:
     cav = st.valid & st.is_cav
     ri, rj = st.route[:, None], st.route[None, :]
     rear = st.s - 0.5 * st.length
@@ -41,16 +64,23 @@ def _live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
     live = idx.rp_valid[ri, rj]
     live = live & (rear[:, None, None] <= idx.rp_target_a[ri, rj]) & (rear[None, :, None] <= idx.rp_target_b[ri, rj])
     pair = cav[:, None] & cav[None, :] & ~np.eye(st.n, dtype=bool)
-    return live & pair[..., None]
+    live = live & pair[..., None]
+    r = st.route
+    conflict = map_tables(idx).conflict
+    cz = np.ascontiguousarray(conflict[:, r][:, :, r].transpose(1, 2, 0)) & cav[:, None, None] & cav[None, :, None]
+    out = ScenePairs(live=live, conflicting=live.any(axis=-1), zone=idx.rp_zone[ri, rj],
+                     target_i=idx.rp_target_a[ri, rj], stop_j=idx.rp_stop_b[ri, rj], cz=cz)
+    for a in (out.live, out.conflicting, out.zone, out.target_i, out.stop_j, out.cz):
+        a.flags.writeable = False
+    return out
 
 
 def pair_rows(idx: SceneIndex, st: SceneState, sets: np.ndarray) -> tuple[np.ndarray, ...]:
     """Every (set b, pair <i, j> of it, zone k they share ahead) as index arrays b, i, j, k, z (zone
     index) of one length; sets (B, N, N) bool."""
-    live = live_pair_zones(idx, st)
-    bb, ii, jj, kk = np.nonzero(sets[..., None] & live[None])
-    z = idx.rp_zone[st.route[ii], st.route[jj], kk]
-    return bb, ii, jj, kk, z
+    sp = scene_pairs(idx, st)
+    bb, ii, jj, kk = np.nonzero(sets[..., None] & sp.live[None])
+    return bb, ii, jj, kk, sp.zone[ii, jj, kk]
 
 
 def t_min_of_exits(b: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray, exit_t: np.ndarray,

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopcli.scene.index import SceneIndex
+from coopcli.scene.index import SceneIndex, on_shared
 from coopcli.scene.state import SceneState
 
 PAD = 1e6  # [m] line position of padding entries: far behind every vehicle
@@ -31,8 +31,8 @@ def assumed_routes(idx: SceneIndex, st: SceneState) -> tuple[np.ndarray, np.ndar
     r_now = st.route
     # s_c[i, c]: vehicle i's s on candidate route c, where c runs through i's position
     # (routes of one entry share one stretch, their common start: slot 0)
-    on, s_c = idx.on_path(np.arange(n_r)[None, :], r_now[:, None], st.s[:, None])
-    on, s_c = on[..., 0], s_c[..., 0]
+    valid, lo, hi, off = idx.derived("_sh_slot0_by_b", lambda: _slot0_by_b(idx))
+    on, s_c = on_shared(valid[r_now], lo[r_now], hi[r_now], off[r_now], st.s)  # (N, R)
     cand = st.candidate_routes & on & ~st.is_cav[:, None]
     cand[np.arange(st.n), r_now] = True
     # ahead[i, c]: zones of route c whose target line is still ahead of vehicle i
@@ -41,6 +41,15 @@ def assumed_routes(idx: SceneIndex, st: SceneState) -> tuple[np.ndarray, np.ndar
     score[np.arange(st.n), r_now] += n_r  # tie: stay on the current route
     best = np.argmax(score, axis=1)
     return best, s_c[np.arange(st.n), best]
+
+
+def _slot0_by_b(idx: SceneIndex) -> tuple[np.ndarray, ...]:
+    """sh_valid, sh_lo, sh_hi, sh_off of stretch slot 0 as [b, a] (R, R) tables (a gather by the
+    vehicles' routes b is then one take; read-only)."""
+    out = tuple(np.ascontiguousarray(a[..., 0].T) for a in (idx.sh_valid, idx.sh_lo, idx.sh_hi, idx.sh_off))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True)

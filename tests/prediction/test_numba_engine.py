@@ -369,3 +369,49 @@ def test_pair_zone_events_match_their_reference(seed):
     assert all(g.any() for g in got)
     for g, w in zip(got, want):
         assert g.dtype == w.dtype and np.array_equal(g, w)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_zone_times_match_their_reference(seed):
+    """The compiled scatter of route-zone crossings into zone columns and the crossing ranks equal
+    the array expressions (stable argsort of argsorts), with tied and never-reached (inf) entries,
+    padding entries and a map without zones."""
+    from coopcli.prediction.crossings import zone_times, zone_times_numpy
+
+    rng = np.random.default_rng(seed)
+    b_n, n, n_zr, n_t1 = 4, 6, 3, 9
+    for n_z in (0, 5):
+        zid = np.stack([rng.permutation(max(n_z, 1))[:n_zr] if n_z >= n_zr else np.zeros(n_zr, dtype=np.intp)
+                        for _ in range(n)]).astype(np.intp)
+        zr_valid = (rng.uniform(size=(n, n_zr)) < 0.7) & (n_z > 0)
+        e_in = rng.integers(0, n_t1 + 1, (b_n, n, n_zr))
+        e_out = np.minimum(e_in + rng.integers(0, 4, (b_n, n, n_zr)), n_t1)
+        # times on a coarse grid (ties) and inf where never reached
+        t_in = np.where(e_in < n_t1, rng.integers(0, 4, (b_n, n, n_zr)) * 0.5, np.inf)
+        t_out = np.where(e_out < n_t1, t_in + 0.5, np.inf)
+        got = zone_times(e_in, t_in, e_out, t_out, zid, zr_valid, n_z, n_t1)
+        want = zone_times_numpy(e_in, t_in, e_out, t_out, zid, zr_valid, n_z, n_t1)
+        for g, w in zip(got, want):
+            assert g.dtype == w.dtype and g.shape == w.shape and np.array_equal(g, w)
+        if n_z:
+            assert np.any(np.isfinite(got[0])) and np.any(got[5] > 0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_hits_by_batch_match_their_reference(seed):
+    """The compiled collection of pair hits into (B, N, N) equals the array expressions, with hits
+    masked out on either vehicle and repeated hits of one pair."""
+    from coopcli.geometry.rectangles import hits_by_batch, hits_by_batch_numpy
+
+    rng = np.random.default_rng(seed)
+    b_n, n, n_steps = 3, 6, 5
+    ia, ib = np.triu_indices(n, k=1)
+    n_h = 25
+    p = np.sort(rng.integers(0, len(ia), n_h))
+    ll = rng.integers(0, b_n * n_steps, n_h)
+    keep = rng.uniform(size=(n, b_n * n_steps)) < 0.7
+    got = hits_by_batch(p, ll, ia, ib, keep, b_n, n)
+    want = hits_by_batch_numpy(p, ll, ia, ib, keep, b_n, n)
+    assert got.dtype == want.dtype and np.array_equal(got, want) and got.any()
+    none = hits_by_batch(p[:0], ll[:0], ia, ib, keep, b_n, n)
+    assert none.shape == (b_n, n, n) and not none.any()
