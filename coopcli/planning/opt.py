@@ -142,9 +142,14 @@ def apply_change(p: np.ndarray, change: Change) -> np.ndarray | None:
 
 def _closure(p: np.ndarray) -> np.ndarray:
     """reach[i, j] (N, N) bool: a path of pairs leads from i to j (length >= 1)."""
+    if not p.any():
+        return np.zeros(p.shape, dtype=bool)
     reach = p.astype(np.float64)
     for _ in range(max(int(np.ceil(np.log2(max(p.shape[0], 2)))), 1)):
-        reach = np.minimum(reach + reach @ reach, 1.0)
+        longer = np.minimum(reach + reach @ reach, 1.0)
+        if np.array_equal(longer, reach):  # closed: further squaring changes nothing
+            break
+        reach = longer
     return reach > 0
 
 

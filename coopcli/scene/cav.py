@@ -90,7 +90,8 @@ def cannot_meet(b_reject: float, a_max: float, t_max_slack: float, t: float, fro
 
 
 cannot_meet_jit = njit(cache=True, inline="always")(cannot_meet)
-_cannot_meet_rows = vectorize(cache=True)(cannot_meet)  # over broadcast arrays (a compiled ufunc)
+# over broadcast float64 arrays (a compiled ufunc, built at import: no compile at the first plan received)
+_cannot_meet_rows = vectorize(["b1(" + ", ".join(["f8"] * 11) + ")"], cache=True)(cannot_meet)
 
 
 def rejects(p: CAVParams, t: float, front: np.ndarray, rear: np.ndarray, v: np.ndarray, v_cap: np.ndarray,

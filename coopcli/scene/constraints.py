@@ -57,22 +57,38 @@ _PAIRS: dict[tuple, tuple[SceneIndex, ScenePairs]] = {}
 
 
 def _scene_pairs(idx: SceneIndex, st: SceneState) -> ScenePairs:
+    n = st.n
     cav = st.valid & st.is_cav
-    ri, rj = st.route[:, None], st.route[None, :]
+    valid, target_a, target_b, zone, stop_b, conflict = idx.derived("_pair_rows_by_route_pair",
+                                                                    lambda: _by_route_pair(idx))
+    rr = (st.route[:, None] * idx.n_routes + st.route[None, :]).ravel()  # the route pair of each vehicle pair
+
+    def of_pairs(table: np.ndarray) -> np.ndarray:  # (R * R, K) -> (N, N, K)
+        return table.take(rr, axis=0).reshape(n, n, -1)
+
+    target_i = of_pairs(target_a)
     rear = st.s - 0.5 * st.length
     # live[i, j, k]: zone k of the route pair is conflicting and ahead of both rears
-    live = idx.rp_valid[ri, rj]
-    live = live & (rear[:, None, None] <= idx.rp_target_a[ri, rj]) & (rear[None, :, None] <= idx.rp_target_b[ri, rj])
-    pair = cav[:, None] & cav[None, :] & ~np.eye(st.n, dtype=bool)
+    live = of_pairs(valid)
+    live = live & (rear[:, None, None] <= target_i) & (rear[None, :, None] <= of_pairs(target_b))
+    pair = cav[:, None] & cav[None, :] & ~np.eye(n, dtype=bool)
     live = live & pair[..., None]
-    r = st.route
-    conflict = map_tables(idx).conflict
-    cz = np.ascontiguousarray(conflict[:, r][:, :, r].transpose(1, 2, 0)) & cav[:, None, None] & cav[None, :, None]
-    out = ScenePairs(live=live, conflicting=live.any(axis=-1), zone=idx.rp_zone[ri, rj],
-                     target_i=idx.rp_target_a[ri, rj], stop_j=idx.rp_stop_b[ri, rj], cz=cz)
+    cz = of_pairs(conflict) & cav[:, None, None] & cav[None, :, None]
+    out = ScenePairs(live=live, conflicting=live.any(axis=-1), zone=of_pairs(zone), target_i=target_i,
+                     stop_j=of_pairs(stop_b), cz=cz)
     for a in (out.live, out.conflicting, out.zone, out.target_i, out.stop_j, out.cz):
         a.flags.writeable = False
     return out
+
+
+def _by_route_pair(idx: SceneIndex) -> tuple[np.ndarray, ...]:
+    """rp_valid, rp_target_a, rp_target_b, rp_zone, rp_stop_b (R * R, Kp) and the map's conflict as
+    (R * R, Z) (`map_tables`), rows by route pair a * R + b (a gather of vehicle pairs is then one take)."""
+    n_r = idx.n_routes
+    rows = tuple(a.reshape(n_r * n_r, -1) for a in (idx.rp_valid, idx.rp_target_a, idx.rp_target_b, idx.rp_zone,
+                                                     idx.rp_stop_b))
+    conflict = np.ascontiguousarray(map_tables(idx).conflict.transpose(1, 2, 0)).reshape(n_r * n_r, -1)
+    return rows + (conflict,)
 
 
 def pair_rows(idx: SceneIndex, st: SceneState, sets: np.ndarray) -> tuple[np.ndarray, ...]:
