@@ -123,23 +123,25 @@ def pair_overlap_blocks(x: np.ndarray, y: np.ndarray, heading: np.ndarray, lengt
 
 
 @njit(cache=True)
-def hits_by_batch(p: np.ndarray, ll: np.ndarray, ia: np.ndarray, ib: np.ndarray, keep: np.ndarray, b_n: int,
-                  n: int) -> np.ndarray:
+def hits_by_batch(p: np.ndarray, ll: np.ndarray, ia: np.ndarray, ib: np.ndarray, s: np.ndarray, s_max: np.ndarray,
+                  b_n: int, n: int) -> np.ndarray:
     """hit[b, i, j] (B, N, N) bool, symmetric: the hits (p, ll) of `pair_overlap_blocks` on samples
-    laid out as l = step * B + b, counting a hit only where keep[i, l] and keep[j, l] (keep (N, L),
-    e.g. both vehicles still in the world). `hits_by_batch_numpy`: the reference."""
+    laid out as l = step * B + b, counting a hit only where both vehicles are within their reach:
+    s[i, l] <= s_max[i] (s (N, L), s_max (N,) [m], e.g. still in the world).
+    `hits_by_batch_numpy`: the reference."""
     out = np.zeros((b_n, n, n), dtype=np.bool_)
     for h in range(len(p)):
         a, b, l = ia[p[h]], ib[p[h]], ll[h]
-        if keep[a, l] and keep[b, l]:
+        if s[a, l] <= s_max[a] and s[b, l] <= s_max[b]:
             out[l % b_n, a, b] = True
             out[l % b_n, b, a] = True
     return out
 
 
-def hits_by_batch_numpy(p: np.ndarray, ll: np.ndarray, ia: np.ndarray, ib: np.ndarray, keep: np.ndarray, b_n: int,
-                        n: int) -> np.ndarray:
+def hits_by_batch_numpy(p: np.ndarray, ll: np.ndarray, ia: np.ndarray, ib: np.ndarray, s: np.ndarray,
+                        s_max: np.ndarray, b_n: int, n: int) -> np.ndarray:
     """`hits_by_batch` as array expressions (the reference)."""
+    keep = s <= s_max[:, None]  # (N, L)
     ok = keep[ia[p], ll] & keep[ib[p], ll]
     pair_hit = np.zeros((len(ia), b_n), dtype=bool)  # (P, B)
     pair_hit[p[ok], ll[ok] % b_n] = True

@@ -163,3 +163,20 @@ def zone_times_numpy(e_in: np.ndarray, t_in: np.ndarray, e_out: np.ndarray, t_ou
     order_in_zone = np.argsort(entry_t, axis=1, kind="stable")
     rank = np.argsort(order_in_zone, axis=1, kind="stable")[..., :n_z]
     return entry_t, exit_t, e_idx, x_idx, on_zone, rank
+
+
+@njit(cache=True)
+def zone_events(stop: np.ndarray, target: np.ndarray, x: np.ndarray, shift: np.ndarray, t: np.ndarray,
+                zid: np.ndarray, zr_valid: np.ndarray, pz: np.ndarray, pv: np.ndarray, cand: np.ndarray,
+                n_z: int) -> tuple[np.ndarray, ...]:
+    """The evaluation of a rollout's zones in one call: `first_crossings` of the stop lines stop by
+    the fronts (x + shift) and of the target lines target by the rears (x - shift), their
+    `zone_times` and `pair_zone_events`. x (B, N, T+1) [m]; stop, target (N, Zr), shift (N,) [m] in
+    the dtype of x; the rest as there. Returns entry_t, exit_t, on_zone, rank, conflict, order,
+    unfulfilled."""
+    n_t1 = x.shape[2]
+    e_in, t_in, _ = first_crossings(stop, x, shift, t)
+    e_out, t_out, _ = first_crossings(target, x, -shift, t)
+    entry_t, exit_t, e_idx, x_idx, on_zone, rank = zone_times(e_in, t_in, e_out, t_out, zid, zr_valid, n_z, n_t1)
+    conflict, order, unfulfilled = pair_zone_events(e_idx, x_idx, pz, pv, cand, n_t1)
+    return entry_t, exit_t, on_zone, rank, conflict, order, unfulfilled

@@ -29,7 +29,7 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLPAcc, MLPGap
 from coopcli.models.protocol import Driver, DriverModel
-from coopcli.prediction.crossings import first_crossings, pair_zone_events, zone_times
+from coopcli.prediction.crossings import first_crossings, zone_events
 from coopcli.prediction.cost import switching_cost, time_loss, weights
 from coopcli.scene.features import (
     acc_features,
@@ -353,8 +353,7 @@ def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.n
     block = b_n * -(-OVERLAP_BLOCK // b_n)
     p, ll, ia, ib = pair_overlap_blocks(x, y, h, state.length, state.width, state.valid, block)
     s_exit = idx.s_exit if idx.s_exit is not None else idx.length
-    in_world = s_flat <= leave_at(s_exit[route], idx.length[route], EXIT_MARGIN)[:, None]  # (N, (T+1) * B)
-    return hits_by_batch(p, ll, ia, ib, in_world, b_n, n)
+    return hits_by_batch(p, ll, ia, ib, s_flat, leave_at(s_exit[route], idx.length[route], EXIT_MARGIN), b_n, n)
 
 
 def _crossings(line: np.ndarray, x: np.ndarray, t: np.ndarray,
@@ -364,6 +363,12 @@ def _crossings(line: np.ndarray, x: np.ndarray, t: np.ndarray,
     (`crossings.first_crossings`; lines and shift in the dtype of x)."""
     return first_crossings(np.ascontiguousarray(line, dtype=x.dtype), x.transpose(2, 1, 0),
                            np.ascontiguousarray(shift, dtype=x.dtype), t)
+
+
+def _zone_lines(idx: SceneIndex, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
+    """Each route's stop lines (R, Zr) in dtype, and the next value past each target line (a rear
+    is past it when it reaches that), for `crossings.zone_events` on rollouts of that dtype."""
+    return idx.rz_stop.astype(dtype), np.nextafter(idx.rz_target.astype(dtype), np.float32(np.inf))
 
 
 def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndarray, pv: np.ndarray,
@@ -376,18 +381,13 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndar
     hl = 0.5 * state.length
     valid = state.valid
     zr_valid = idx.rz_valid[route] & valid[:, None]  # (N, Zr)
-    hl_x = hl.astype(s_tnb.dtype)
-    e_in, t_in, hit_in = _crossings(idx.rz_stop[route], s_tnb, t, hl_x)
-    # the rear must be strictly past the target line
-    e_out, t_out, hit_out = _crossings(np.nextafter(idx.rz_target[route].astype(s_tnb.dtype), np.float32(np.inf)),
-                                       s_tnb, t, -hl_x)
-
-    # (B, N, Zr) -> (B, N, Z) and the crossing order per zone
-    entry_t, exit_t, e_idx, x_idx, on_zone, rank = zone_times(e_in, t_in, e_out, t_out, idx.rz_zone[route],
-                                                              zr_valid, n_z, n_t1)
-
-    # the pair-zone step intervals [e, x) (pz, pv (N, N, Kp): `interactions.pair_zones`)
-    zone_conflict, order, unfulfilled = pair_zone_events(e_idx, x_idx, pz, pv, cand, n_t1)
+    f = s_tnb.dtype
+    stop, target = idx.derived(f"_zone_lines_{f.char}", lambda: _zone_lines(idx, f))
+    # entry: the front reaches the stop line; exit: the rear is strictly past the target line;
+    # the pair-zone step intervals [entry, exit) (pz, pv (N, N, Kp): `interactions.pair_zones`)
+    entry_t, exit_t, on_zone, rank, zone_conflict, order, unfulfilled = zone_events(
+        stop[route], target[route], s_tnb.transpose(2, 1, 0), hl.astype(f), t, idx.rz_zone[route], zr_valid,
+        pz, pv, cand, n_z)
     entry_t, exit_t, on_zone = entry_t[..., :n_z], exit_t[..., :n_z], on_zone[:, :n_z]
     entered = np.isfinite(entry_t)
     exited = np.isfinite(exit_t)

@@ -400,7 +400,7 @@ def test_zone_times_match_their_reference(seed):
 @pytest.mark.parametrize("seed", range(4))
 def test_hits_by_batch_match_their_reference(seed):
     """The compiled collection of pair hits into (B, N, N) equals the array expressions, with hits
-    masked out on either vehicle and repeated hits of one pair."""
+    beyond either vehicle's reach and repeated hits of one pair."""
     from coopcli.geometry.rectangles import hits_by_batch, hits_by_batch_numpy
 
     rng = np.random.default_rng(seed)
@@ -409,9 +409,12 @@ def test_hits_by_batch_match_their_reference(seed):
     n_h = 25
     p = np.sort(rng.integers(0, len(ia), n_h))
     ll = rng.integers(0, b_n * n_steps, n_h)
-    keep = rng.uniform(size=(n, b_n * n_steps)) < 0.7
-    got = hits_by_batch(p, ll, ia, ib, keep, b_n, n)
-    want = hits_by_batch_numpy(p, ll, ia, ib, keep, b_n, n)
+    s = rng.uniform(0.0, 10.0, (n, b_n * n_steps)).astype(np.float32)  # float32 positions, float64 reach
+    s_max = rng.uniform(5.0, 12.0, n)
+    s[0, :3] = np.float32(s_max[0])  # at the reach exactly: still counts
+    got = hits_by_batch(p, ll, ia, ib, s, s_max, b_n, n)
+    want = hits_by_batch_numpy(p, ll, ia, ib, s, s_max, b_n, n)
     assert got.dtype == want.dtype and np.array_equal(got, want) and got.any()
-    none = hits_by_batch(p[:0], ll[:0], ia, ib, keep, b_n, n)
+    assert not np.array_equal(got, hits_by_batch(p, ll, ia, ib, s, np.full(n, np.inf), b_n, n))  # the reach matters
+    none = hits_by_batch(p[:0], ll[:0], ia, ib, s, s_max, b_n, n)
     assert none.shape == (b_n, n, n) and not none.any()
