@@ -224,13 +224,16 @@ class OptPlanner(Planner):
         arr = arrival_times(problem)
         fifo_first = order_by_urgency(problem, -arr, self.config.fifo_window) if prm.complete else None
 
+        any_committed = bool(committed.any())
+
         def push(p: np.ndarray | None, change: Change | None = None) -> int | None:
             """Append p (completed, committed pairs in) unless it is there already; its index."""
             if p is None:
                 return None
             if prm.complete:
                 p = complete_set(p, fifo_first)
-            p = with_committed(p, committed)
+            if any_committed:
+                p = with_committed(p, committed)
             key = np.packbits(p).tobytes()
             if key in seen:
                 return seen[key]

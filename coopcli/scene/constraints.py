@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopcli.compiled import njit
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.perception import map_tables
 from coopcli.scene.state import SceneState
@@ -103,10 +104,27 @@ def t_min_of_exits(b: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray, e
                    n_sets: int, n: int, n_z: int) -> np.ndarray:
     """(B, N, Z) [s] the t_min each yielding CAV j gets per zone: the latest predicted exit time
     exit_t[b, i, z] (B, N, Z) of its prioritized partners (-inf: none; a partner not leaving within
-    the horizon sets none, as the CAVs ignore an unbounded t_min row)."""
+    the horizon sets none, as the CAVs ignore an unbounded t_min row). Rows b, i, j, z (int, one
+    length) as `pair_rows` lists them (`t_min_of_exits_numpy`: the reference)."""
+    return _t_min_of_exits(b, i, j, z, exit_t, n_sets, n, n_z)
+
+
+@njit(cache=True)
+def _t_min_of_exits(b: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray, exit_t: np.ndarray,
+                    n_sets: int, n: int, n_z: int) -> np.ndarray:
+    tm = np.full((n_sets, n, n_z), -np.inf)
+    for r in range(len(b)):
+        e = exit_t[b[r], i[r], z[r]]
+        if abs(e) < np.inf and e > tm[b[r], j[r], z[r]]:
+            tm[b[r], j[r], z[r]] = e
+    return tm
+
+
+def t_min_of_exits_numpy(b: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray, exit_t: np.ndarray,
+                         n_sets: int, n: int, n_z: int) -> np.ndarray:
+    """`t_min_of_exits` as array expressions (the reference)."""
     tm = np.full((n_sets, n, n_z), -np.inf)
     e = exit_t[b, i, z]
     fin = np.isfinite(e)
-    if fin.any():  # (ufunc.at costs more than the rest, even with no rows)
-        np.maximum.at(tm, (b[fin], j[fin], z[fin]), e[fin])
+    np.maximum.at(tm, (b[fin], j[fin], z[fin]), e[fin])
     return tm

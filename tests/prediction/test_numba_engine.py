@@ -418,3 +418,20 @@ def test_hits_by_batch_match_their_reference(seed):
     assert not np.array_equal(got, hits_by_batch(p, ll, ia, ib, s, np.full(n, np.inf), b_n, n))  # the reach matters
     none = hits_by_batch(p[:0], ll[:0], ia, ib, s, s_max, b_n, n)
     assert none.shape == (b_n, n, n) and not none.any()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_t_min_of_exits_match_their_reference(seed):
+    """The compiled latest-exit t_min per (set, vehicle, zone) equals np.maximum.at over the finite
+    exits, with several partners per row target, partners that never leave (inf) and no rows."""
+    from coopcli.scene.constraints import t_min_of_exits, t_min_of_exits_numpy
+
+    rng = np.random.default_rng(seed)
+    b_n, n, n_z, n_rows = 3, 5, 4, 30
+    exit_t = np.where(rng.uniform(size=(b_n, n, n_z)) < 0.3, np.inf, rng.uniform(0.0, 8.0, (b_n, n, n_z)))
+    rows = [rng.integers(0, m, n_rows) for m in (b_n, n, n, n_z)]
+    got = t_min_of_exits(*rows, exit_t, b_n, n, n_z)
+    want = t_min_of_exits_numpy(*rows, exit_t, b_n, n, n_z)
+    assert np.array_equal(got, want) and np.isfinite(got).any() and np.isneginf(got).any()
+    empty = [r[:0] for r in rows]
+    assert np.array_equal(t_min_of_exits(*empty, exit_t, b_n, n, n_z), np.full((b_n, n, n_z), -np.inf))
