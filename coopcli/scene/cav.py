@@ -67,8 +67,8 @@ earliest_arrival = vectorize(cache=True)(earliest_time)
 
 def cannot_meet(b_reject: float, a_max: float, t_max_slack: float, t: float, front: float, rear: float, v: float,
                 v_cap: float, s_line: float, t_min: float, t_max: float) -> bool:
-    """THE rejection test of one constraint row at time t [s] (scalars; compiled into `rejects` and
-    `rejected_candidates`): a t_min row (s_line the stop line, t_max = inf) that the vehicle (front,
+    """THE rejection test of one constraint row at time t [s] (scalars; compiled only, into `rejects`
+    and `rejected_candidates`: it calls the compiled `earliest_time_jit`): a t_min row (s_line the stop line, t_max = inf) that the vehicle (front,
     rear [m], speed v [m/s]) is already past too early, or that it cannot stop before at b_reject
     [m/s^2] and would cross (braking so) before t_min; a t_max row (s_line the target line, t_min =
     -inf) whose line its rear cannot pass in time (+ t_max_slack) even accelerating at a_max up to

@@ -1,6 +1,6 @@
 """The planners' rejection test of candidate sets (`rejected_sets`: the compiled
 `cav.rejected_candidates`) against the constraint rows of each set tested one by one with the
-simulator's `cav.rejects`, and the row test `cav.cannot_meet` on cases worked by hand."""
+simulator's `cav.rejects`, and the row test (`cav.cannot_meet`, through `rejects`) on cases worked by hand."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver
 from coopcli.planning.constraints import rejected_sets
 from coopcli.prediction.rollout import DT, KEEP_PREVIOUS_FOR, predict
-from coopcli.scene.cav import CAVParams, cannot_meet, rejects
+from coopcli.scene.cav import CAVParams, rejects
 from coopcli.scene.constraints import pair_rows
 from coopcli.scene.index import build_scene_index
 from coopcli.scene.perception import step_tables
@@ -65,16 +65,22 @@ def test_rejected_sets_equal_the_rows_tested_one_by_one():
     assert 0 < n_rejected < n_sets
 
 
+def _one_row(front: float, rear: float, v: float, s_line: float, t_min: float, t_max: float) -> bool:
+    """`rejects` of one row at t = 0 (v_cap 15 m/s)."""
+    one = np.zeros(1, dtype=np.intp)
+    return bool(rejects(CP, 0.0, np.array([front]), np.array([rear]), np.array([v]), np.array([15.0]), one,
+                        np.array([s_line]), np.array([t_min]), np.array([t_max]), np.array([0.5 * (front - rear)]))[0])
+
+
 def test_cannot_meet_by_hand():
     """A t_min row: past the line before t_min, or unable to stop before it at b_reject (4 m/s^2)
     and crossing it before t_min; a t_max row: the rear cannot pass the target line in time."""
-    row = dict(b_reject=CP.b_reject, a_max=CP.a_max, t_max_slack=CP.t_max_slack, t=0.0, v_cap=15.0)
     # t_min rows (t_max = inf): 10 m/s needs 12.5 m to stop at 4 m/s^2
-    assert cannot_meet(front=21.0, rear=17.0, v=0.0, s_line=20.0, t_min=5.0, t_max=np.inf, **row)  # past the line
-    assert cannot_meet(front=10.0, rear=6.0, v=10.0, s_line=20.0, t_min=5.0, t_max=np.inf, **row)
-    assert not cannot_meet(front=0.0, rear=-4.0, v=10.0, s_line=20.0, t_min=5.0, t_max=np.inf, **row)
-    assert not cannot_meet(front=10.0, rear=6.0, v=10.0, s_line=20.0, t_min=-1.0, t_max=np.inf, **row)  # past t_min
+    assert _one_row(front=21.0, rear=17.0, v=0.0, s_line=20.0, t_min=5.0, t_max=np.inf)  # past the line
+    assert _one_row(front=10.0, rear=6.0, v=10.0, s_line=20.0, t_min=5.0, t_max=np.inf)
+    assert not _one_row(front=0.0, rear=-4.0, v=10.0, s_line=20.0, t_min=5.0, t_max=np.inf)
+    assert not _one_row(front=10.0, rear=6.0, v=10.0, s_line=20.0, t_min=-1.0, t_max=np.inf)  # t_min is past
     # t_max rows (t_min = -inf): 30 m from standstill at 2 m/s^2 takes sqrt(30) = 5.5 s
-    assert cannot_meet(front=4.0, rear=0.0, v=0.0, s_line=30.0, t_min=-np.inf, t_max=4.0, **row)
-    assert not cannot_meet(front=4.0, rear=0.0, v=0.0, s_line=30.0, t_min=-np.inf, t_max=5.2, **row)  # slack 0.5 s
-    assert not cannot_meet(front=34.0, rear=30.5, v=0.0, s_line=30.0, t_min=-np.inf, t_max=0.0, **row)  # passed
+    assert _one_row(front=4.0, rear=0.0, v=0.0, s_line=30.0, t_min=-np.inf, t_max=4.0)
+    assert not _one_row(front=4.0, rear=0.0, v=0.0, s_line=30.0, t_min=-np.inf, t_max=5.2)  # slack 0.5 s
+    assert not _one_row(front=34.0, rear=30.5, v=0.0, s_line=30.0, t_min=-np.inf, t_max=0.0)  # passed
