@@ -142,9 +142,14 @@ def apply_change(p: np.ndarray, change: Change) -> np.ndarray | None:
 
 def _closure(p: np.ndarray) -> np.ndarray:
     """reach[i, j] (N, N) bool: a path of pairs leads from i to j (length >= 1)."""
+    if not p.any():
+        return np.zeros(p.shape, dtype=bool)
     reach = p.astype(np.float64)
     for _ in range(max(int(np.ceil(np.log2(max(p.shape[0], 2)))), 1)):
-        reach = np.minimum(reach + reach @ reach, 1.0)
+        longer = np.minimum(reach + reach @ reach, 1.0)
+        if np.array_equal(longer, reach):  # closed: further squaring changes nothing
+            break
+        reach = longer
     return reach > 0
 
 
@@ -204,16 +209,22 @@ class OptPlanner(PredictingPlanner):
         n = st.n
         prev = problem.previous
         base = np.zeros((n, n), dtype=bool) if prev is None or prev.n != n else prev.priority & conf
-        if has_cycle(base[None])[0]:
+        reach = _closure(base)
+        if np.diagonal(reach).any():  # a cycle (`has_cycle`)
             base = np.zeros((n, n), dtype=bool)
+            reach = base.copy()
         committed = np.zeros((n, n), dtype=bool) if committed is None else committed
-        base = with_committed(base, committed)
+        if committed.any():
+            base = with_committed(base, committed)
+            reach = _closure(base)
         cap, prm = self.config.candidate_cap, self.params
         out: list[np.ndarray] = []
         changes: list[Change | None] = []
         seen: dict[bytes, int] = {}  # packed set -> its index
         arr = arrival_times(problem)
-        fifo_first = order_by_urgency(problem, -arr, self.config.fifo_window)
+        fifo_first = order_by_urgency(problem, -arr, self.config.fifo_window) if prm.complete else None
+
+        any_committed = bool(committed.any())
 
         def push(p: np.ndarray | None, change: Change | None = None) -> int | None:
             """Append p (completed, committed pairs in) unless it is there already; its index."""
@@ -221,7 +232,8 @@ class OptPlanner(PredictingPlanner):
                 return None
             if prm.complete:
                 p = complete_set(p, fifo_first)
-            p = with_committed(p, committed)
+            if any_committed:
+                p = with_committed(p, committed)
             key = np.packbits(p).tobytes()
             if key in seen:
                 return seen[key]
@@ -250,8 +262,7 @@ class OptPlanner(PredictingPlanner):
             for q, bad in zip(combos, has_cycle(np.stack(combos))):
                 if not bad:
                     push(q)
-        # single changes: the previous ranking first, then by pair
-        reach = _closure(base)
+        # single changes: the previous ranking first, then by pair (reach: the closure of base)
         alt = (base.astype(np.int64) @ reach.astype(np.int64)) > 0  # alt[i, j]: i reaches j over >= 2 pairs
 
         def single(ch: Change) -> np.ndarray | None:

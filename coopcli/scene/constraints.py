@@ -4,63 +4,127 @@ them (`prediction.exact`)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from coopcli.compiled import njit
 from coopcli.scene.index import SceneIndex
+from coopcli.scene.perception import map_tables
 from coopcli.scene.state import SceneState
 
 
-def live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
-    """live[i, j, k] (N, N, Kp) bool, read-only: CAVs i and j conflict in their k-th shared zone
-    (idx.rp_*) and neither has left it (rear past the target line).
+@dataclass(frozen=True)
+class ScenePairs:
+    """The CAV pair tables of one scene (N vehicles, Kp zones per route pair, Z zones), read-only.
 
-    A planner cycle asks for it many times on one scene (NC lists, committed pairs, every prediction
-    and its constraints): remembered for the last few scenes, keyed on the map's identity and the
-    values of the state's arrays it reads (so a state changed in place is a new key)."""
+    live (N, N, Kp) bool: CAVs i and j conflict in their k-th shared zone (idx.rp_*) and neither has
+    left it (rear past the target line); conflicting (N, N) bool: live anywhere. zone (N, N, Kp) int
+    the zone of that k-th conflict (idx.rp_zone of the routes); target_i / stop_j (N, N, Kp) [m] i's
+    target line and j's stop line there (idx.rp_target_a / rp_stop_b). cz (N, N, Z) bool: the true
+    routes of CAVs i and j conflict in zone z (the map's conflict, wherever the vehicles are)."""
+
+    live: np.ndarray
+    conflicting: np.ndarray
+    zone: np.ndarray
+    target_i: np.ndarray
+    stop_j: np.ndarray
+    cz: np.ndarray
+
+
+def scene_pairs(idx: SceneIndex, st: SceneState) -> ScenePairs:
+    """The `ScenePairs` of a scene. A planner cycle asks for them many times on one scene (NC lists,
+    committed pairs, every prediction and its constraints): remembered for the last few scenes,
+    keyed on the map's identity and the values of the state's arrays they read (so a state changed
+    in place is a new key)."""
     key = (st.route.dtype.char, st.s.dtype.char, st.length.dtype.char, st.valid.dtype.char, st.is_cav.dtype.char,
            st.route.tobytes(), st.s.tobytes(), st.length.tobytes(), st.valid.tobytes(), st.is_cav.tobytes())
-    hit = _LIVE.get(key)
+    hit = _PAIRS.get(key)
     if hit is None or hit[0] is not idx:
-        if len(_LIVE) >= LIVE_CACHE:
-            _LIVE.pop(next(iter(_LIVE)))
-        hit = (idx, _live_pair_zones(idx, st))
-        hit[1].flags.writeable = False
-        _LIVE[key] = hit
+        if len(_PAIRS) >= PAIRS_CACHE:
+            _PAIRS.pop(next(iter(_PAIRS)))
+        hit = (idx, _scene_pairs(idx, st))
+        _PAIRS[key] = hit
     return hit[1]
 
 
-LIVE_CACHE = 8  # scenes remembered (oldest dropped first)
-_LIVE: dict[tuple, tuple[SceneIndex, np.ndarray]] = {}
+def live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
+    """live[i, j, k] (N, N, Kp) bool, read-only: `ScenePairs.live` of the scene."""
+    return scene_pairs(idx, st).live
 
 
-def _live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
+PAIRS_CACHE = 8  # scenes remembered (oldest dropped first)
+_PAIRS: dict[tuple, tuple[SceneIndex, ScenePairs]] = {}
+
+
+def _scene_pairs(idx: SceneIndex, st: SceneState) -> ScenePairs:
+    n = st.n
     cav = st.valid & st.is_cav
-    ri, rj = st.route[:, None], st.route[None, :]
+    valid, target_a, target_b, zone, stop_b, conflict = idx.derived("_pair_rows_by_route_pair",
+                                                                    lambda: _by_route_pair(idx))
+    rr = (st.route[:, None] * idx.n_routes + st.route[None, :]).ravel()  # the route pair of each vehicle pair
+
+    def of_pairs(table: np.ndarray) -> np.ndarray:  # (R * R, K) -> (N, N, K)
+        return table.take(rr, axis=0).reshape(n, n, -1)
+
+    target_i = of_pairs(target_a)
     rear = st.s - 0.5 * st.length
     # live[i, j, k]: zone k of the route pair is conflicting and ahead of both rears
-    live = idx.rp_valid[ri, rj]
-    live = live & (rear[:, None, None] <= idx.rp_target_a[ri, rj]) & (rear[None, :, None] <= idx.rp_target_b[ri, rj])
-    pair = cav[:, None] & cav[None, :] & ~np.eye(st.n, dtype=bool)
-    return live & pair[..., None]
+    live = of_pairs(valid)
+    live = live & (rear[:, None, None] <= target_i) & (rear[None, :, None] <= of_pairs(target_b))
+    pair = cav[:, None] & cav[None, :] & ~np.eye(n, dtype=bool)
+    live = live & pair[..., None]
+    cz = of_pairs(conflict) & cav[:, None, None] & cav[None, :, None]
+    out = ScenePairs(live=live, conflicting=live.any(axis=-1), zone=of_pairs(zone), target_i=target_i,
+                     stop_j=of_pairs(stop_b), cz=cz)
+    for a in (out.live, out.conflicting, out.zone, out.target_i, out.stop_j, out.cz):
+        a.flags.writeable = False
+    return out
+
+
+def _by_route_pair(idx: SceneIndex) -> tuple[np.ndarray, ...]:
+    """rp_valid, rp_target_a, rp_target_b, rp_zone, rp_stop_b (R * R, Kp) and the map's conflict as
+    (R * R, Z) (`map_tables`), rows by route pair a * R + b (a gather of vehicle pairs is then one take)."""
+    n_r = idx.n_routes
+    rows = tuple(a.reshape(n_r * n_r, -1) for a in (idx.rp_valid, idx.rp_target_a, idx.rp_target_b, idx.rp_zone,
+                                                     idx.rp_stop_b))
+    conflict = np.ascontiguousarray(map_tables(idx).conflict.transpose(1, 2, 0)).reshape(n_r * n_r, -1)
+    return rows + (conflict,)
 
 
 def pair_rows(idx: SceneIndex, st: SceneState, sets: np.ndarray) -> tuple[np.ndarray, ...]:
     """Every (set b, pair <i, j> of it, zone k they share ahead) as index arrays b, i, j, k, z (zone
     index) of one length; sets (B, N, N) bool."""
-    live = live_pair_zones(idx, st)
-    bb, ii, jj, kk = np.nonzero(sets[..., None] & live[None])
-    z = idx.rp_zone[st.route[ii], st.route[jj], kk]
-    return bb, ii, jj, kk, z
+    sp = scene_pairs(idx, st)
+    bb, ii, jj, kk = np.nonzero(sets[..., None] & sp.live[None])
+    return bb, ii, jj, kk, sp.zone[ii, jj, kk]
 
 
 def t_min_of_exits(b: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray, exit_t: np.ndarray,
                    n_sets: int, n: int, n_z: int) -> np.ndarray:
     """(B, N, Z) [s] the t_min each yielding CAV j gets per zone: the latest predicted exit time
     exit_t[b, i, z] (B, N, Z) of its prioritized partners (-inf: none; a partner not leaving within
-    the horizon sets none, as the CAVs ignore an unbounded t_min row)."""
+    the horizon sets none, as the CAVs ignore an unbounded t_min row). Rows b, i, j, z (int, one
+    length) as `pair_rows` lists them (`t_min_of_exits_numpy`: the reference)."""
+    return _t_min_of_exits(b, i, j, z, exit_t, n_sets, n, n_z)
+
+
+@njit(cache=True)
+def _t_min_of_exits(b: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray, exit_t: np.ndarray,
+                    n_sets: int, n: int, n_z: int) -> np.ndarray:
+    tm = np.full((n_sets, n, n_z), -np.inf)
+    for r in range(len(b)):
+        e = exit_t[b[r], i[r], z[r]]
+        if abs(e) < np.inf and e > tm[b[r], j[r], z[r]]:
+            tm[b[r], j[r], z[r]] = e
+    return tm
+
+
+def t_min_of_exits_numpy(b: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndarray, exit_t: np.ndarray,
+                         n_sets: int, n: int, n_z: int) -> np.ndarray:
+    """`t_min_of_exits` as array expressions (the reference)."""
     tm = np.full((n_sets, n, n_z), -np.inf)
     e = exit_t[b, i, z]
     fin = np.isfinite(e)
-    if fin.any():  # (ufunc.at costs more than the rest, even with no rows)
-        np.maximum.at(tm, (b[fin], j[fin], z[fin]), e[fin])
+    np.maximum.at(tm, (b[fin], j[fin], z[fin]), e[fin])
     return tm
