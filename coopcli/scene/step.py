@@ -57,6 +57,12 @@ _ballistic = njit(cache=True, inline="always")(ballistic)
 _can_stop = njit(cache=True, inline="always")(can_stop)
 
 
+@njit(cache=True, inline="always")
+def _ix(x):
+    """An index known to be >= 0 as unsigned (numba then skips the negative-index wraparound)."""
+    return np.uintp(x)
+
+
 class VehicleParams(NamedTuple):
     """Per-slot parameters (N,): route (int, the one driven), hl / length [m] half and full length,
     cav (bool), IDM a, b [m/s^2], T [s], s0 [m], b_max [m/s^2] (IDM's braking clip), stop_margin [m],
@@ -362,8 +368,8 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     front, rear, d_lead, v_judge, d_halt = work.front, work.rear, work.d_lead, work.v_judge, work.d_halt
     d_open, jl, u, stuck, yields = work.d_open, work.jl, work.u, work.stuck, work.yields
     for wb in range(b_n):
-        b = worlds[wb]
-        m = mrow[b]  # the world's maneuver row
+        b = _ix(worlds[wb])
+        m = _ix(mrow[b])  # the world's maneuver row
         for i in range(n):
             front[i] = w_s[b, i] + hl[i]
             rear[i] = w_s[b, i] - hl[i]
@@ -374,18 +380,21 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         for i in range(n):
             best = BIG
             bj = 0
-            ri = route[i]
-            for e in range(vp_lead_n[i]):  # ascending j: the first minimum as over all vehicles
-                j = vp_lead_j[i, e]
-                rj = route[j]
-                q = vp_lead_q[i, e]  # the stretch of j's route on i's path
-                if w_valid[b, i] and w_valid[b, j] and (tb_sh_lo[ri, rj, q] - hl[j] <= w_s[b, j]) and (w_s[b, j] <= tb_sh_hi[ri, rj, q] + hl[j]):
-                    pos = w_s[b, j] + tb_sh_off[ri, rj, q]
-                    if pos > w_s[b, i]:
-                        g = pos - w_s[b, i] - hl[i] - hl[j]
+            ri = _ix(route[i])
+            s_i = w_s[b, i]
+            for e in range(vp_lead_n[i] if w_valid[b, i] else 0):  # ascending j: the first minimum as over all vehicles
+                j_e = vp_lead_j[i, e]
+                j = _ix(j_e)
+                rj = _ix(route[j])
+                q = _ix(vp_lead_q[i, e])  # the stretch of j's route on i's path
+                s_j = w_s[b, j]
+                if w_valid[b, j] and (tb_sh_lo[ri, rj, q] - hl[j] <= s_j) and (s_j <= tb_sh_hi[ri, rj, q] + hl[j]):
+                    pos = s_j + tb_sh_off[ri, rj, q]
+                    if pos > s_i:
+                        g = pos - s_i - hl[i] - hl[j]
                         if g < best:
                             best = g
-                            bj = j
+                            bj = j_e
             d_lead[i] = best
             jl[i] = bj
             w_lead[b, i] = bj if best < 0.5 * BIG else -1
@@ -395,10 +404,11 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         any_cav = False
         for j in range(n):
             any_cav = any_cav or vp_cav[j]
-            uj = tb_region_set[route[j], w_region[b, j]]
-            u[j] = uj
+            u_j = tb_region_set[_ix(route[j]), _ix(w_region[b, j])]
+            u[j] = u_j
+            uj = _ix(u_j)
             for a in range(vp_asked_n[j]):
-                z = vp_asked_z[j, a]
+                z = _ix(vp_asked_z[j, a])
                 d_open[j, z] = tb_stop_u[uj, z] - front[j] if (w_valid[b, j] and rear[j] <= tb_target_u[uj, z]) else np.nan
             vf = max(w_v[b, j], c_v_floor)
             v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
@@ -408,7 +418,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             if vp_external[i] and not vp_known[i]:
                 d_halt[i] = BIG  # its decisions count for nobody and it applies a_ext: not computed
                 continue
-            ri = route[i]
+            ri = _ix(route[i])
             has_lead = d_lead[i] < 0.5 * BIG
             rear_lead = front[i] + d_lead[i]
             vmin_i = BIG
@@ -423,14 +433,14 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             # to someone counts, and the search stops at the first refusal
             d_first = BIG
             for q in range(tb_n_route_zones[ri]):
-                z = tb_route_zones[ri, q]
+                z = _ix(tb_route_zones[ri, q])
                 d_hold = tb_own_hold[ri, z] - front[i]
                 d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front[i])
             led = has_lead and d_lead[i] < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= d_lead[i] * pf[b, i]
             for q in range(tb_n_route_zones[ri]):
                 if led and yields[i]:
                     break
-                z = tb_route_zones[ri, q]
+                z = _ix(tb_route_zones[ri, q])
                 i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
                 d_stop_i = i_stop - front[i]
                 d_hold = tb_own_hold[ri, z] - front[i]
@@ -446,11 +456,12 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                     t_reach = -1.0  # computed when the first vehicle with right of way asks for it (a sqrt)
                     tt = 0.0
                     for e in range(vp_ent_lo[i, q] if w_valid[b, i] else 0, vp_ent_hi[i, q] if w_valid[b, i] else 0):
-                        j = vp_ent_j[i, e]
+                        j = _ix(vp_ent_j[i, e])
                         d_stop_j = d_open[j, z]
                         if not d_stop_j == d_stop_j:
                             continue  # j has left the zone: not open
-                        if man_nc[m, i, j] or not tb_conflict_u[ri, u[j], z]:
+                        uj = _ix(u[j])
+                        if man_nc[m, i, j] or not tb_conflict_u[ri, uj, z]:
                             continue  # no conflict (or j on i's NC list)
                         if d_stop_j <= 0:  # j is inside
                             stop = True
@@ -460,7 +471,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                             stop = True  # everyone in conflict with the breaker's pick waits for it (no gap)
                             dl_other = True
                             continue
-                        rule = (tb_prio_u[ri, u[j], z] and not man_priority[m, i, j]) or man_priority[m, j, i]
+                        rule = (tb_prio_u[ri, uj, z] and not man_priority[m, i, j]) or man_priority[m, j, i]
                         if not rule:
                             continue
                         if t_reach < 0.0:
@@ -468,7 +479,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                             tt = t_reach + t_need
                         if vp_cav[i]:
                             # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
-                            acc = _earliest(d_stop_j, w_v[b, j], c_a_reach_cav, tb_v_cap[route[j]]) >= tt
+                            acc = _earliest(d_stop_j, w_v[b, j], c_a_reach_cav, tb_v_cap[_ix(route[j])]) >= tt
                         else:
                             acc = _accepts(d_stop_j * pf[b, i], v_judge[j], t_reach, t_need)
                         if not acc:
