@@ -407,9 +407,10 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             u_j = tb_region_set[_ix(route[j]), _ix(w_region[b, j])]
             u[j] = u_j
             uj = _ix(u_j)
+            front_j, rear_j, valid_j = front[j], rear[j], w_valid[b, j]
             for a in range(vp_asked_n[j]):
                 z = _ix(vp_asked_z[j, a])
-                d_open[j, z] = tb_stop_u[uj, z] - front[j] if (w_valid[b, j] and rear[j] <= tb_target_u[uj, z]) else np.nan
+                d_open[j, z] = tb_stop_u[uj, z] - front_j if (valid_j and rear_j <= tb_target_u[uj, z]) else np.nan
             vf = max(w_v[b, j], c_v_floor)
             v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
         # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
@@ -418,35 +419,45 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             if vp_external[i] and not vp_known[i]:
                 d_halt[i] = BIG  # its decisions count for nobody and it applies a_ext: not computed
                 continue
+            # i's values as locals: the loops below store to arrays, after which numba (LLVM) would
+            # load them again (an array may alias any other)
             ri = _ix(route[i])
-            has_lead = d_lead[i] < 0.5 * BIG
-            rear_lead = front[i] + d_lead[i]
+            front_i = front[i]
+            dl_i = d_lead[i]
+            v_i = w_v[b, i]
+            cav_i = vp_cav[i]
+            rel_i = w_release[b, i]
+            pf_i = pf[b, i]
+            moving = v_i >= V_STAND
+            has_lead = dl_i < 0.5 * BIG
+            rear_lead = front_i + dl_i
             vmin_i = BIG
             dl_stand = False
             dl_other = False
-            if vp_cav[i] or c_impatience == 0.0:
+            y_i = False  # i halts for a vehicle it yields to
+            if cav_i or c_impatience == 0.0:
                 tc_i = vp_t_c[i]
             else:  # impatience: the critical gap shrinks while waiting, down to t_f (simulation.hdv)
                 tc_i = max(vp_t_c[i] - c_impatience * w_t_wait[b, i], min(vp_t_f[i], vp_t_c[i]))
             # led: the leader is nearer than every halt line i can get, for IDM (g_lead <= g_line below)
             # and for the deadlock breaker (d_halt > d_lead): then of i's decisions only whether it yields
             # to someone counts, and the search stops at the first refusal
+            n_q = tb_n_route_zones[ri]
             d_first = BIG
-            for q in range(tb_n_route_zones[ri]):
+            for q in range(n_q):
                 z = _ix(tb_route_zones[ri, q])
-                d_hold = tb_own_hold[ri, z] - front[i]
-                d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front[i])
-            led = has_lead and d_lead[i] < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= d_lead[i] * pf[b, i]
-            for q in range(tb_n_route_zones[ri]):
-                if led and yields[i]:
+                d_hold = tb_own_hold[ri, z] - front_i
+                d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front_i)
+            led = has_lead and dl_i < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= dl_i * pf_i
+            for q in range(n_q):
+                if led and y_i:
                     break
                 z = _ix(tb_route_zones[ri, q])
                 i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
-                d_stop_i = i_stop - front[i]
-                d_hold = tb_own_hold[ri, z] - front[i]
+                d_stop_i = i_stop - front_i
+                d_hold = tb_own_hold[ri, z] - front_i
                 d_line = d_hold if d_hold > 0 else d_stop_i
-                moving = w_v[b, i] >= V_STAND
-                if moving and yields[i] and vmin_i <= d_line:
+                if moving and y_i and vmin_i <= d_line:
                     continue  # it yields and halts no farther already: the zone changes nothing (the breaker counts standing vehicles only)
                 before = d_stop_i > 0
                 stop = False
@@ -467,7 +478,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                             stop = True
                             dl_other = True
                             continue
-                        if w_release[b, j] and not w_release[b, i]:
+                        if w_release[b, j] and not rel_i:
                             stop = True  # everyone in conflict with the breaker's pick waits for it (no gap)
                             dl_other = True
                             continue
@@ -475,35 +486,36 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                         if not rule:
                             continue
                         if t_reach < 0.0:
-                            t_reach = _reach(w_v[b, i], d_stop_i, vp_a_reach[i])
+                            t_reach = _reach(v_i, d_stop_i, vp_a_reach[i])
                             tt = t_reach + t_need
-                        if vp_cav[i]:
+                        v_j = w_v[b, j]
+                        if cav_i:
                             # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
-                            acc = _earliest(d_stop_j, w_v[b, j], c_a_reach_cav, tb_v_cap[_ix(route[j])]) >= tt
+                            acc = _earliest(d_stop_j, v_j, c_a_reach_cav, tb_v_cap[_ix(route[j])]) >= tt
                         else:
-                            acc = _accepts(d_stop_j * pf[b, i], v_judge[j], t_reach, t_need)
+                            acc = _accepts(d_stop_j * pf_i, v_judge[j], t_reach, t_need)
                         if not acc:
-                            if w_v[b, j] < V_STAND or (w_yields[b, j] and _can_stop(w_v[b, j], d_stop_j, vp_b[j])):
-                                if w_release[b, i]:
+                            if v_j < V_STAND or (w_yields[b, j] and _can_stop(v_j, d_stop_j, vp_b[j])):
+                                if rel_i:
                                     continue  # deadlock breaker: i goes, waiting vehicles wait
                                 dl_stand = True
                             else:
                                 dl_other = True
                             stop = True
-                            yields[i] = True
+                            y_i = True
                             if led or moving:
                                 break  # the zone's other entries change nothing any more
                     # a t_min halt of a moving CAV that halts here or nearer already changes nothing
-                    if not led and any_cav and vp_cav[i] and not (moving and (stop or vmin_i <= d_line)):
+                    if not led and any_cav and cav_i and not (moving and (stop or vmin_i <= d_line)):
                         tm = man_t_min[m, i, z]
                         watched = watch_on and watch_watched[b, i, z]
                         # the earliest arrival is >= 0: the sqrt only where a t_min can bind (t < t_min) or is watched
                         if watched or t < tm:
-                            thr = t + _earliest(d_stop_i, w_v[b, i], c_a_max_cav, tb_v_cap[ri])
+                            thr = t + _earliest(d_stop_i, v_i, c_a_max_cav, tb_v_cap[ri])
                             # logged where the decision can change the step: unless another halt line
                             # here or nearer and another cause of waiting decide the same already
                             if watched and not (dl_other and (stop or vmin_i <= d_line)):
-                                e_w = watch_entry[b, i, z]
+                                e_w = _ix(watch_entry[b, i, z])
                                 watch_thr[e_w, k] = thr
                                 watch_halt[e_w, k] = thr < tm
                             if thr < tm:
@@ -513,13 +525,14 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                                     watch_lo[b, i, z] = max(watch_lo[b, i, z], thr)
                             elif watched:
                                 watch_hi[b, i, z] = min(watch_hi[b, i, z], thr)
-                elif not led and w_v[b, i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
+                elif not led and v_i < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
                     # standing at the entry: wait for a vehicle in the zone that moves or is further in
                     for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
-                        j = vp_ent_j[i, e]
-                        if w_valid[b, i] and w_valid[b, j] and tb_conflict_u[ri, u[j], z] and not man_nc[m, i, j]:
-                            d_stop_j = tb_stop_u[u[j], z] - front[j]
-                            inside = d_stop_j <= 0 and rear[j] <= tb_target_u[u[j], z]
+                        j = _ix(vp_ent_j[i, e])
+                        uj = _ix(u[j])
+                        if w_valid[b, i] and w_valid[b, j] and tb_conflict_u[ri, uj, z] and not man_nc[m, i, j]:
+                            d_stop_j = tb_stop_u[uj, z] - front[j]
+                            inside = d_stop_j <= 0 and rear[j] <= tb_target_u[uj, z]
                             if inside and (w_v[b, j] >= V_STAND or d_stop_j < d_stop_i):
                                 stop = True
                                 dl_other = True
@@ -527,6 +540,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                     vmin_i = d_line
             d_halt[i] = vmin_i
             stuck[i] = dl_stand and not dl_other
+            yields[i] = y_i
         for i in range(n):
             yields[i] = yields[i] and vp_known[i]
         # --- deadlock breaker: standing at its halt line only for standing vehicles it yields to
