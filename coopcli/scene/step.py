@@ -73,7 +73,9 @@ class VehicleParams(NamedTuple):
     `World.a_ext` instead of its own command (perception and integration as for an HDV; unless known,
     its decisions and own command are not computed: they count for nobody, a_buf holds 0).
     Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j, lead_q (N, L) the
-    vehicles that can lead i and the stretch of their route on i's path (first lead_n[i]);
+    vehicles that can lead i and the stretch of their route on i's path (first lead_n[i]), lead_lo,
+    lead_hi, lead_off (N, L) [m]: j = lead_j[i, e] is on that stretch while lead_lo <= s_j <= lead_hi
+    (half lengths included) and at s_j + lead_off on i's route there (`StepTables.sh_*` of the pair);
     ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
     those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending); asked_z (N, A) the
     zones in which some vehicle's entries read j (first asked_n[j]). group (N,) int: the run a slot
@@ -101,6 +103,9 @@ class VehicleParams(NamedTuple):
     lead_j: np.ndarray
     lead_q: np.ndarray
     lead_n: np.ndarray
+    lead_lo: np.ndarray
+    lead_hi: np.ndarray
+    lead_off: np.ndarray
     ent_j: np.ndarray
     ent_lo: np.ndarray
     ent_hi: np.ndarray
@@ -330,9 +335,6 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     tb_prio_u = tb.prio_u
     tb_region_set = tb.region_set
     tb_route_zones = tb.route_zones
-    tb_sh_hi = tb.sh_hi
-    tb_sh_lo = tb.sh_lo
-    tb_sh_off = tb.sh_off
     tb_stop_u = tb.stop_u
     tb_target_u = tb.target_u
     tb_v_cap = tb.v_cap
@@ -353,7 +355,9 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     vp_lag = vp.lag
     vp_lead_j = vp.lead_j
     vp_lead_n = vp.lead_n
-    vp_lead_q = vp.lead_q
+    vp_lead_lo = vp.lead_lo
+    vp_lead_hi = vp.lead_hi
+    vp_lead_off = vp.lead_off
     vp_length = vp.length
     vp_route = vp.route
     vp_s0 = vp.s0
@@ -380,18 +384,16 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         for i in range(n):
             best = BIG
             bj = 0
-            ri = _ix(route[i])
             s_i = w_s[b, i]
+            hl_i = hl[i]
             for e in range(vp_lead_n[i] if w_valid[b, i] else 0):  # ascending j: the first minimum as over all vehicles
                 j_e = vp_lead_j[i, e]
                 j = _ix(j_e)
-                rj = _ix(route[j])
-                q = _ix(vp_lead_q[i, e])  # the stretch of j's route on i's path
                 s_j = w_s[b, j]
-                if w_valid[b, j] and (tb_sh_lo[ri, rj, q] - hl[j] <= s_j) and (s_j <= tb_sh_hi[ri, rj, q] + hl[j]):
-                    pos = s_j + tb_sh_off[ri, rj, q]
+                if w_valid[b, j] and (vp_lead_lo[i, e] <= s_j) and (s_j <= vp_lead_hi[i, e]):
+                    pos = s_j + vp_lead_off[i, e]
                     if pos > s_i:
-                        g = pos - s_i - hl[i] - hl[j]
+                        g = pos - s_i - hl_i - hl[j]
                         if g < best:
                             best = g
                             bj = j_e
@@ -427,6 +429,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             v_i = w_v[b, i]
             cav_i = vp_cav[i]
             rel_i = w_release[b, i]
+            valid_i = w_valid[b, i]
             pf_i = pf[b, i]
             moving = v_i >= V_STAND
             has_lead = dl_i < 0.5 * BIG
@@ -466,7 +469,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                     t_need = vp_t_f[i] if fu else tc_i
                     t_reach = -1.0  # computed when the first vehicle with right of way asks for it (a sqrt)
                     tt = 0.0
-                    for e in range(vp_ent_lo[i, q] if w_valid[b, i] else 0, vp_ent_hi[i, q] if w_valid[b, i] else 0):
+                    for e in range(vp_ent_lo[i, q] if valid_i else 0, vp_ent_hi[i, q] if valid_i else 0):
                         j = _ix(vp_ent_j[i, e])
                         d_stop_j = d_open[j, z]
                         if not d_stop_j == d_stop_j:
@@ -530,7 +533,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                     for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
                         j = _ix(vp_ent_j[i, e])
                         uj = _ix(u[j])
-                        if w_valid[b, i] and w_valid[b, j] and tb_conflict_u[ri, uj, z] and not man_nc[m, i, j]:
+                        if valid_i and w_valid[b, j] and tb_conflict_u[ri, uj, z] and not man_nc[m, i, j]:
                             d_stop_j = tb_stop_u[uj, z] - front[j]
                             inside = d_stop_j <= 0 and rear[j] <= tb_target_u[uj, z]
                             if inside and (w_v[b, j] >= V_STAND or d_stop_j < d_stop_i):
@@ -547,21 +550,24 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         # (per group: a run's breaker never waits for another run's vehicles)
         g_best, g_wait, g_any = work.g_best, work.g_wait, work.g_any
         for i in range(n):
-            g = vp_group[i]
+            g = _ix(vp_group[i])
             g_best[g] = -1
             g_wait[g] = -1.0
             g_any[g] = False
         for i in range(n):
-            waiting = w_valid[b, i] and w_v[b, i] < V_STAND and d_halt[i] <= c_deadlock_line and d_halt[i] <= d_lead[i] and yields[i]
-            w_t_wait[b, i] = w_t_wait[b, i] + c_dt if waiting else 0.0
-            stuck[i] = stuck[i] and waiting
-            g = vp_group[i]
+            d_halt_i = d_halt[i]
+            waiting = w_valid[b, i] and w_v[b, i] < V_STAND and d_halt_i <= c_deadlock_line and d_halt_i <= d_lead[i] and yields[i]
+            t_wait_i = w_t_wait[b, i] + c_dt if waiting else 0.0
+            w_t_wait[b, i] = t_wait_i
+            stuck_i = stuck[i] and waiting
+            stuck[i] = stuck_i
+            g = _ix(vp_group[i])
             g_any[g] = g_any[g] or w_release[b, i]
-            if stuck[i] and w_t_wait[b, i] > g_wait[g]:
-                g_wait[g] = w_t_wait[b, i]
+            if stuck_i and t_wait_i > g_wait[g]:
+                g_wait[g] = t_wait_i
                 g_best[g] = i
         for i in range(n):
-            g = vp_group[i]
+            g = _ix(vp_group[i])
             kbest = g_best[g]
             if kbest == i and not g_any[g] and g_wait[g] > c_deadlock_wait:
                 w_release[b, kbest] = True  # the longest wait; ties: the lowest slot
@@ -569,34 +575,38 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 w_n_deadlocks[b, kbest] += 1
         # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
         n_buf = w_a_buf.shape[1]
-        row = k % n_buf
+        row = _ix(k % n_buf)
         da = c_jerk_max * c_dt
+        m_grid = tb_grid_vmax.shape[1]
         for i in range(n):
-            ri = route[i]
-            g_line = d_halt[i] + (vp_s0[i] - vp_stop_margin[i])
-            g_lead = d_lead[i] * pf[b, i]
+            ri = _ix(route[i])
+            s0_i = vp_s0[i]
+            dl_i = d_lead[i]
+            g_line = d_halt[i] + (s0_i - vp_stop_margin[i])
+            g_lead = dl_i * pf[b, i]
             use_line = g_line < g_lead
             gap = g_line if use_line else g_lead
-            vl = 0.0 if (use_line or not d_lead[i] < 0.5 * BIG) else w_v[b, jl[i]]
-            m_grid = tb_grid_vmax.shape[1]
+            vl = 0.0 if (use_line or not dl_i < 0.5 * BIG) else w_v[b, _ix(jl[i])]
             gi = min(max(np.rint(w_s[b, i] / tb_ds), 0.0), m_grid - 1.0)
-            v0 = vp_speed_factor[i] * tb_grid_vmax[ri, int(gi)]
+            v0 = vp_speed_factor[i] * tb_grid_vmax[ri, _ix(int(gi))]
             own = not vp_external[i] or vp_known[i]  # an unknown external slot's own command is not computed
-            w_a_buf[b, row, i] = _idm(w_v[b, i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], vp_s0[i], vp_b_max[i]) if own else 0.0
+            w_a_buf[b, row, i] = _idm(w_v[b, i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], s0_i, vp_b_max[i]) if own else 0.0
         for i in range(n):
+            valid_i = w_valid[b, i]
             if vp_external[i]:
                 ai = w_a_ext[b, i]
             elif vp_cav[i]:
-                x = min(max(w_a_buf[b, row, i], w_a[b, i] - da), w_a[b, i] + da)
+                a_i = w_a[b, i]
+                x = min(max(w_a_buf[b, row, i], a_i - da), a_i + da)
                 ai = min(max(x, -c_b_max_cav), c_a_max_cav)
             else:
-                ai = w_a_buf[b, (k - vp_lag[i]) % n_buf, i]
-            ai = ai * (1.0 if w_valid[b, i] else 0.0)
+                ai = w_a_buf[b, _ix((k - vp_lag[i]) % n_buf), i]
+            ai = ai * (1.0 if valid_i else 0.0)
             w_a[b, i] = ai
             d_s, vn = _ballistic(w_v[b, i], ai, c_dt)
             sn = w_s[b, i] + d_s
             w_t_slow[b, i] = w_t_slow[b, i] + c_dt if vn < c_slow_speed else 0.0
-            if w_valid[b, i]:
+            if valid_i:
                 w_s[b, i] = sn
                 w_v[b, i] = vn
             else:
@@ -605,8 +615,9 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         for i in range(n):
             if w_release[b, i]:
                 past_all = True
-                for q in range(tb_n_route_zones[route[i]]):
-                    if not (w_s[b, i] + hl[i] >= tb_own_stop[route[i], tb_route_zones[route[i], q]]):
+                ri = _ix(route[i])
+                for q in range(tb_n_route_zones[ri]):
+                    if not (w_s[b, i] + hl[i] >= tb_own_stop[ri, _ix(tb_route_zones[ri, q])]):
                         past_all = False
                 w_release[b, i] = (not past_all) and (t < w_release_until[b, i]) and w_valid[b, i]
         for i in range(n):

@@ -131,8 +131,15 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
     def pick(c: float, h) -> np.ndarray:
         return np.where(cav, c, h).astype(np.float64, copy=False)
 
+    route = np.ascontiguousarray(route, dtype=np.intp)
+    hl = 0.5 * np.asarray(length, dtype=np.float64)
+    # the leader search's bounds per (i, e), as the step computed them per step (same operations)
+    r_i, r_j = route[:, None], route[lead_j]
+    lead_lo = np.ascontiguousarray(tb.sh_lo[r_i, r_j, lead_q] - hl[lead_j])
+    lead_hi = np.ascontiguousarray(tb.sh_hi[r_i, r_j, lead_q] + hl[lead_j])
+    lead_off = np.ascontiguousarray(tb.sh_off[r_i, r_j, lead_q])
     return VehicleParams(
-        route=np.ascontiguousarray(route, dtype=np.intp), hl=0.5 * np.asarray(length, dtype=np.float64),
+        route=route, hl=hl,
         length=np.asarray(length, dtype=np.float64), cav=np.ascontiguousarray(cav, dtype=bool),
         a=pick(cp.a_max, hdv.a), b=pick(cp.b, hdv.b), T=pick(cp.T, hdv.T), s0=pick(cp.s0, hdv.s0),
         b_max=pick(cp.b_max, hdv.b_max), stop_margin=pick(cp.stop_margin, hdv.stop_margin),
@@ -140,12 +147,12 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
         a_reach=pick(cp.a_reach, hdv.a_reach), lag=np.where(cav, 0, lag).astype(np.intp),
         s_leave=np.ascontiguousarray(s_leave, dtype=np.float64),
         known=~ext if known is None else np.ascontiguousarray(known, dtype=bool), external=ext,
-        lead_j=lead_j, lead_q=lead_q, lead_n=lead_n, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi, asked_z=asked_z, asked_n=asked_n,
+        lead_j=lead_j, lead_q=lead_q, lead_n=lead_n, lead_lo=lead_lo, lead_hi=lead_hi, lead_off=lead_off, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi, asked_z=asked_z, asked_n=asked_n,
         group=np.zeros(n, dtype=np.intp))
 
 
 _SLOT_LISTS = ("lead_j", "ent_j")  # neighbour lists that hold slots (shifted to the run's slots)
-_PADDED = ("lead_j", "lead_q", "ent_j", "asked_z")  # (N, width) lists whose width differs between runs
+_PADDED = ("lead_j", "lead_q", "lead_lo", "lead_hi", "lead_off", "ent_j", "asked_z")  # (N, width) lists whose width differs between runs
 
 
 def batched_params(vps: Sequence[VehicleParams]) -> VehicleParams:
