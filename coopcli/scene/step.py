@@ -467,10 +467,11 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 if before:
                     fu = has_lead and (rear_lead <= i_target) and (rear_lead >= i_stop - vp_length[i])
                     t_need = vp_t_f[i] if fu else tc_i
-                    t_reach = -1.0  # computed when the first vehicle with right of way asks for it (a sqrt)
-                    tt = 0.0
+                    # (computed before the entries need it: its sqrt then overlaps their loads)
+                    t_reach = _reach(v_i, d_stop_i, vp_a_reach[i])
+                    tt = t_reach + t_need
                     for e in range(vp_ent_lo[i, q] if valid_i else 0, vp_ent_hi[i, q] if valid_i else 0):
-                        j = _ix(vp_ent_j[i, e])
+                        j = _ix(vp_ent_j[i, _ix(e)])
                         d_stop_j = d_open[j, z]
                         if not d_stop_j == d_stop_j:
                             continue  # j has left the zone: not open
@@ -488,9 +489,6 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                         rule = (tb_prio_u[ri, uj, z] and not man_priority[m, i, j]) or man_priority[m, j, i]
                         if not rule:
                             continue
-                        if t_reach < 0.0:
-                            t_reach = _reach(v_i, d_stop_i, vp_a_reach[i])
-                            tt = t_reach + t_need
                         v_j = w_v[b, j]
                         if cav_i:
                             # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
