@@ -48,8 +48,8 @@ from coopcli.scene.interactions import Interactions, build_interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
 from coopcli.prediction.restart import Marks, is_mark, marks, resume, restart_steps, rewind, take
-from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, _ix, new_work, new_world, no_watch,
-                               refresh_regions, share_world, step_worlds)
+from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, ix, new_work, new_world,
+                               no_watch, refresh_regions, share_world, step_worlds)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, leave_at, step_consts, vehicle_params
 
@@ -204,13 +204,13 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
             for wb in range(b_on):
                 take(mk, w, gone, gone_v, worlds[wb], k)
         for wb in range(b_on):
-            b = _ix(worlds[wb])
+            b = ix(worlds[wb])
             for i in range(n):
                 s_i = w_s[b, i]
                 s_out[b, i, k] = s_i
                 v_out[b, i, k] = gone_v[b, i] if gone[b, i] else w_v[b, i]
                 gi = min(max(np.rint(s_i / tb_ds), 0.0), m_grid - 1.0)
-                vmax_out[b, i, k] = tb_grid_vmax[_ix(vp_route[i]), _ix(int(gi))]
+                vmax_out[b, i, k] = tb_grid_vmax[ix(vp_route[i]), ix(int(gi))]
             if es.on:
                 track_exits(es, s_out, v_out, b, k, n_t, c.dt)
         if k == n_t:
@@ -240,7 +240,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
         if k < n_keep and b_on:
             share_world(w, worlds[0])
         for wb in range(b_on):
-            b = _ix(worlds[wb])
+            b = ix(worlds[wb])
             for i in range(n):
                 a_out[b, i, k] = w_a[b, i]
                 if gone[b, i]:

@@ -58,8 +58,10 @@ _can_stop = njit(cache=True, inline="always")(can_stop)
 
 
 @njit(cache=True, inline="always")
-def _ix(x):
-    """An index known to be >= 0 as unsigned (numba then skips the negative-index wraparound)."""
+def ix(x):
+    """x (an int >= 0) as an unsigned index: numba then skips the negative-index wraparound it adds to
+    every signed index it cannot prove >= 0 (those read from tables), ~10 % of a step's work. Only for
+    indexing: unsigned and signed ints mix to floats in numba's arithmetic."""
     return np.uintp(x)
 
 
@@ -72,10 +74,10 @@ class VehicleParams(NamedTuple):
     deadlock breaker (False for the HDVs SUMO drives), external (bool): driven from outside, it applies
     `World.a_ext` instead of its own command (perception and integration as for an HDV; unless known,
     its decisions and own command are not computed: they count for nobody, a_buf holds 0).
-    Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j, lead_q (N, L) the
-    vehicles that can lead i and the stretch of their route on i's path (first lead_n[i]), lead_lo,
+    Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j (N, L) the vehicles
+    that can lead i (first lead_n[i]), one entry per stretch of their route on i's path, with lead_lo,
     lead_hi, lead_off (N, L) [m]: j = lead_j[i, e] is on that stretch while lead_lo <= s_j <= lead_hi
-    (half lengths included) and at s_j + lead_off on i's route there (`StepTables.sh_*` of the pair);
+    (half lengths included), at s_j + lead_off on i's route (`StepTables.sh_*` of the pair);
     ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
     those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending); asked_z (N, A) the
     zones in which some vehicle's entries read j (first asked_n[j]). group (N,) int: the run a slot
@@ -101,7 +103,6 @@ class VehicleParams(NamedTuple):
     known: np.ndarray
     external: np.ndarray
     lead_j: np.ndarray
-    lead_q: np.ndarray
     lead_n: np.ndarray
     lead_lo: np.ndarray
     lead_hi: np.ndarray
@@ -372,8 +373,8 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     front, rear, d_lead, v_judge, d_halt = work.front, work.rear, work.d_lead, work.v_judge, work.d_halt
     d_open, jl, u, stuck, yields = work.d_open, work.jl, work.u, work.stuck, work.yields
     for wb in range(b_n):
-        b = _ix(worlds[wb])
-        m = _ix(mrow[b])  # the world's maneuver row
+        b = ix(worlds[wb])
+        m = ix(mrow[b])  # the world's maneuver row
         for i in range(n):
             front[i] = w_s[b, i] + hl[i]
             rear[i] = w_s[b, i] - hl[i]
@@ -388,7 +389,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             hl_i = hl[i]
             for e in range(vp_lead_n[i] if w_valid[b, i] else 0):  # ascending j: the first minimum as over all vehicles
                 j_e = vp_lead_j[i, e]
-                j = _ix(j_e)
+                j = ix(j_e)
                 s_j = w_s[b, j]
                 if w_valid[b, j] and (vp_lead_lo[i, e] <= s_j) and (s_j <= vp_lead_hi[i, e]):
                     pos = s_j + vp_lead_off[i, e]
@@ -406,12 +407,12 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         any_cav = False
         for j in range(n):
             any_cav = any_cav or vp_cav[j]
-            u_j = tb_region_set[_ix(route[j]), _ix(w_region[b, j])]
+            u_j = tb_region_set[ix(route[j]), ix(w_region[b, j])]
             u[j] = u_j
-            uj = _ix(u_j)
+            uj = ix(u_j)
             front_j, rear_j, valid_j = front[j], rear[j], w_valid[b, j]
             for a in range(vp_asked_n[j]):
-                z = _ix(vp_asked_z[j, a])
+                z = ix(vp_asked_z[j, a])
                 d_open[j, z] = tb_stop_u[uj, z] - front_j if (valid_j and rear_j <= tb_target_u[uj, z]) else np.nan
             vf = max(w_v[b, j], c_v_floor)
             v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
@@ -423,7 +424,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 continue
             # i's values as locals: the loops below store to arrays, after which numba (LLVM) would
             # load them again (an array may alias any other)
-            ri = _ix(route[i])
+            ri = ix(route[i])
             front_i = front[i]
             dl_i = d_lead[i]
             v_i = w_v[b, i]
@@ -448,14 +449,14 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             n_q = tb_n_route_zones[ri]
             d_first = BIG
             for q in range(n_q):
-                z = _ix(tb_route_zones[ri, q])
+                z = ix(tb_route_zones[ri, q])
                 d_hold = tb_own_hold[ri, z] - front_i
                 d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front_i)
             led = has_lead and dl_i < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= dl_i * pf_i
             for q in range(n_q):
                 if led and y_i:
                     break
-                z = _ix(tb_route_zones[ri, q])
+                z = ix(tb_route_zones[ri, q])
                 i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
                 d_stop_i = i_stop - front_i
                 d_hold = tb_own_hold[ri, z] - front_i
@@ -471,11 +472,11 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                     t_reach = _reach(v_i, d_stop_i, vp_a_reach[i])
                     tt = t_reach + t_need
                     for e in range(vp_ent_lo[i, q] if valid_i else 0, vp_ent_hi[i, q] if valid_i else 0):
-                        j = _ix(vp_ent_j[i, _ix(e)])
+                        j = ix(vp_ent_j[i, ix(e)])
                         d_stop_j = d_open[j, z]
                         if not d_stop_j == d_stop_j:
                             continue  # j has left the zone: not open
-                        uj = _ix(u[j])
+                        uj = ix(u[j])
                         if man_nc[m, i, j] or not tb_conflict_u[ri, uj, z]:
                             continue  # no conflict (or j on i's NC list)
                         if d_stop_j <= 0:  # j is inside
@@ -492,7 +493,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                         v_j = w_v[b, j]
                         if cav_i:
                             # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
-                            acc = _earliest(d_stop_j, v_j, c_a_reach_cav, tb_v_cap[_ix(route[j])]) >= tt
+                            acc = _earliest(d_stop_j, v_j, c_a_reach_cav, tb_v_cap[ix(route[j])]) >= tt
                         else:
                             acc = _accepts(d_stop_j * pf_i, v_judge[j], t_reach, t_need)
                         if not acc:
@@ -516,7 +517,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                             # logged where the decision can change the step: unless another halt line
                             # here or nearer and another cause of waiting decide the same already
                             if watched and not (dl_other and (stop or vmin_i <= d_line)):
-                                e_w = _ix(watch_entry[b, i, z])
+                                e_w = ix(watch_entry[b, i, z])
                                 watch_thr[e_w, k] = thr
                                 watch_halt[e_w, k] = thr < tm
                             if thr < tm:
@@ -529,8 +530,8 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 elif not led and v_i < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
                     # standing at the entry: wait for a vehicle in the zone that moves or is further in
                     for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
-                        j = _ix(vp_ent_j[i, e])
-                        uj = _ix(u[j])
+                        j = ix(vp_ent_j[i, e])
+                        uj = ix(u[j])
                         if valid_i and w_valid[b, j] and tb_conflict_u[ri, uj, z] and not man_nc[m, i, j]:
                             d_stop_j = tb_stop_u[uj, z] - front[j]
                             inside = d_stop_j <= 0 and rear[j] <= tb_target_u[uj, z]
@@ -548,7 +549,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         # (per group: a run's breaker never waits for another run's vehicles)
         g_best, g_wait, g_any = work.g_best, work.g_wait, work.g_any
         for i in range(n):
-            g = _ix(vp_group[i])
+            g = ix(vp_group[i])
             g_best[g] = -1
             g_wait[g] = -1.0
             g_any[g] = False
@@ -559,13 +560,13 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             w_t_wait[b, i] = t_wait_i
             stuck_i = stuck[i] and waiting
             stuck[i] = stuck_i
-            g = _ix(vp_group[i])
+            g = ix(vp_group[i])
             g_any[g] = g_any[g] or w_release[b, i]
             if stuck_i and t_wait_i > g_wait[g]:
                 g_wait[g] = t_wait_i
                 g_best[g] = i
         for i in range(n):
-            g = _ix(vp_group[i])
+            g = ix(vp_group[i])
             kbest = g_best[g]
             if kbest == i and not g_any[g] and g_wait[g] > c_deadlock_wait:
                 w_release[b, kbest] = True  # the longest wait; ties: the lowest slot
@@ -573,20 +574,20 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 w_n_deadlocks[b, kbest] += 1
         # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
         n_buf = w_a_buf.shape[1]
-        row = _ix(k % n_buf)
+        row = ix(k % n_buf)
         da = c_jerk_max * c_dt
         m_grid = tb_grid_vmax.shape[1]
         for i in range(n):
-            ri = _ix(route[i])
+            ri = ix(route[i])
             s0_i = vp_s0[i]
             dl_i = d_lead[i]
             g_line = d_halt[i] + (s0_i - vp_stop_margin[i])
             g_lead = dl_i * pf[b, i]
             use_line = g_line < g_lead
             gap = g_line if use_line else g_lead
-            vl = 0.0 if (use_line or not dl_i < 0.5 * BIG) else w_v[b, _ix(jl[i])]
+            vl = 0.0 if (use_line or not dl_i < 0.5 * BIG) else w_v[b, ix(jl[i])]
             gi = min(max(np.rint(w_s[b, i] / tb_ds), 0.0), m_grid - 1.0)
-            v0 = vp_speed_factor[i] * tb_grid_vmax[ri, _ix(int(gi))]
+            v0 = vp_speed_factor[i] * tb_grid_vmax[ri, ix(int(gi))]
             own = not vp_external[i] or vp_known[i]  # an unknown external slot's own command is not computed
             w_a_buf[b, row, i] = _idm(w_v[b, i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], s0_i, vp_b_max[i]) if own else 0.0
         for i in range(n):
@@ -598,7 +599,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 x = min(max(w_a_buf[b, row, i], a_i - da), a_i + da)
                 ai = min(max(x, -c_b_max_cav), c_a_max_cav)
             else:
-                ai = w_a_buf[b, _ix((k - vp_lag[i]) % n_buf), i]
+                ai = w_a_buf[b, ix((k - vp_lag[i]) % n_buf), i]
             ai = ai * (1.0 if valid_i else 0.0)
             w_a[b, i] = ai
             d_s, vn = _ballistic(w_v[b, i], ai, c_dt)
@@ -613,9 +614,9 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         for i in range(n):
             if w_release[b, i]:
                 past_all = True
-                ri = _ix(route[i])
+                ri = ix(route[i])
                 for q in range(tb_n_route_zones[ri]):
-                    if not (w_s[b, i] + hl[i] >= tb_own_stop[ri, _ix(tb_route_zones[ri, q])]):
+                    if not (w_s[b, i] + hl[i] >= tb_own_stop[ri, ix(tb_route_zones[ri, q])]):
                         past_all = False
                 w_release[b, i] = (not past_all) and (t < w_release_until[b, i]) and w_valid[b, i]
         for i in range(n):

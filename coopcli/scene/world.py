@@ -65,7 +65,9 @@ class HDVValues:
 
 def neighbours(tb: StepTables, route: np.ndarray) -> tuple[np.ndarray, ...]:
     """The step's neighbour lists of vehicles on `route` (N,): lead_j, lead_q, lead_n, ent_j, ent_lo, ent_hi,
-    asked_z, asked_n (see VehicleParams): who can lead whom (shared paths) and who can conflict with whom where.
+    asked_z, asked_n (see VehicleParams; lead_q (N, L): the stretch of lead_j's route on i's path, which
+    `vehicle_params` turns into lead_lo / lead_hi / lead_off): who can lead whom (shared paths) and who can
+    conflict with whom where.
     They depend on the map and the routes only: cached per (map tables, routes); read-only use."""
     key = (id(tb), route.tobytes())
     hit = _NEIGHBOURS.get(key)
@@ -133,7 +135,7 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
 
     route = np.ascontiguousarray(route, dtype=np.intp)
     hl = 0.5 * np.asarray(length, dtype=np.float64)
-    # the leader search's bounds per (i, e), as the step computed them per step (same operations)
+    # the leader search's bounds per (i, e) (the step computed them every step; same operations, same bits)
     r_i, r_j = route[:, None], route[lead_j]
     lead_lo = np.ascontiguousarray(tb.sh_lo[r_i, r_j, lead_q] - hl[lead_j])
     lead_hi = np.ascontiguousarray(tb.sh_hi[r_i, r_j, lead_q] + hl[lead_j])
@@ -147,12 +149,14 @@ def vehicle_params(cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.nda
         a_reach=pick(cp.a_reach, hdv.a_reach), lag=np.where(cav, 0, lag).astype(np.intp),
         s_leave=np.ascontiguousarray(s_leave, dtype=np.float64),
         known=~ext if known is None else np.ascontiguousarray(known, dtype=bool), external=ext,
-        lead_j=lead_j, lead_q=lead_q, lead_n=lead_n, lead_lo=lead_lo, lead_hi=lead_hi, lead_off=lead_off, ent_j=ent_j, ent_lo=ent_lo, ent_hi=ent_hi, asked_z=asked_z, asked_n=asked_n,
+        lead_j=lead_j, lead_n=lead_n, lead_lo=lead_lo, lead_hi=lead_hi, lead_off=lead_off, ent_j=ent_j, ent_lo=ent_lo,
+        ent_hi=ent_hi, asked_z=asked_z, asked_n=asked_n,
         group=np.zeros(n, dtype=np.intp))
 
 
 _SLOT_LISTS = ("lead_j", "ent_j")  # neighbour lists that hold slots (shifted to the run's slots)
-_PADDED = ("lead_j", "lead_q", "lead_lo", "lead_hi", "lead_off", "ent_j", "asked_z")  # (N, width) lists whose width differs between runs
+# (N, width) lists whose width differs between runs
+_PADDED = ("lead_j", "lead_lo", "lead_hi", "lead_off", "ent_j", "asked_z")
 
 
 def batched_params(vps: Sequence[VehicleParams]) -> VehicleParams:
