@@ -57,6 +57,14 @@ _ballistic = njit(cache=True, inline="always")(ballistic)
 _can_stop = njit(cache=True, inline="always")(can_stop)
 
 
+@njit(cache=True, inline="always")
+def ix(x):
+    """x (an int >= 0) as an unsigned index: numba then skips the negative-index wraparound it adds to
+    every signed index it cannot prove >= 0 (those read from tables), ~10 % of a step's work. Only for
+    indexing: unsigned and signed ints mix to floats in numba's arithmetic."""
+    return np.uintp(x)
+
+
 class VehicleParams(NamedTuple):
     """Per-slot parameters (N,): route (int, the one driven), hl / length [m] half and full length,
     cav (bool), IDM a, b [m/s^2], T [s], s0 [m], b_max [m/s^2] (IDM's braking clip), stop_margin [m],
@@ -66,8 +74,10 @@ class VehicleParams(NamedTuple):
     deadlock breaker (False for the HDVs SUMO drives), external (bool): driven from outside, it applies
     `World.a_ext` instead of its own command (perception and integration as for an HDV; unless known,
     its decisions and own command are not computed: they count for nobody, a_buf holds 0).
-    Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j, lead_q (N, L) the
-    vehicles that can lead i and the stretch of their route on i's path (first lead_n[i]);
+    Neighbour lists (from the routes: who can matter at all, `neighbours`): lead_j (N, L) the vehicles
+    that can lead i (first lead_n[i]), one entry per stretch of their route on i's path, with lead_lo,
+    lead_hi, lead_off (N, L) [m]: j = lead_j[i, e] is on that stretch while lead_lo <= s_j <= lead_hi
+    (half lengths included), at s_j + lead_off on i's route (`StepTables.sh_*` of the pair);
     ent_j (N, E) the vehicles that can conflict with i, in the zones of i's route in route order:
     those of its q-th zone are ent_j[i, ent_lo[i, q]:ent_hi[i, q]] (ascending); asked_z (N, A) the
     zones in which some vehicle's entries read j (first asked_n[j]). group (N,) int: the run a slot
@@ -93,8 +103,10 @@ class VehicleParams(NamedTuple):
     known: np.ndarray
     external: np.ndarray
     lead_j: np.ndarray
-    lead_q: np.ndarray
     lead_n: np.ndarray
+    lead_lo: np.ndarray
+    lead_hi: np.ndarray
+    lead_off: np.ndarray
     ent_j: np.ndarray
     ent_lo: np.ndarray
     ent_hi: np.ndarray
@@ -341,9 +353,6 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     tb_prio_u = tb.prio_u
     tb_region_set = tb.region_set
     tb_route_zones = tb.route_zones
-    tb_sh_hi = tb.sh_hi
-    tb_sh_lo = tb.sh_lo
-    tb_sh_off = tb.sh_off
     tb_stop_u = tb.stop_u
     tb_target_u = tb.target_u
     tb_v_cap = tb.v_cap
@@ -364,7 +373,9 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     vp_lag = vp.lag
     vp_lead_j = vp.lead_j
     vp_lead_n = vp.lead_n
-    vp_lead_q = vp.lead_q
+    vp_lead_lo = vp.lead_lo
+    vp_lead_hi = vp.lead_hi
+    vp_lead_off = vp.lead_off
     vp_length = vp.length
     vp_route = vp.route
     vp_s0 = vp.s0
@@ -379,8 +390,8 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     front, rear, d_lead, v_judge, d_halt = work.front, work.rear, work.d_lead, work.v_judge, work.d_halt
     d_open, jl, u, stuck, yields = work.d_open, work.jl, work.u, work.stuck, work.yields
     for wb in range(b_n):
-        b = worlds[wb]
-        m = mrow[b]  # the world's maneuver row
+        b = ix(worlds[wb])
+        m = ix(mrow[b])  # the world's maneuver row
         for i in range(n):
             front[i] = w_s[b, i] + hl[i]
             rear[i] = w_s[b, i] - hl[i]
@@ -391,18 +402,19 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         for i in range(n):
             best = BIG
             bj = 0
-            ri = route[i]
-            for e in range(vp_lead_n[i]):  # ascending j: the first minimum as over all vehicles
-                j = vp_lead_j[i, e]
-                rj = route[j]
-                q = vp_lead_q[i, e]  # the stretch of j's route on i's path
-                if w_valid[b, i] and w_valid[b, j] and (tb_sh_lo[ri, rj, q] - hl[j] <= w_s[b, j]) and (w_s[b, j] <= tb_sh_hi[ri, rj, q] + hl[j]):
-                    pos = w_s[b, j] + tb_sh_off[ri, rj, q]
-                    if pos > w_s[b, i]:
-                        g = pos - w_s[b, i] - hl[i] - hl[j]
+            s_i = w_s[b, i]
+            hl_i = hl[i]
+            for e in range(vp_lead_n[i] if w_valid[b, i] else 0):  # ascending j: the first minimum as over all vehicles
+                j_e = vp_lead_j[i, e]
+                j = ix(j_e)
+                s_j = w_s[b, j]
+                if w_valid[b, j] and (vp_lead_lo[i, e] <= s_j) and (s_j <= vp_lead_hi[i, e]):
+                    pos = s_j + vp_lead_off[i, e]
+                    if pos > s_i:
+                        g = pos - s_i - hl_i - hl[j]
                         if g < best:
                             best = g
-                            bj = j
+                            bj = j_e
             d_lead[i] = best
             jl[i] = bj
             w_lead[b, i] = bj if best < 0.5 * BIG else -1
@@ -412,11 +424,13 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         any_cav = False
         for j in range(n):
             any_cav = any_cav or vp_cav[j]
-            uj = tb_region_set[route[j], w_region[b, j]]
-            u[j] = uj
+            u_j = tb_region_set[ix(route[j]), ix(w_region[b, j])]
+            u[j] = u_j
+            uj = ix(u_j)
+            front_j, rear_j, valid_j = front[j], rear[j], w_valid[b, j]
             for a in range(vp_asked_n[j]):
-                z = vp_asked_z[j, a]
-                d_open[j, z] = tb_stop_u[uj, z] - front[j] if (w_valid[b, j] and rear[j] <= tb_target_u[uj, z]) else np.nan
+                z = ix(vp_asked_z[j, a])
+                d_open[j, z] = tb_stop_u[uj, z] - front_j if (valid_j and rear_j <= tb_target_u[uj, z]) else np.nan
             vf = max(w_v[b, j], c_v_floor)
             v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
         # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
@@ -425,91 +439,102 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             if vp_external[i] and not vp_known[i]:
                 d_halt[i] = BIG  # its decisions count for nobody and it applies a_ext: not computed
                 continue
-            ri = route[i]
-            has_lead = d_lead[i] < 0.5 * BIG
-            rear_lead = front[i] + d_lead[i]
+            # i's values as locals: the loops below store to arrays, after which numba (LLVM) would
+            # load them again (an array may alias any other)
+            ri = ix(route[i])
+            front_i = front[i]
+            dl_i = d_lead[i]
+            v_i = w_v[b, i]
+            cav_i = vp_cav[i]
+            rel_i = w_release[b, i]
+            valid_i = w_valid[b, i]
+            pf_i = pf[b, i]
+            moving = v_i >= V_STAND
+            has_lead = dl_i < 0.5 * BIG
+            rear_lead = front_i + dl_i
             vmin_i = BIG
             dl_stand = False
             dl_other = False
-            if vp_cav[i] or c_impatience == 0.0:
+            y_i = False  # i halts for a vehicle it yields to
+            if cav_i or c_impatience == 0.0:
                 tc_i = vp_t_c[i]
             else:  # impatience: the critical gap shrinks while waiting, down to t_f (simulation.hdv)
                 tc_i = max(vp_t_c[i] - c_impatience * w_t_wait[b, i], min(vp_t_f[i], vp_t_c[i]))
             # led: the leader is nearer than every halt line i can get, for IDM (g_lead <= g_line below)
             # and for the deadlock breaker (d_halt > d_lead): then of i's decisions only whether it yields
             # to someone counts, and the search stops at the first refusal
+            n_q = tb_n_route_zones[ri]
             d_first = BIG
-            for q in range(tb_n_route_zones[ri]):
-                z = tb_route_zones[ri, q]
-                d_hold = tb_own_hold[ri, z] - front[i]
-                d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front[i])
-            led = has_lead and d_lead[i] < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= d_lead[i] * pf[b, i]
-            for q in range(tb_n_route_zones[ri]):
-                if led and yields[i]:
+            for q in range(n_q):
+                z = ix(tb_route_zones[ri, q])
+                d_hold = tb_own_hold[ri, z] - front_i
+                d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front_i)
+            led = has_lead and dl_i < d_first and d_first + (vp_s0[i] - vp_stop_margin[i]) >= dl_i * pf_i
+            for q in range(n_q):
+                if led and y_i:
                     break
-                z = tb_route_zones[ri, q]
+                z = ix(tb_route_zones[ri, q])
                 i_stop, i_target = tb_own_stop[ri, z], tb_own_target[ri, z]
-                d_stop_i = i_stop - front[i]
-                d_hold = tb_own_hold[ri, z] - front[i]
+                d_stop_i = i_stop - front_i
+                d_hold = tb_own_hold[ri, z] - front_i
                 d_line = d_hold if d_hold > 0 else d_stop_i
-                moving = w_v[b, i] >= V_STAND
-                if moving and yields[i] and vmin_i <= d_line:
+                if moving and y_i and vmin_i <= d_line:
                     continue  # it yields and halts no farther already: the zone changes nothing (the breaker counts standing vehicles only)
                 before = d_stop_i > 0
                 stop = False
                 if before:
                     fu = has_lead and (rear_lead <= i_target) and (rear_lead >= i_stop - vp_length[i])
                     t_need = vp_t_f[i] if fu else tc_i
-                    t_reach = -1.0  # computed when the first vehicle with right of way asks for it (a sqrt)
-                    tt = 0.0
-                    for e in range(vp_ent_lo[i, q] if w_valid[b, i] else 0, vp_ent_hi[i, q] if w_valid[b, i] else 0):
-                        j = vp_ent_j[i, e]
+                    # (computed before the entries need it: its sqrt then overlaps their loads)
+                    t_reach = _reach(v_i, d_stop_i, vp_a_reach[i])
+                    tt = t_reach + t_need
+                    for e in range(vp_ent_lo[i, q] if valid_i else 0, vp_ent_hi[i, q] if valid_i else 0):
+                        j = ix(vp_ent_j[i, ix(e)])
                         d_stop_j = d_open[j, z]
                         if not d_stop_j == d_stop_j:
                             continue  # j has left the zone: not open
-                        if man_nc[m, i, j] or not tb_conflict_u[ri, u[j], z]:
+                        uj = ix(u[j])
+                        if man_nc[m, i, j] or not tb_conflict_u[ri, uj, z]:
                             continue  # no conflict (or j on i's NC list)
                         if d_stop_j <= 0:  # j is inside
                             stop = True
                             dl_other = True
                             continue
-                        if w_release[b, j] and not w_release[b, i]:
+                        if w_release[b, j] and not rel_i:
                             stop = True  # everyone in conflict with the breaker's pick waits for it (no gap)
                             dl_other = True
                             continue
-                        rule = (tb_prio_u[ri, u[j], z] and not man_priority[m, i, j]) or man_priority[m, j, i]
+                        rule = (tb_prio_u[ri, uj, z] and not man_priority[m, i, j]) or man_priority[m, j, i]
                         if not rule:
                             continue
-                        if t_reach < 0.0:
-                            t_reach = _reach(w_v[b, i], d_stop_i, vp_a_reach[i])
-                            tt = t_reach + t_need
-                        if vp_cav[i]:
+                        v_j = w_v[b, j]
+                        if cav_i:
                             # CAVs assume a prioritized vehicle may accelerate at a_reach from now (a standing one too)
-                            acc = _earliest(d_stop_j, w_v[b, j], c_a_reach_cav, tb_v_cap[route[j]]) >= tt
+                            acc = _earliest(d_stop_j, v_j, c_a_reach_cav, tb_v_cap[ix(route[j])]) >= tt
                         else:
-                            acc = _accepts(d_stop_j * pf[b, i], v_judge[j], t_reach, t_need)
+                            acc = _accepts(d_stop_j * pf_i, v_judge[j], t_reach, t_need)
                         if not acc:
-                            if w_v[b, j] < V_STAND or (w_yields[b, j] and _can_stop(w_v[b, j], d_stop_j, vp_b[j])):
-                                if w_release[b, i]:
+                            if v_j < V_STAND or (w_yields[b, j] and _can_stop(v_j, d_stop_j, vp_b[j])):
+                                if rel_i:
                                     continue  # deadlock breaker: i goes, waiting vehicles wait
                                 dl_stand = True
                             else:
                                 dl_other = True
                             stop = True
-                            yields[i] = True
+                            y_i = True
                             if led or moving:
                                 break  # the zone's other entries change nothing any more
                     # a t_min halt of a moving CAV that halts here or nearer already changes nothing
-                    if not led and any_cav and vp_cav[i] and not (moving and (stop or vmin_i <= d_line)):
+                    if not led and any_cav and cav_i and not (moving and (stop or vmin_i <= d_line)):
                         tm = man_t_min[m, i, z]
                         watched = watch_on and watch_watched[b, i, z]
                         # the earliest arrival is >= 0: the sqrt only where a t_min can bind (t < t_min) or is watched
                         if watched or t < tm:
-                            thr = t + _earliest(d_stop_i, w_v[b, i], c_a_max_cav, tb_v_cap[ri])
+                            thr = t + _earliest(d_stop_i, v_i, c_a_max_cav, tb_v_cap[ri])
                             # logged where the decision can change the step: unless another halt line
                             # here or nearer and another cause of waiting decide the same already
                             if watched and not (dl_other and (stop or vmin_i <= d_line)):
-                                e_w = watch_entry[b, i, z]
+                                e_w = ix(watch_entry[b, i, z])
                                 watch_thr[e_w, k] = thr
                                 watch_halt[e_w, k] = thr < tm
                             if thr < tm:
@@ -519,13 +544,14 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                                     watch_lo[b, i, z] = max(watch_lo[b, i, z], thr)
                             elif watched:
                                 watch_hi[b, i, z] = min(watch_hi[b, i, z], thr)
-                elif not led and w_v[b, i] < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
+                elif not led and v_i < V_STAND and d_stop_i >= -ENTRY_SLACK and rear[i] <= i_target:
                     # standing at the entry: wait for a vehicle in the zone that moves or is further in
                     for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
-                        j = vp_ent_j[i, e]
-                        if w_valid[b, i] and w_valid[b, j] and tb_conflict_u[ri, u[j], z] and not man_nc[m, i, j]:
-                            d_stop_j = tb_stop_u[u[j], z] - front[j]
-                            inside = d_stop_j <= 0 and rear[j] <= tb_target_u[u[j], z]
+                        j = ix(vp_ent_j[i, e])
+                        uj = ix(u[j])
+                        if valid_i and w_valid[b, j] and tb_conflict_u[ri, uj, z] and not man_nc[m, i, j]:
+                            d_stop_j = tb_stop_u[uj, z] - front[j]
+                            inside = d_stop_j <= 0 and rear[j] <= tb_target_u[uj, z]
                             if inside and (w_v[b, j] >= V_STAND or d_stop_j < d_stop_i):
                                 stop = True
                                 dl_other = True
@@ -533,27 +559,31 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                     vmin_i = d_line
             d_halt[i] = vmin_i
             stuck[i] = dl_stand and not dl_other
+            yields[i] = y_i
         for i in range(n):
             yields[i] = yields[i] and vp_known[i]
         # --- deadlock breaker: standing at its halt line only for standing vehicles it yields to
         # (per group: a run's breaker never waits for another run's vehicles)
         g_best, g_wait, g_any = work.g_best, work.g_wait, work.g_any
         for i in range(n):
-            g = vp_group[i]
+            g = ix(vp_group[i])
             g_best[g] = -1
             g_wait[g] = -1.0
             g_any[g] = False
         for i in range(n):
-            waiting = w_valid[b, i] and w_v[b, i] < V_STAND and d_halt[i] <= c_deadlock_line and d_halt[i] <= d_lead[i] and yields[i]
-            w_t_wait[b, i] = w_t_wait[b, i] + c_dt if waiting else 0.0
-            stuck[i] = stuck[i] and waiting
-            g = vp_group[i]
+            d_halt_i = d_halt[i]
+            waiting = w_valid[b, i] and w_v[b, i] < V_STAND and d_halt_i <= c_deadlock_line and d_halt_i <= d_lead[i] and yields[i]
+            t_wait_i = w_t_wait[b, i] + c_dt if waiting else 0.0
+            w_t_wait[b, i] = t_wait_i
+            stuck_i = stuck[i] and waiting
+            stuck[i] = stuck_i
+            g = ix(vp_group[i])
             g_any[g] = g_any[g] or w_release[b, i]
-            if stuck[i] and w_t_wait[b, i] > g_wait[g]:
-                g_wait[g] = w_t_wait[b, i]
+            if stuck_i and t_wait_i > g_wait[g]:
+                g_wait[g] = t_wait_i
                 g_best[g] = i
         for i in range(n):
-            g = vp_group[i]
+            g = ix(vp_group[i])
             kbest = g_best[g]
             if kbest == i and not g_any[g] and g_wait[g] > c_deadlock_wait:
                 w_release[b, kbest] = True  # the longest wait; ties: the lowest slot
@@ -561,34 +591,38 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 w_n_deadlocks[b, kbest] += 1
         # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
         n_buf = w_a_buf.shape[1]
-        row = k % n_buf
+        row = ix(k % n_buf)
         da = c_jerk_max * c_dt
+        m_grid = tb_grid_vmax.shape[1]
         for i in range(n):
-            ri = route[i]
-            g_line = d_halt[i] + (vp_s0[i] - vp_stop_margin[i])
-            g_lead = d_lead[i] * pf[b, i]
+            ri = ix(route[i])
+            s0_i = vp_s0[i]
+            dl_i = d_lead[i]
+            g_line = d_halt[i] + (s0_i - vp_stop_margin[i])
+            g_lead = dl_i * pf[b, i]
             use_line = g_line < g_lead
             gap = g_line if use_line else g_lead
-            vl = 0.0 if (use_line or not d_lead[i] < 0.5 * BIG) else w_v[b, jl[i]]
-            m_grid = tb_grid_vmax.shape[1]
+            vl = 0.0 if (use_line or not dl_i < 0.5 * BIG) else w_v[b, ix(jl[i])]
             gi = min(max(np.rint(w_s[b, i] / tb_ds), 0.0), m_grid - 1.0)
-            v0 = vp_speed_factor[i] * tb_grid_vmax[ri, int(gi)]
+            v0 = vp_speed_factor[i] * tb_grid_vmax[ri, ix(int(gi))]
             own = not vp_external[i] or vp_known[i]  # an unknown external slot's own command is not computed
-            w_a_buf[b, row, i] = _idm(w_v[b, i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], vp_s0[i], vp_b_max[i]) if own else 0.0
+            w_a_buf[b, row, i] = _idm(w_v[b, i], v0, gap, vl, vp_a[i], vp_b[i], vp_T[i], s0_i, vp_b_max[i]) if own else 0.0
         for i in range(n):
+            valid_i = w_valid[b, i]
             if vp_external[i]:
                 ai = w_a_ext[b, i]
             elif vp_cav[i]:
-                x = min(max(w_a_buf[b, row, i], w_a[b, i] - da), w_a[b, i] + da)
+                a_i = w_a[b, i]
+                x = min(max(w_a_buf[b, row, i], a_i - da), a_i + da)
                 ai = min(max(x, -c_b_max_cav), c_a_max_cav)
             else:
-                ai = w_a_buf[b, (k - vp_lag[i]) % n_buf, i]
-            ai = ai * (1.0 if w_valid[b, i] else 0.0)
+                ai = w_a_buf[b, ix((k - vp_lag[i]) % n_buf), i]
+            ai = ai * (1.0 if valid_i else 0.0)
             w_a[b, i] = ai
             d_s, vn = _ballistic(w_v[b, i], ai, c_dt)
             sn = w_s[b, i] + d_s
             w_t_slow[b, i] = w_t_slow[b, i] + c_dt if vn < c_slow_speed else 0.0
-            if w_valid[b, i]:
+            if valid_i:
                 w_s[b, i] = sn
                 w_v[b, i] = vn
             else:
@@ -597,8 +631,9 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         for i in range(n):
             if w_release[b, i]:
                 past_all = True
-                for q in range(tb_n_route_zones[route[i]]):
-                    if not (w_s[b, i] + hl[i] >= tb_own_stop[route[i], tb_route_zones[route[i], q]]):
+                ri = ix(route[i])
+                for q in range(tb_n_route_zones[ri]):
+                    if not (w_s[b, i] + hl[i] >= tb_own_stop[ri, ix(tb_route_zones[ri, q])]):
                         past_all = False
                 w_release[b, i] = (not past_all) and (t < w_release_until[b, i]) and w_valid[b, i]
         for i in range(n):
