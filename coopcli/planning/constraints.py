@@ -19,11 +19,8 @@ def conflicting_cavs(idx: SceneIndex, st: SceneState) -> np.ndarray:
 
 
 def nc_lists(idx: SceneIndex, st: SceneState) -> np.ndarray:
-    """nc[i, j] (N, N) bool: CAV j is on CAV i's NC list (no conflict in any zone both have ahead)."""
-    cav = st.valid & st.is_cav
-    pair = cav[:, None] & cav[None, :]
-    np.fill_diagonal(pair, False)
-    return pair & ~conflicting_cavs(idx, st)
+    """nc[i, j] (N, N) bool, read-only: CAV j is on CAV i's NC list (no conflict in any zone both have ahead)."""
+    return scene_pairs(idx, st).nc
 
 
 def constraints_of(idx: SceneIndex, st: SceneState, priority: np.ndarray, pred: Prediction, b: int,

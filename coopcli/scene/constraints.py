@@ -22,7 +22,8 @@ class ScenePairs:
     left it (rear past the target line); conflicting (N, N) bool: live anywhere. zone (N, N, Kp) int
     the zone of that k-th conflict (idx.rp_zone of the routes); target_i / stop_j (N, N, Kp) [m] i's
     target line and j's stop line there (idx.rp_target_a / rp_stop_b). cz (N, N, Z) bool: the true
-    routes of CAVs i and j conflict in zone z (the map's conflict, wherever the vehicles are)."""
+    routes of CAVs i and j conflict in zone z (the map's conflict, wherever the vehicles are).
+    nc (N, N) bool: CAVs i != j that conflict nowhere ahead (the NC lists)."""
 
     live: np.ndarray
     conflicting: np.ndarray
@@ -30,6 +31,7 @@ class ScenePairs:
     target_i: np.ndarray
     stop_j: np.ndarray
     cz: np.ndarray
+    nc: np.ndarray
 
 
 def scene_pairs(idx: SceneIndex, st: SceneState) -> ScenePairs:
@@ -58,6 +60,46 @@ _PAIRS: dict[tuple, tuple[SceneIndex, ScenePairs]] = {}
 
 
 def _scene_pairs(idx: SceneIndex, st: SceneState) -> ScenePairs:
+    """`ScenePairs` compiled (`_scene_pairs_numpy`: the reference; a planner cycle's NC lists are
+    mostly this, and a cycle of a scene of 10 pays ~15 small array calls for it in numpy)."""
+    tables = idx.derived("_pair_rows_by_route_pair", lambda: _by_route_pair(idx))
+    rear = st.s - 0.5 * st.length
+    out = ScenePairs(*_scene_pairs_jit(np.ascontiguousarray(st.route, dtype=np.intp), rear, st.valid & st.is_cav,
+                                       idx.n_routes, *tables))
+    for a in vars(out).values():
+        a.flags.writeable = False
+    return out
+
+
+@njit(cache=True)
+def _scene_pairs_jit(route, rear, cav, n_r, valid, target_a, target_b, zone, stop_b, conflict):
+    n, kp, n_z = len(route), valid.shape[1], conflict.shape[1]
+    live = np.zeros((n, n, kp), dtype=np.bool_)
+    conflicting = np.zeros((n, n), dtype=np.bool_)
+    zone_o = np.empty((n, n, kp), dtype=zone.dtype)
+    target_i = np.empty((n, n, kp), dtype=target_a.dtype)
+    stop_j = np.empty((n, n, kp), dtype=stop_b.dtype)
+    cz = np.zeros((n, n, n_z), dtype=np.bool_)
+    nc = np.zeros((n, n), dtype=np.bool_)
+    for i in range(n):
+        for j in range(n):
+            rr = route[i] * n_r + route[j]
+            both = cav[i] and cav[j]
+            for k in range(kp):
+                zone_o[i, j, k] = zone[rr, k]
+                target_i[i, j, k] = target_a[rr, k]
+                stop_j[i, j, k] = stop_b[rr, k]
+                if both and i != j and valid[rr, k] and rear[i] <= target_a[rr, k] and rear[j] <= target_b[rr, k]:
+                    live[i, j, k] = True
+                    conflicting[i, j] = True
+            if both:
+                for z in range(n_z):
+                    cz[i, j, z] = conflict[rr, z]
+                nc[i, j] = i != j and not conflicting[i, j]
+    return live, conflicting, zone_o, target_i, stop_j, cz, nc
+
+
+def _scene_pairs_numpy(idx: SceneIndex, st: SceneState) -> ScenePairs:
     n = st.n
     cav = st.valid & st.is_cav
     valid, target_a, target_b, zone, stop_b, conflict = idx.derived("_pair_rows_by_route_pair",
@@ -75,9 +117,10 @@ def _scene_pairs(idx: SceneIndex, st: SceneState) -> ScenePairs:
     pair = cav[:, None] & cav[None, :] & ~np.eye(n, dtype=bool)
     live = live & pair[..., None]
     cz = of_pairs(conflict) & cav[:, None, None] & cav[None, :, None]
-    out = ScenePairs(live=live, conflicting=live.any(axis=-1), zone=of_pairs(zone), target_i=target_i,
-                     stop_j=of_pairs(stop_b), cz=cz)
-    for a in (out.live, out.conflicting, out.zone, out.target_i, out.stop_j, out.cz):
+    conflicting = live.any(axis=-1)
+    out = ScenePairs(live=live, conflicting=conflicting, zone=of_pairs(zone), target_i=target_i,
+                     stop_j=of_pairs(stop_b), cz=cz, nc=pair & ~conflicting)
+    for a in vars(out).values():
         a.flags.writeable = False
     return out
 

@@ -1,0 +1,33 @@
+"""The CAV pair tables of a scene (`scene.constraints.scene_pairs`): the compiled build equals its numpy reference."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+
+from coopcli.scene.constraints import ScenePairs, _scene_pairs, _scene_pairs_numpy
+from coopcli.scene.index import build_scene_index
+from tests.prediction import scenes as S
+from tests.prediction.random_scenes import random_state
+
+
+@pytest.mark.parametrize("name", ["main-road", "t-junction", "roundabout-4", "right-before-left", "narrowing"])
+def test_compiled_pair_tables_equal_the_numpy_reference(name):
+    m = S.shipped(name)
+    idx = build_scene_index(m)
+    rng = np.random.default_rng(11)
+    conflicts = 0
+    for _ in range(10):
+        st = random_state(m, idx, rng, int(rng.integers(2, 11)))
+        # some vehicles past a zone's target line and some slots empty, as in the simulator
+        st.s[rng.uniform(size=st.n) < 0.2] += 30.0
+        st.valid[rng.uniform(size=st.n) < 0.15] = False
+        a, b = _scene_pairs(idx, st), _scene_pairs_numpy(idx, st)
+        for f in fields(ScenePairs):
+            x, y = getattr(a, f.name), getattr(b, f.name)
+            assert x.dtype == y.dtype and x.shape == y.shape, f.name
+            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), f.name
+        conflicts += int(b.live.any())
+    assert conflicts >= 2  # the scenes hold conflicting CAV pairs, not only empty tables
