@@ -33,7 +33,7 @@ def simulate_cmd(
     jobs: Annotated[int, jobs_option()] = DEFAULT_JOBS,
     backend: Annotated[Backend, typer.Option(help="loky (this machine) | dask | ray")] = Backend.loky,
     address: Annotated[Optional[str], typer.Option(help="dask scheduler / ray cluster address (with --backend dask|ray)")] = None,
-    batch: Annotated[Optional[int], typer.Option(min=1, help="runs of one map a worker steps together (the same results; 1: one run at a time; default 8, experiments.spec.BATCH)")] = None,
+    batch: Annotated[Optional[int], typer.Option(min=1, help="runs of one map a worker steps together (the same results; 1: one run at a time; default 16, experiments.spec.BATCH)")] = None,
     realtime: Annotated[bool, typer.Option("--realtime", help="real-time planning: a cycle over the 200 ms wall-clock budget keeps the maneuver in force (enters the run id)")] = False,
     fallback: Annotated[Optional[Fallback], typer.Option(help="with --realtime: what an OPT overrun sends: keep (previous maneuver) | heur (HEUR's set)")] = None,
     log_plans: Annotated[Optional[Path], typer.Option(help="write the planner's maneuvers to FILE (one file per run: FILE.<run id> for sweeps)")] = None,

@@ -20,10 +20,11 @@ from typing import Any
 
 from coopcli.experiments.errors import SweepError
 
-# Runs of one map a worker steps together by default (`runner.execute_batch`): 8 already pays the
-# simulation loop's Python cost once for all of them, and keeps batches small enough to share the
-# workers evenly and to lose little when a sweep is killed.
-BATCH = 8
+# Runs of one map a worker steps together by default (`runner.execute_batch`): the simulation loop's
+# Python cost and the single-set predictions are paid once for all of them. The paper preset at scale
+# 0.1 on 2 workers: 402.5 s at 8, 345.4 s at 16, 347.1 s at 32 (the same metrics); 16 keeps batches
+# small enough to share the workers evenly and to lose little when a sweep is killed.
+BATCH = 16
 
 DEFAULT_PLANNERS = ("none", "nc", "fifo")
 DEFAULT_CAV_SHARES = tuple(round(0.1 * i, 10) for i in range(11))  # 0 %, 10 %, ..., 100 % as in the paper
