@@ -5,8 +5,8 @@
 `simulate_runs` steps `--runs` runs of one map together (issue 19 item 1). Its planners that predict
 either plan run by run (`joined=False`) or side by side, the asks of one set each of a round rolled out
 together (`planning.together`; the plans are the same, tests/planning/test_together.py). For each batch
-(fifo, heur, opt, and a mix of the three; 10 vehicles; CAV shares 0.3 / 0.6 / 1.0 x seeds 0, 1, 2 in
-that order, the first `--runs`) the CPU time of the whole batched simulation on ONE core (re-executed
+(fifo, heur, opt, and a mix of the three; 10 vehicles; seeds 0, 1, 2 x CAV shares 0.3 / 0.6 / 1.0 x
+the batch's planners in that order, the first `--runs`) the CPU time of the whole batched simulation on ONE core (re-executed
 under `taskset -c 0` when taskset exists), best of `--reps`, both ways alternating. A 2 s batch warms up
 the kernels first.
 
@@ -33,7 +33,7 @@ BATCHES = {"fifo": ("fifo",), "heur": ("heur",), "opt": ("opt",), "mix": ("fifo"
 def specs_of(planners: tuple[str, ...], runs: int) -> list:
     from coopcli.simulation.simulate import RunSpec
 
-    every = [RunSpec(p, share, seed) for share in (0.3, 0.6, 1.0) for seed in (0, 1, 2) for p in planners]
+    every = [RunSpec(p, share, seed) for seed in (0, 1, 2) for share in (0.3, 0.6, 1.0) for p in planners]
     return every[:runs]
 
 
