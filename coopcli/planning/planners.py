@@ -21,7 +21,7 @@ from coopcli.planning.constraints import (
 from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem
 from coopcli.prediction.cost import predicted_stops, time_loss
 from coopcli.prediction.joined import PredictCall, predict_joined
-from coopcli.prediction.rollout import Prediction, predict
+from coopcli.prediction.rollout import Prediction
 from coopcli.scene.state import SceneState
 from coopcli.scene.world import t_min_table
 
@@ -151,12 +151,7 @@ def predict_sets(problem: PlanningProblem, sets: np.ndarray, cfg: PlannerConfig,
     state with NC lists filled; default: computed), with the previous plan applied first."""
     if st is None:
         st = replace(problem.state, nc=nc_lists(problem.index, problem.state))
-    ask = Ask(problem, sets, cfg, st)
-    c = _call(ask)
-    pred = predict(problem.index, st, sets, problem.driver, horizon=cfg.horizon, dt=cfg.dt,
-                   keep_previous_for=cfg.keep_previous_for, previous_set=c.previous_set, previous_order=c.previous_order,
-                   previous_t_min=c.previous_t_min, previous_nc=c.previous_nc, world=problem.world)
-    return _checked(ask, pred)
+    return predict_asks([Ask(problem, sets, cfg, st)])[0]
 
 
 def predict_asks(asks: Sequence[Ask]) -> list[Prediction]:
