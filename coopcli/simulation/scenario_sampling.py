@@ -57,8 +57,14 @@ class SimScenario:
 
 def first_stop(idx: SceneIndex) -> np.ndarray:
     """(R,) [m]: stop line of each route's first zone (its scene entry border where it has none)."""
+    return idx.derived("first_stop", lambda: _first_stop(idx))
+
+
+def _first_stop(idx: SceneIndex) -> np.ndarray:
     st = np.where(idx.rz_valid, idx.rz_stop, np.inf).min(axis=1)
-    return np.where(np.isfinite(st), st, 0.5 * idx.length)
+    out = np.where(np.isfinite(st), st, 0.5 * idx.length)
+    out.flags.writeable = False  # shared by every caller of the index
+    return out
 
 
 def gap_ok(idx: SceneIndex, r: int, s: float, v: float, hl: float, routes: np.ndarray, ss: np.ndarray,
