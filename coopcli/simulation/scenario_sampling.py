@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopcli.compiled import njit
 from coopcli.geometry.rectangles import overlap
 from coopcli.scene.index import SceneIndex
 from coopcli.simulation.hdv import HDVDraw, HDVParams, draw_hdv
@@ -70,7 +71,36 @@ def _first_stop(idx: SceneIndex) -> np.ndarray:
 def gap_ok(idx: SceneIndex, r: int, s: float, v: float, hl: float, routes: np.ndarray, ss: np.ndarray,
            vs: np.ndarray, hls: np.ndarray, s0: float = SPAWN_S0, headway: float = SPAWN_HEADWAY) -> bool:
     """A vehicle on route r at centre s with speed v keeps s0 + headway * v to the vehicle ahead and
-    the vehicle behind keeps s0 + headway * its speed, on every shared path (others: arrays (K,))."""
+    the vehicle behind keeps s0 + headway * its speed, on every shared path (others: arrays (K,)).
+    Compiled (the simulator asks for every waiting slot in every step); `gap_ok_numpy` is the reference."""
+    if len(routes) == 0:
+        return True
+    return not _gap_bad(idx.sh_valid[r], idx.sh_lo[r], idx.sh_hi[r], idx.sh_off[r], float(s), float(v), float(hl),
+                        np.asarray(routes, dtype=np.intp), np.asarray(ss, dtype=np.float64),
+                        np.asarray(vs, dtype=np.float64), np.asarray(hls, dtype=np.float64), float(s0), float(headway))
+
+
+@njit(cache=True)
+def _gap_bad(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, off: np.ndarray, s: float, v: float, hl: float,
+             routes: np.ndarray, ss: np.ndarray, vs: np.ndarray, hls: np.ndarray, s0: float, headway: float) -> bool:
+    """Some other vehicle k is too close (`gap_ok_numpy`'s test, element by element); valid, lo, hi, off
+    (R, S): route r's rows of the index's shared stretches (`on_shared`)."""
+    need_ahead = s0 + headway * v
+    for k in range(routes.shape[0]):
+        rb = routes[k]
+        for q in range(valid.shape[1]):
+            if not (valid[rb, q] and lo[rb, q] - hls[k] <= ss[k] and ss[k] <= hi[rb, q] + hls[k]):
+                continue
+            d = (ss[k] + off[rb, q]) - s
+            bumper = abs(d) - hl - hls[k]
+            if (d >= 0 and bumper < need_ahead) or (d < 0 and bumper < s0 + headway * vs[k]):
+                return True
+    return False
+
+
+def gap_ok_numpy(idx: SceneIndex, r: int, s: float, v: float, hl: float, routes: np.ndarray, ss: np.ndarray,
+                 vs: np.ndarray, hls: np.ndarray, s0: float = SPAWN_S0, headway: float = SPAWN_HEADWAY) -> bool:
+    """`gap_ok` in numpy (the reference; `SceneIndex.on_path` carries the others into r's frame)."""
     if len(routes) == 0:
         return True
     on, pos = idx.on_path(r, routes, ss, hls)  # (K, S)
