@@ -76,6 +76,15 @@ def receive_plan(cp: CAVParams, mt: MapTables, man: Maneuver, plan: Plan, trips_
     return Maneuver(priority=(plan.priority & ok_pair)[None], nc=(plan.nc & ok_pair)[None], t_min=tm[None])
 
 
+def _changes_nothing(plan: Plan, man: Maneuver, b: slice) -> bool:
+    """Receiving `plan` leaves the maneuver in force of the slots b (row 0 of man) as it is: the plan
+    has no pair, NC entry or constraint, and nothing is in force (`receive_plan` would accept it, as no
+    pair is taken away, and return the empty maneuver). Planners without CAV pairs (none, or no
+    conflicting CAVs) send such plans every cycle."""
+    return not (len(plan.constraints) or plan.priority.any() or plan.nc.any() or man.priority[0, b, b].any()
+                or man.nc[0, b, b].any()) and bool(np.all(man.t_min[0, b] == -np.inf))
+
+
 def world_model(cfg: SimConfig) -> WorldModel:
     """What the planner must know of the simulated world to predict its CAVs exactly."""
     return WorldModel(cav=cfg.cav, deadlock_wait=cfg.deadlock_wait, deadlock_line=cfg.deadlock_line,
@@ -270,6 +279,7 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
     mrow = np.zeros(1, dtype=np.intp)
     refresh(tb, vp, w, 0, 0, n)
     record(0, 0.0)
+    wm = world_model(cfg)
 
     for step in range(n_steps):
         t = step * dt
@@ -280,7 +290,7 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
                                   cfg.hdv_routes_known)
             problems = [PlanningProblem(index=idx, state=SceneState(**{f: getattr(seen, f)[r.blk] for f in _SLOT_FIELDS},
                                                                     nc=np.zeros((r.sc.n, r.sc.n), dtype=bool)),
-                                        t=t, previous=r.previous, driver=driver, world=world_model(cfg)) for r in runs]
+                                        t=t, previous=r.previous, driver=driver, world=wm) for r in runs]
             # the runs' cycles side by side, their predictions joined (each plan is the one made alone)
             # (realtime: an overrun decides, so every cycle is timed alone)
             plans = plan_together([r.pl for r in runs], problems) if joined and not cfg.realtime and len(runs) > 1 \
@@ -294,6 +304,8 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
             b = r.blk
             while r.pending and r.pending[0][0] <= t + 1e-9:
                 _, plan, trips_then = r.pending.pop(0)
+                if _changes_nothing(plan, man, b):
+                    continue
                 in_force = Maneuver(priority=man.priority[:, b, b], nc=man.nc[:, b, b], t_min=man.t_min[:, b])
                 received = receive_plan(cp, mt, in_force, plan, trips_then, t, trip[b], valid[b], cav[b], route[b], s[b],
                                         v[b], hl[b])
