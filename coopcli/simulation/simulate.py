@@ -215,8 +215,16 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
     s_entry = np.array([r.s_entry for r in scenario.routes])
     s_exit = np.array([r.s_exit for r in scenario.routes])
     route_len = idx.length
-    scs = [sp.sim_scenario if sp.sim_scenario is not None else
-           sample_scenario(idx, route_exits(scenario), sp.seed, cfg.n_vehicles, hp) for sp in specs]
+    drawn: dict[int, SimScenario] = {}  # a seed's scenario, drawn once for all its runs (planners x shares)
+
+    def scenario_of(sp: RunSpec) -> SimScenario:
+        if sp.sim_scenario is not None:
+            return sp.sim_scenario
+        if sp.seed not in drawn:
+            drawn[sp.seed] = sample_scenario(idx, route_exits(scenario), sp.seed, cfg.n_vehicles, hp)
+        return drawn[sp.seed]
+
+    scs = [scenario_of(sp) for sp in specs]
     T1 = n_steps + 1
     n = sum(sc.n for sc in scs)
     glog = RunLog.empty(T1, n, n_z)  # the batch's records; each run's RunLog holds views of its slots
