@@ -5,7 +5,7 @@ from it are its partners' exit times (-> t_next, `scene.constraints.t_min_of_exi
 roll stops stepping world b at sample k once both are known:
 
 - t_next: every partner i of every pair row of b has either left its zone by sample k (rear past
-  the target line: the exit time `exit_times` finds, same samples and interpolation) or surely will
+  the target line: the exit time `passes.settle` finds, same samples and interpolation) or surely will
   not by the last sample (at a_max from now its rear cannot reach the line: a CAV's acceleration is
   clipped to a_max, and ballistic steps cover at most v dt + a_max dt^2 / 2);
 - the next pass: with t_next, some watched t_min decision of the pass is already flipped
@@ -18,7 +18,6 @@ state (a: 0); the next pass overwrites them. The numpy reference rolls every pas
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -39,7 +38,7 @@ class EarlyStop(NamedTuple):
     bool: pass 1 holds some of b's pairs until the partner left (its t_min in force is then not
     man.t_min[b + 1]); world b's t_min entries (j, z) are ent_j / ent_z[ent_off[b]:ent_off[b + 1]],
     entry e's pair rows [row_off[e]:row_off[e + 1]] with the partner's slot row_i, the line row_line
-    [m] and the shift row_shift [m] (-half length) exit_times crosses; t (T+1,) [s] sample times;
+    [m] and the shift row_shift [m] (-half length) the exit times cross; t (T+1,) [s] sample times;
     a_max [m/s^2] the CAVs' acceleration limit. Out: k_stop (B,) the last sample recorded of world b
     (T: the whole pass). Work: row_t (R,) [s] the partner's exit (inf: surely none),
     row_open (R,) not yet known, n_open (B,) rows of b not yet known."""
@@ -61,15 +60,14 @@ class EarlyStop(NamedTuple):
     n_open: np.ndarray
 
 
-def early_stop(on: bool, b_n: int, held: np.ndarray, pos: np.ndarray, ii: np.ndarray, jj: np.ndarray,
-               zz: np.ndarray, line: Callable[[], np.ndarray], shift: np.ndarray, t: np.ndarray, a_max: float,
-               n_t: int, rolled: int | None = None) -> EarlyStop:
-    """The record of a pass of b_n worlds of which it rolls `rolled` (None: all): pos, ii, jj, zz (R,)
-    the world, partner, yielding CAV and zone of its pair rows; line() (N, Z) [m] the target lines of
-    exit_times per vehicle and zone (inf: not on its route; called only for a record that is on),
-    shift (N,) [m]; held (b_n,) bool. Off (on False, or fewer than EARLY_STOP_MIN vehicle slots over
-    the worlds rolled: there the roll costs less than this record): empty tables."""
-    if not on or (b_n if rolled is None else rolled) * len(shift) < EARLY_STOP_MIN or not len(pos):
+def early_stop(on: bool, b_n: int, pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, zz: np.ndarray,
+               line: np.ndarray, shift: np.ndarray, t: np.ndarray, a_max: float, n_t: int) -> EarlyStop:
+    """The record of the passes of b_n worlds, built once for all of them (each pass `clear`s it and
+    switches it on or off, `for_pass`): pos, ii, jj, zz (R,) the world, partner, yielding CAV and zone
+    of the pair rows; line (N, Z) [m] the exit lines (`exact.exit_lines`) per vehicle and zone (inf: not on
+    its route); shift (N,) [m]. Off (on False, no rows, or fewer than EARLY_STOP_MIN vehicle slots
+    over all worlds: no pass would stop early, `for_pass`): empty tables."""
+    if not on or not len(pos) or b_n * len(shift) < EARLY_STOP_MIN:
         e_i, e_f = np.zeros(0, dtype=np.intp), np.zeros(0)
         return EarlyStop(on=False, held=np.zeros(b_n, dtype=bool), ent_off=np.zeros(b_n + 1, dtype=np.intp),
                          ent_j=e_i, ent_z=e_i, row_off=np.zeros(1, dtype=np.intp), row_i=e_i, row_line=e_f,
@@ -85,12 +83,31 @@ def early_stop(on: bool, b_n: int, held: np.ndarray, pos: np.ndarray, ii: np.nda
     row_off = np.append(ent, len(key)).astype(np.intp)
     ent_off = np.searchsorted(pos[ent], np.arange(b_n + 1)).astype(np.intp)
     n_open = np.bincount(pos, minlength=b_n).astype(np.intp)
-    return EarlyStop(on=on, held=np.ascontiguousarray(held, dtype=bool), ent_off=ent_off,
+    return EarlyStop(on=on, held=np.zeros(b_n, dtype=bool), ent_off=ent_off,
                      ent_j=jj[ent].astype(np.intp), ent_z=zz[ent].astype(np.intp), row_off=row_off,
-                     row_i=ii.astype(np.intp), row_line=np.ascontiguousarray(line()[ii, zz], dtype=np.float64),
+                     row_i=ii.astype(np.intp), row_line=np.ascontiguousarray(line[ii, zz], dtype=np.float64),
                      row_shift=np.ascontiguousarray(shift[ii], dtype=np.float64), t=np.ascontiguousarray(t, dtype=np.float64),
                      a_max=float(a_max), k_stop=np.full(b_n, n_t, dtype=np.intp), row_t=np.full(len(key), np.inf),
                      row_open=np.ones(len(key), dtype=bool), n_open=n_open)
+
+
+def for_pass(es: EarlyStop, last: bool, rolled: int, n: int, n_rows: int) -> EarlyStop:
+    """es as the record of a pass that rolls `rolled` worlds of n slots with n_rows pair rows: off for
+    the last pass, without rows, or below EARLY_STOP_MIN vehicle slots (there the roll costs less than
+    the record's bookkeeping)."""
+    on = es.on and not last and rolled * n >= EARLY_STOP_MIN and n_rows > 0
+    return es if on == es.on else es._replace(on=on)
+
+
+@njit(cache=True, inline="always")
+def clear(es: EarlyStop, held: np.ndarray) -> None:
+    """es as before any pass: no exit known, nothing stopped (k_stop: the last sample), held (B,) bool."""
+    es.k_stop[:] = es.t.shape[0] - 1
+    es.row_t[:] = np.inf
+    es.row_open[:] = True
+    for b in range(len(es.n_open)):
+        es.n_open[b] = es.row_off[es.ent_off[b + 1]] - es.row_off[es.ent_off[b]]
+        es.held[b] = held[b]
 
 
 @njit(cache=True, inline="always")

@@ -40,15 +40,16 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver, DriverModel
 from coopcli.prediction import rollout_numba
-from coopcli.prediction.early_stop import EarlyStop, early_stop, freeze, next_pass_certain, track_exits
+from coopcli.prediction import passes
+from coopcli.prediction.early_stop import EarlyStop, early_stop, for_pass, freeze, next_pass_certain, track_exits
 from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, commands
 from coopcli.scene.cav import CAVParams
-from coopcli.scene.constraints import pair_rows, t_min_of_exits
+from coopcli.scene.constraints import pair_rows
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions, build_interactions
 from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
-from coopcli.prediction.restart import Marks, is_mark, marks, resume, restart_steps, rewind, take
+from coopcli.prediction.restart import Marks, is_mark, marks, resume, take
 from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, ix, new_work, new_world,
                                no_watch, refresh_groups, refresh_regions, share_world, step_worlds)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
@@ -367,17 +368,14 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     a0 = np.where(cav, state.a, 0.0).astype(np.float64)
     nc = state.nc if prev_nc is None else np.asarray(prev_nc, dtype=bool)
     tm_prev = np.full((n, n_z), -np.inf) if prev_t_min is None else np.asarray(prev_t_min, dtype=np.float64)
-    bb, ii, jj, _, zz = pair_rows(idx, state, cand)
+    bb, ii, jj, _, zz = pair_rows(idx, state, cand)  # by world (bb ascending)
+    row_off = np.searchsorted(bb, np.arange(b_n + 1)).astype(np.intp)
     run = roll if compiled else roll_numpy
     hl = 0.5 * state.length
+    shift = -hl.astype(np.float64)
     t = np.arange(n_t + 1) * dt
-    lines_once: list[np.ndarray] = []
-
-    def lines() -> np.ndarray:  # exit_times' lines, built for the first pass that may stop early
-        if not lines_once:
-            lines_once.append(exit_lines(idx, route, valid, n_z))
-        return lines_once[0]
-
+    line = exit_lines(idx, route, valid, n_z)
+    settle = passes.settle if compiled else passes.settle_numpy
     # the records of every pass: the worlds are the B candidates, each pass rolls (and overwrites) some of them
     s_b, v_b, vm_b = (np.empty((b_n, n, n_t + 1)) for _ in range(3))
     a_b = np.empty((b_n, n, n_t))
@@ -395,42 +393,26 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
                       halt=np.zeros((int(watched.sum()), n_t), dtype=bool))
     mk = marks(compiled and max_passes > 1, b_n, n, n_keep, n_t)
     k_last = np.full(b_n, n_t, dtype=np.intp)  # the last sample each candidate's last pass recorded
+    w = new_world(b_n, s0, v0, a0, valid, 1, state.t_slow)  # the worlds of every pass (`passes.begin_pass`)
+    w0: list[World] = []  # their state before a pass, made for the first pass after the first
+    es_all = early_stop(compiled and max_passes > 1, b_n, bb, ii, jj, zz, line, shift, t, consts.a_max_cav, n_t)
+    on = np.empty(b_n, dtype=np.intp)
+    no_dyn = np.zeros((0, 4), dtype=np.intp)
+    not_held = np.zeros(b_n, dtype=bool)
 
-    def one_pass(sel: np.ndarray, start: np.ndarray, t_min: np.ndarray, dyn_rows: np.ndarray, last: bool) -> np.ndarray:
-        """Roll out candidates sel from samples start (len(sel),) (`restart`) with t_min (B, N, Z) and the
-        rows dyn_rows (indices into the pair rows, of candidates in sel) held until the partner has left
-        instead; last: no pass follows (else a candidate whose next pass is certain stops early,
-        `early_stop`). Their samples land in the records (s_b, ...); returns them (T+1, N, len(sel))."""
-        w = new_world(b_n, s0, v0, a0, valid, 1, state.t_slow)
-        man.t_min[1:] = t_min
-        d = dyn_rows
-        dyn = np.empty((len(d), 4), dtype=np.intp)  # rows (maneuver row, i, j, z)
-        dyn[:, 0], dyn[:, 1], dyn[:, 2], dyn[:, 3] = bb[d] + 1, ii[d], jj[d], zz[d]
-        on = np.full(b_n, -1, dtype=np.intp)
-        on[sel] = start
-        rewind(watch, sel, start)
-        mine = on[bb] >= 0  # the pair rows of candidates in sel
-        held_w = np.zeros(b_n, dtype=bool)
-        held_w[dyn[:, 0] - 1] = True
-        es = early_stop(compiled and not last, b_n, held_w, bb[mine], ii[mine], jj[mine], zz[mine], lines, -hl, t,
-                        consts.a_max_cav, n_t, rolled=len(sel))
-        run(tb, vp, consts, w, man, n_keep, n_t, period, np.ascontiguousarray(dyn), lrn, watch, es, on, mk,
-            s_b, v_b, a_b, vm_b)
+    def one_pass(sel: np.ndarray, t_min: np.ndarray, dyn: np.ndarray, held: np.ndarray, restart: bool, last: bool) -> None:
+        """Roll out candidates sel (ascending) with t_min (B, N, Z), the rows dyn (maneuver row, i, j, z)
+        held until the partner has left instead (held (B,): the candidates with such rows); restart:
+        each from the mark where it can first differ from its pass before (`restart`), else from 0;
+        last: no pass follows (else a candidate whose next pass is certain stops early, `early_stop`).
+        Their samples land in the records (s_b, ...)."""
+        if restart and not w0:
+            w0.append(new_world(1, s0, v0, a0, valid, 1, state.t_slow))
+        n_rows = passes.begin_pass(w, w0[0] if w0 else w, bool(w0), man, t_min, on, sel, restart and mk.on, watch, mk.k0,
+                                   mk.every, k_last, es_all, held, row_off)
+        es = for_pass(es_all, last, len(sel), n, n_rows)
+        run(tb, vp, consts, w, man, n_keep, n_t, period, dyn, lrn, watch, es, on, mk, s_b, v_b, a_b, vm_b)
         k_last[sel] = es.k_stop[sel]
-        return (s_b if len(sel) == b_n else s_b[sel]).transpose(2, 1, 0)  # (all: a view, no copy)
-
-    def same_rollout(sel: np.ndarray, t_new: np.ndarray) -> np.ndarray:
-        """(len(sel),) bool: t_new (B, N, Z) gives every t_min decision of sel's pass just rolled (watch) as it
-        was, so a pass with it would roll out exactly the same (compiled only: the numpy step records nothing)."""
-        if not watch.on:
-            return np.zeros(len(sel), dtype=bool)
-        lo, hi, tn = watch.lo[sel], watch.hi[sel], t_new[sel]
-        ok = ((lo == -np.inf) | (tn > lo)) & (tn <= hi)
-        return np.all(ok | ~watched[sel], axis=(1, 2))
-
-    def exits(s_tnb: np.ndarray) -> np.ndarray:
-        """(B', N, Z) [s] predicted exit times (rear past the target line; inf: not in the horizon)."""
-        return exit_times(idx, route, valid, hl, s_tnb, t, n_z)
 
     # first guess: where a yielding CAV keeps exactly its partners of the previous set in a zone, the
     # t_min it honours now (the previous prediction's exit times); elsewhere held until the partner left
@@ -438,36 +420,26 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     key = (bb * n + jj) * n_z + zz
     fresh = np.zeros(b_n * n * n_z, dtype=bool)
     fresh[key[~same]] = True
-    dyn_rows = np.nonzero(fresh[key])[0]
+    d = np.nonzero(fresh[key])[0]
+    dyn = np.empty((len(d), 4), dtype=np.intp)  # rows (maneuver row, i, j, z)
+    dyn[:, 0], dyn[:, 1], dyn[:, 2], dyn[:, 3] = bb[d] + 1, ii[d], jj[d], zz[d]
     t_in = np.full((b_n, n, n_z), -np.inf)
     guess = ~fresh[key]
     t_in[bb[guess], jj[guess], zz[guess]] = tm_prev[jj[guess], zz[guess]]
-    everyone = np.arange(b_n)
-    s_all = one_pass(everyone, np.zeros(b_n, dtype=np.intp), t_in, dyn_rows, max_passes <= 1)
-    t_used = t_in.copy()
-    t_next = t_min_of_exits(bb, ii, jj, zz, exits(s_all), b_n, n, n_z)
     held = np.zeros(b_n, dtype=bool)
-    held[bb[dyn_rows]] = True
-    # a candidate whose decisions t_next leaves as they were is done: the next pass would roll out the
-    # same and find the same exits (it converged, with t_next as the t_min used)
-    done = same_rollout(everyone, t_next) if max_passes > 1 else np.zeros(b_n, dtype=bool)
-    t_used[done] = t_next[done]
-    todo = everyone[~done & (held | np.any(t_next != t_in, axis=(1, 2)))]
-    t_in = t_next
+    held[bb[d]] = True
+    everyone = np.arange(b_n)
+    one_pass(everyone, t_in, dyn, held, False, max_passes <= 1)
+    # t_in becomes the t_next of each candidate's pass, t_used the t_min it used (a candidate whose
+    # decisions t_next leaves as they were is done: the next pass would roll out the same and find the
+    # same exits; it converged, with t_next as the t_min used)
+    t_used = np.empty_like(t_in)
+    todo = settle(s_b, everyone, line, shift, t, row_off, ii, jj, zz, watch, max_passes > 1, held, t_in, t_used)
     for p in range(2, max_passes + 1):
         if not len(todo):
             break
-        start = restart_steps(watch, mk, t_in, todo, k_last)
-        s_k = one_pass(todo, start, t_in, np.zeros(0, dtype=np.intp), p >= max_passes)
-        t_used[todo] = t_in[todo]
-        e = np.full((b_n, n, n_z), np.inf)
-        e[todo] = exits(s_k)
-        t_next = t_min_of_exits(bb, ii, jj, zz, e, b_n, n, n_z)
-        done = same_rollout(todo, t_next) if p < max_passes else np.zeros(len(todo), dtype=bool)
-        t_used[todo[done]] = t_next[todo[done]]
-        changed = todo[~done & np.any(t_next[todo] != t_in[todo], axis=(1, 2))]
-        t_in[todo] = t_next[todo]
-        todo = changed
+        one_pass(todo, t_in, no_dyn, not_held, True, p >= max_passes)
+        todo = settle(s_b, todo, line, shift, t, row_off, ii, jj, zz, watch, p < max_passes, not_held, t_in, t_used)
     # (T(+1), N, B), the layout of `predict`, as views of the (B, N, T(+1)) records (Prediction's)
     s_o, v_o, a_o, vm_o = (x.transpose(2, 1, 0) for x in (s_b, v_b, a_b, vm_b))
     return s_o, v_o, vm_o, a_o, t_used
@@ -531,24 +503,10 @@ def _learned_record(idx: SceneIndex, state: SceneState, inter: Interactions, dri
 
 
 def exit_lines(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, n_z: int) -> np.ndarray:
-    """(N, Z) [m] the line each vehicle's rear crosses in `exit_times` per zone (inf: none)."""
+    """(N, Z) [m] the line each vehicle's rear passes to leave each zone of its route: the next value
+    past the target line (inf: not on its route), for the exit times of the fixed point (`passes.settle`)."""
     zr_valid = idx.rz_valid[route] & valid[:, None]
     out = np.full((len(route), max(n_z, 1)), np.inf)
-    ii = np.nonzero(zr_valid)[0]  # as exit_times scatters
-    out[ii, idx.rz_zone[route][zr_valid]] = np.nextafter(idx.rz_target[route].astype(np.float64), np.inf)[zr_valid]
-    return out
-
-
-def exit_times(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, hl: np.ndarray, s_tnb: np.ndarray,
-               t: np.ndarray, n_z: int) -> np.ndarray:
-    """(B, N, Z) [s] when each vehicle's rear passes each zone's target line, s_tnb (T+1, N, B)
-    (interpolated; 0 if already past at t = 0, inf if not within the horizon or not on its route)."""
-    from coopcli.prediction.rollout import _crossings
-
-    _, t_out, _ = _crossings(np.nextafter(idx.rz_target[route].astype(s_tnb.dtype), np.inf), s_tnb, t, -hl)
-    zr_valid = idx.rz_valid[route] & valid[:, None]
-    zid = idx.rz_zone[route]
-    out = np.full((s_tnb.shape[2], len(route), max(n_z, 1)), np.inf)
     ii = np.nonzero(zr_valid)[0]  # the vehicle of each valid (vehicle, zone) entry, row-major
-    out[:, ii, zid[zr_valid]] = t_out[:, zr_valid]
+    out[ii, idx.rz_zone[route][zr_valid]] = np.nextafter(idx.rz_target[route].astype(np.float64), np.inf)[zr_valid]
     return out

@@ -109,18 +109,12 @@ def resume(mk: Marks, w: World, gone: np.ndarray, gone_v: np.ndarray, b: int, k:
         w.n_deadlocks[b, i] = mk.n_deadlocks[c, b, i]
 
 
-def restart_steps(watch: TMinWatch, mk: Marks, t_new: np.ndarray, worlds: np.ndarray, k_last: np.ndarray) -> np.ndarray:
-    """(len(worlds),) the sample each of worlds starts its next pass at with t_new (B, N, Z) [s]: the
-    last mark at or before its first step whose logged t_min decision flips (none: k_last (B,), the
-    last sample its pass recorded); 0 before the first mark or without marks."""
-    if not (watch.on and mk.on):
-        return np.zeros(len(worlds), dtype=np.intp)
-    return _restart_steps(watch, mk.k0, mk.every, t_new, np.asarray(worlds, dtype=np.intp), k_last)
-
-
 @njit(cache=True)
-def _restart_steps(watch: TMinWatch, k0: int, every: int, t_new: np.ndarray, worlds: np.ndarray,
-                   k_last: np.ndarray) -> np.ndarray:
+def restart_steps(watch: TMinWatch, k0: int, every: int, t_new: np.ndarray, worlds: np.ndarray,
+                  k_last: np.ndarray) -> np.ndarray:
+    """(len(worlds),) the sample each of worlds starts its next pass at with t_new (B, N, Z) [s]: the
+    last mark (k0, k0 + every, ...) at or before its first step whose logged t_min decision flips
+    (none: k_last (B,), the last sample its pass recorded); 0 before the first mark."""
     out = np.zeros(len(worlds), dtype=np.intp)
     n, n_z = watch.entry.shape[1], watch.entry.shape[2]
     for q in range(len(worlds)):
@@ -140,15 +134,10 @@ def _restart_steps(watch: TMinWatch, k0: int, every: int, t_new: np.ndarray, wor
     return out
 
 
+@njit(cache=True)
 def rewind(watch: TMinWatch, worlds: np.ndarray, start: np.ndarray) -> None:
     """The watch of worlds as a pass starting them at start (len(worlds),) holds it: the decisions
     logged before start kept, lo / hi theirs, the rest of the log cleared."""
-    if watch.on:
-        _rewind(watch, np.asarray(worlds, dtype=np.intp), np.asarray(start, dtype=np.intp))
-
-
-@njit(cache=True)
-def _rewind(watch: TMinWatch, worlds: np.ndarray, start: np.ndarray) -> None:
     n, n_z, n_t = watch.entry.shape[1], watch.entry.shape[2], watch.thr.shape[1]
     for q in range(len(worlds)):
         b = worlds[q]
