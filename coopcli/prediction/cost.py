@@ -10,6 +10,7 @@ integrated with the trapezoidal rule on the rollout's time grid.
 from __future__ import annotations
 
 import numpy as np
+from coopcli.compiled import njit
 
 T_SLOW_SCALE = 10.0  # [s] w = 1 + t_slow / T_SLOW_SCALE
 SWITCH_COST = 1.0  # [s] per ordered pair of the new order that is not in the previous one
@@ -22,11 +23,69 @@ def weights(t_slow: np.ndarray) -> np.ndarray:
 
 
 def time_loss(v: np.ndarray, v_max: np.ndarray, w: np.ndarray, dt: float, valid: np.ndarray | None = None) -> np.ndarray:
-    """(B,) [s]: v, v_max (B, N, T+1) [m/s] on the time grid of step dt [s]; w (N,); valid (N,)."""
-    loss = np.clip(1.0 - v / np.maximum(v_max, 0.1), 0.0, None)
-    integral = dt * (loss.sum(axis=-1) - 0.5 * (loss[..., 0] + loss[..., -1]))
+    """(B,) [s]: v, v_max (B, N, T+1) [m/s] on the time grid of step dt [s]; w (N,); valid (N,).
+    C-contiguous float64 records: the integrals compiled (`loss_integrals`), else `loss_integrals_numpy`."""
+    fast = all(x.dtype == np.float64 and x.flags.c_contiguous and x.ndim == 3 for x in (v, v_max))
+    integral = (loss_integrals if fast and v.shape == v_max.shape else loss_integrals_numpy)(v, v_max, float(dt))
     ww = w if valid is None else np.where(valid, w, 0.0)
     return integral @ ww
+
+
+def loss_integrals_numpy(v: np.ndarray, v_max: np.ndarray, dt: float) -> np.ndarray:
+    """(B, N) [s] the integral of each vehicle's loss (the module docstring) in numpy (the reference)."""
+    loss = np.clip(1.0 - v / np.maximum(v_max, 0.1), 0.0, None)
+    return dt * (loss.sum(axis=-1) - 0.5 * (loss[..., 0] + loss[..., -1]))
+
+
+@njit(cache=True)
+def loss_integrals(v: np.ndarray, v_max: np.ndarray, dt: float) -> np.ndarray:
+    """`loss_integrals_numpy` of C-contiguous float64 (B, N, T+1) records in one pass, bit for bit: the
+    same operations, and the sum over the samples in numpy's pairwise order (`_pairwise_sum`)."""
+    b_n, n, n_t1 = v.shape
+    out = np.empty((b_n, n))
+    loss = np.empty(n_t1)
+    for b in range(b_n):
+        for i in range(n):
+            for k in range(n_t1):
+                m = v_max[b, i, k]
+                m = m if (m >= 0.1 or m != m) else 0.1  # np.maximum (NaN propagates)
+                x = 1.0 - v[b, i, k] / m
+                loss[k] = x if (x >= 0.0 or x != x) else 0.0  # np.clip(x, 0, None)
+            out[b, i] = dt * (_pairwise_sum(loss, 0, n_t1) - 0.5 * (loss[0] + loss[n_t1 - 1]))
+    return out
+
+
+@njit(cache=True)
+def _pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """sum(a[lo:lo + n]) added in the order of numpy's float64 add.reduce over a contiguous axis
+    (numpy/_core/src/umath/loops_utils.h.src, pairwise_sum: 8 partial sums per block of <= 128)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        while i < n - n % 8:
+            r0 += a[lo + i]
+            r1 += a[lo + i + 1]
+            r2 += a[lo + i + 2]
+            r3 += a[lo + i + 3]
+            r4 += a[lo + i + 4]
+            r5 += a[lo + i + 5]
+            r6 += a[lo + i + 6]
+            r7 += a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[lo + i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
 
 
 def switching_cost(order: np.ndarray, previous_order: np.ndarray | None) -> np.ndarray:
