@@ -31,6 +31,22 @@ def time_loss(v: np.ndarray, v_max: np.ndarray, w: np.ndarray, dt: float, valid:
     return integral @ ww
 
 
+def switching_cost(order: np.ndarray, previous_order: np.ndarray | None) -> np.ndarray:
+    """(B,) [s]: 1 s per ordered pair (i, j) in order[b] (B, N, N) missing from previous_order (N, N)."""
+    if previous_order is None:
+        return np.zeros(order.shape[0])
+    return SWITCH_COST * np.sum(order & ~previous_order[None], axis=(1, 2)).astype(float)
+
+
+def predicted_stops(v: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """(B,) number of vehicles whose speed v (B, N, T+1) [m/s] falls below STOP_SPEED at some
+    sample after t = 0 (a vehicle standing at t = 0 counts when it is still standing at the next sample)."""
+    stopped = np.any(v[..., 1:] < STOP_SPEED, axis=-1)  # (B, N)
+    if valid is not None:
+        stopped = stopped & np.asarray(valid, dtype=bool)[None]
+    return stopped.sum(axis=-1).astype(float)
+
+
 def loss_integrals_numpy(v: np.ndarray, v_max: np.ndarray, dt: float) -> np.ndarray:
     """(B, N) [s] the integral of each vehicle's loss (the module docstring) in numpy (the reference)."""
     loss = np.clip(1.0 - v / np.maximum(v_max, 0.1), 0.0, None)
@@ -58,47 +74,58 @@ def loss_integrals(v: np.ndarray, v_max: np.ndarray, dt: float) -> np.ndarray:
 @njit(cache=True)
 def _pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
     """sum(a[lo:lo + n]) added in the order of numpy's float64 add.reduce over a contiguous axis
-    (numpy/_core/src/umath/loops_utils.h.src, pairwise_sum: 8 partial sums per block of <= 128)."""
+    (numpy/_core/src/umath/loops_utils.h.src, pairwise_sum: blocks of <= 128 with 8 partial sums,
+    longer runs halved at a multiple of 8 and their sums added). Without recursion: numba's cache
+    does not load a recursive kernel safely."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    # post-order over the halving tree: tasks (lo, n) to sum (n > 0) or an addition of the last two sums (n < 0)
+    t_lo, t_n = np.empty(128, dtype=np.intp), np.empty(128, dtype=np.intp)
+    sums = np.empty(64)
+    t_lo[0], t_n[0] = lo, n
+    n_task, n_sum = 1, 0
+    while n_task:
+        n_task -= 1
+        lo_k, n_k = t_lo[n_task], t_n[n_task]
+        if n_k < 0:
+            n_sum -= 1
+            sums[n_sum - 1] = sums[n_sum - 1] + sums[n_sum]
+        elif n_k <= 128:
+            sums[n_sum] = _block_sum(a, lo_k, n_k)
+            n_sum += 1
+        else:
+            n2 = n_k // 2
+            n2 -= n2 % 8
+            t_lo[n_task], t_n[n_task] = 0, -1  # after both halves: left + right
+            t_lo[n_task + 1], t_n[n_task + 1] = lo_k + n2, n_k - n2
+            t_lo[n_task + 2], t_n[n_task + 2] = lo_k, n2  # the left half first
+            n_task += 3
+    return sums[0]
+
+
+@njit(cache=True, inline="always")
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's pairwise sum of a[lo:lo + n], n <= 128 (no halving)."""
     if n < 8:
         res = 0.0
         for i in range(n):
             res += a[lo + i]
         return res
-    if n <= 128:
-        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-        i = 8
-        while i < n - n % 8:
-            r0 += a[lo + i]
-            r1 += a[lo + i + 1]
-            r2 += a[lo + i + 2]
-            r3 += a[lo + i + 3]
-            r4 += a[lo + i + 4]
-            r5 += a[lo + i + 5]
-            r6 += a[lo + i + 6]
-            r7 += a[lo + i + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res += a[lo + i]
-            i += 1
-        return res
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
-
-
-def switching_cost(order: np.ndarray, previous_order: np.ndarray | None) -> np.ndarray:
-    """(B,) [s]: 1 s per ordered pair (i, j) in order[b] (B, N, N) missing from previous_order (N, N)."""
-    if previous_order is None:
-        return np.zeros(order.shape[0])
-    return SWITCH_COST * np.sum(order & ~previous_order[None], axis=(1, 2)).astype(float)
-
-
-def predicted_stops(v: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
-    """(B,) number of vehicles whose speed v (B, N, T+1) [m/s] falls below STOP_SPEED at some
-    sample after t = 0 (a vehicle standing at t = 0 counts when it is still standing at the next sample)."""
-    stopped = np.any(v[..., 1:] < STOP_SPEED, axis=-1)  # (B, N)
-    if valid is not None:
-        stopped = stopped & np.asarray(valid, dtype=bool)[None]
-    return stopped.sum(axis=-1).astype(float)
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res

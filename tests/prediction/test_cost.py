@@ -10,7 +10,7 @@ from coopcli.prediction.cost import loss_integrals, loss_integrals_numpy, time_l
 pytest.importorskip("numba")
 
 
-@pytest.mark.parametrize("n_t1", [1, 2, 7, 8, 9, 61, 128, 129, 301])
+@pytest.mark.parametrize("n_t1", [1, 2, 7, 8, 9, 61, 128, 129, 301, 1000])
 def test_loss_integrals_match_numpy_bit_for_bit(n_t1):
     """Every (B, N) integral equals numpy's (its pairwise sum included) on records with speeds above,
     at and below the limit, limits below the floor of 0.1 m/s and standing vehicles."""
