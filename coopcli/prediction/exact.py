@@ -367,9 +367,12 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     v0 = np.where(valid, state.v, 0.0).astype(np.float64)
     a0 = np.where(cav, state.a, 0.0).astype(np.float64)
     nc = state.nc if prev_nc is None else np.asarray(prev_nc, dtype=bool)
-    tm_prev = np.full((n, n_z), -np.inf) if prev_t_min is None else np.asarray(prev_t_min, dtype=np.float64)
+    tm_prev = np.full((n, n_z), -np.inf) if prev_t_min is None else np.ascontiguousarray(prev_t_min, dtype=np.float64)
     bb, ii, jj, _, zz = pair_rows(idx, state, cand)  # by world (bb ascending)
-    row_off = np.searchsorted(bb, np.arange(b_n + 1)).astype(np.intp)
+    # first guess: where a yielding CAV keeps exactly its partners of the previous set in a zone, the
+    # t_min it honours now (the previous prediction's exit times); elsewhere held until the partner left
+    row_off, watched, entry, lo, hi, thr, halt, t_in, dyn, held = (passes.first_rows if compiled else passes.first_rows_numpy)(
+        bb, ii, jj, zz, np.ascontiguousarray(prev), tm_prev, b_n, n_t)
     run = roll if compiled else roll_numpy
     hl = 0.5 * state.length
     shift = -hl.astype(np.float64)
@@ -384,13 +387,7 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     man.nc[0] = nc
     man.nc[1:] = state.nc
     man.t_min[0] = tm_prev
-    watched = np.zeros((b_n, n, n_z), dtype=bool)
-    watched[bb, jj, zz] = True
-    entry = np.full(watched.shape, -1, dtype=np.intp)
-    entry[watched] = np.arange(int(watched.sum()))
-    watch = TMinWatch(on=compiled, watched=watched, lo=np.full((b_n, n, n_z), -np.inf), hi=np.full((b_n, n, n_z), np.inf),
-                      entry=entry, thr=np.full((int(watched.sum()), n_t), np.nan),
-                      halt=np.zeros((int(watched.sum()), n_t), dtype=bool))
+    watch = TMinWatch(on=compiled, watched=watched, lo=lo, hi=hi, entry=entry, thr=thr, halt=halt)
     mk = marks(compiled and max_passes > 1, b_n, n, n_keep, n_t)
     k_last = np.full(b_n, n_t, dtype=np.intp)  # the last sample each candidate's last pass recorded
     w = new_world(b_n, s0, v0, a0, valid, 1, state.t_slow)  # the worlds of every pass (`passes.begin_pass`)
@@ -414,20 +411,6 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
         run(tb, vp, consts, w, man, n_keep, n_t, period, dyn, lrn, watch, es, on, mk, s_b, v_b, a_b, vm_b)
         k_last[sel] = es.k_stop[sel]
 
-    # first guess: where a yielding CAV keeps exactly its partners of the previous set in a zone, the
-    # t_min it honours now (the previous prediction's exit times); elsewhere held until the partner left
-    same = prev[ii, jj]  # row's pair was in the previous set
-    key = (bb * n + jj) * n_z + zz
-    fresh = np.zeros(b_n * n * n_z, dtype=bool)
-    fresh[key[~same]] = True
-    d = np.nonzero(fresh[key])[0]
-    dyn = np.empty((len(d), 4), dtype=np.intp)  # rows (maneuver row, i, j, z)
-    dyn[:, 0], dyn[:, 1], dyn[:, 2], dyn[:, 3] = bb[d] + 1, ii[d], jj[d], zz[d]
-    t_in = np.full((b_n, n, n_z), -np.inf)
-    guess = ~fresh[key]
-    t_in[bb[guess], jj[guess], zz[guess]] = tm_prev[jj[guess], zz[guess]]
-    held = np.zeros(b_n, dtype=bool)
-    held[bb[d]] = True
     everyone = np.arange(b_n)
     one_pass(everyone, t_in, dyn, held, False, max_passes <= 1)
     # t_in becomes the t_next of each candidate's pass, t_used the t_min it used (a candidate whose

@@ -141,3 +141,80 @@ def settle_numpy(s_b: np.ndarray, sel: np.ndarray, line: np.ndarray, shift: np.n
     nxt = sel[~done & (held[sel] | np.any(t_next[sel] != t_in[sel], axis=(1, 2)))]
     t_in[sel] = t_next[sel]
     return nxt
+
+
+@njit(cache=True)
+def first_rows(bb: np.ndarray, ii: np.ndarray, jj: np.ndarray, zz: np.ndarray, prev: np.ndarray, tm_prev: np.ndarray,
+               b_n: int, n_t: int) -> tuple[np.ndarray, ...]:
+    """The tables of a rollout's passes from its pair rows bb, ii, jj, zz (R,) (by world, `pair_rows`),
+    the previous set prev (N, N) and its t_min tm_prev (N, Z) [s]: row_off (B+1,) world b's rows
+    [row_off[b]:row_off[b + 1]]; the watch's watched (B, N, Z) (an entry per (b, j, z) of a row),
+    entry, lo, hi, thr (E, T), halt as `TMinWatch` before any pass; pass 1's t_in (B, N, Z) (where a
+    yielding CAV keeps exactly its partners of the previous set in a zone, tm_prev; else -inf),
+    dyn (P, 4) the rows (maneuver row, i, j, z) of the other entries (held until the partner left)
+    and held (B,) the worlds with such rows. `first_rows_numpy`: the reference."""
+    n, n_z = tm_prev.shape
+    n_r = len(bb)
+    row_off = np.zeros(b_n + 1, dtype=np.intp)
+    for r in range(n_r):
+        row_off[bb[r] + 1] += 1
+    for b in range(b_n):
+        row_off[b + 1] += row_off[b]
+    watched = np.zeros((b_n, n, n_z), dtype=np.bool_)
+    fresh = np.zeros((b_n, n, n_z), dtype=np.bool_)  # an entry with a pair not in the previous set
+    for r in range(n_r):
+        watched[bb[r], jj[r], zz[r]] = True
+        if not prev[ii[r], jj[r]]:
+            fresh[bb[r], jj[r], zz[r]] = True
+    entry = np.full((b_n, n, n_z), -1, dtype=np.intp)
+    n_e = 0
+    for b in range(b_n):
+        for j in range(n):
+            for z in range(n_z):
+                if watched[b, j, z]:
+                    entry[b, j, z] = n_e
+                    n_e += 1
+    t_in = np.full((b_n, n, n_z), -np.inf)
+    held = np.zeros(b_n, dtype=np.bool_)
+    n_d = 0
+    for r in range(n_r):
+        if fresh[bb[r], jj[r], zz[r]]:
+            n_d += 1
+    dyn = np.empty((n_d, 4), dtype=np.intp)
+    d = 0
+    for r in range(n_r):
+        b, j, z = bb[r], jj[r], zz[r]
+        if fresh[b, j, z]:
+            dyn[d, 0], dyn[d, 1], dyn[d, 2], dyn[d, 3] = b + 1, ii[r], j, z
+            d += 1
+            held[b] = True
+        else:
+            t_in[b, j, z] = tm_prev[j, z]
+    return (row_off, watched, entry, np.full((b_n, n, n_z), -np.inf), np.full((b_n, n, n_z), np.inf),
+            np.full((n_e, n_t), np.nan), np.zeros((n_e, n_t), dtype=np.bool_), t_in, dyn, held)
+
+
+def first_rows_numpy(bb: np.ndarray, ii: np.ndarray, jj: np.ndarray, zz: np.ndarray, prev: np.ndarray,
+                     tm_prev: np.ndarray, b_n: int, n_t: int) -> tuple[np.ndarray, ...]:
+    """`first_rows` as array expressions (the reference)."""
+    n, n_z = tm_prev.shape
+    row_off = np.searchsorted(bb, np.arange(b_n + 1)).astype(np.intp)
+    watched = np.zeros((b_n, n, n_z), dtype=bool)
+    watched[bb, jj, zz] = True
+    entry = np.full(watched.shape, -1, dtype=np.intp)
+    n_e = int(watched.sum())
+    entry[watched] = np.arange(n_e)
+    same = prev[ii, jj]  # row's pair was in the previous set
+    key = (bb * n + jj) * n_z + zz
+    fresh = np.zeros(b_n * n * n_z, dtype=bool)
+    fresh[key[~same]] = True
+    d = np.nonzero(fresh[key])[0]
+    dyn = np.empty((len(d), 4), dtype=np.intp)
+    dyn[:, 0], dyn[:, 1], dyn[:, 2], dyn[:, 3] = bb[d] + 1, ii[d], jj[d], zz[d]
+    t_in = np.full((b_n, n, n_z), -np.inf)
+    guess = ~fresh[key]
+    t_in[bb[guess], jj[guess], zz[guess]] = tm_prev[jj[guess], zz[guess]]
+    held = np.zeros(b_n, dtype=bool)
+    held[bb[d]] = True
+    return (row_off, watched, entry, np.full((b_n, n, n_z), -np.inf), np.full((b_n, n, n_z), np.inf),
+            np.full((n_e, n_t), np.nan), np.zeros((n_e, n_t), dtype=bool), t_in, dyn, held)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from coopcli.prediction.early_stop import early_stop
-from coopcli.prediction.passes import begin_pass, settle, settle_numpy
+from coopcli.prediction.passes import begin_pass, first_rows, first_rows_numpy, settle, settle_numpy
 from coopcli.prediction.restart import marks
 from coopcli.scene.step import Maneuver, TMinWatch, new_world
 
@@ -59,6 +59,27 @@ def test_settle_matches_its_reference(seed, check):
             others = np.setdiff1d(np.arange(b_n), sel)
             assert np.array_equal(ta[others], t_in[others]) and np.all(ua[others] == 7.0)
     assert np.isfinite(ta).any() and not np.array_equal(ta, t_in)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_first_rows_match_their_reference(seed):
+    """The tables before pass 1, compiled and in numpy: rows by world (a world without any), entries
+    with several rows, rows whose pair was in the previous set (their t_min guessed from it) and others
+    (held); and without rows."""
+    rng = np.random.default_rng(seed)
+    b_n, n, n_z, n_t, n_r = 4, 5, 3, 12, 30
+    bb = np.sort(rng.integers(0, b_n, n_r))
+    bb[bb == 1] = 0
+    ii, jj, zz = rng.integers(0, n, n_r), rng.integers(0, n, n_r), rng.integers(0, n_z, n_r)
+    prev = rng.uniform(size=(n, n)) < 0.5
+    tm_prev = np.where(rng.uniform(size=(n, n_z)) < 0.3, -np.inf, rng.uniform(0.0, 5.0, (n, n_z)))
+    for rows in ((bb, ii, jj, zz), tuple(x[:0] for x in (bb, ii, jj, zz))):
+        got = first_rows(*rows, prev, tm_prev, b_n, n_t)
+        want = first_rows_numpy(*rows, prev, tm_prev, b_n, n_t)
+        for g, w in zip(got, want):
+            assert g.dtype == w.dtype and g.shape == w.shape and np.array_equal(g, w, equal_nan=g.dtype.kind == "f")
+        if len(rows[0]):
+            assert len(want[8]) and want[9].any() and np.isfinite(want[7]).any()
 
 
 def test_settle_finds_the_latest_finite_exit_and_who_rolls_again():
