@@ -488,6 +488,25 @@ def _learned_record(idx: SceneIndex, state: SceneState, inter: Interactions, dri
 def exit_lines(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, n_z: int) -> np.ndarray:
     """(N, Z) [m] the line each vehicle's rear passes to leave each zone of its route: the next value
     past the target line (inf: not on its route), for the exit times of the fixed point (`passes.settle`)."""
+    return _exit_lines(idx.rz_valid, idx.rz_zone, idx.rz_target, np.ascontiguousarray(route, dtype=np.intp),
+                       np.ascontiguousarray(valid, dtype=bool), max(n_z, 1))
+
+
+@njit(cache=True)
+def _exit_lines(rz_valid: np.ndarray, rz_zone: np.ndarray, rz_target: np.ndarray, route: np.ndarray, valid: np.ndarray,
+                n_zp: int) -> np.ndarray:
+    out = np.full((len(route), n_zp), np.inf)
+    for i in range(len(route)):
+        if valid[i]:
+            r = route[i]
+            for k in range(rz_valid.shape[1]):  # a zone twice on a route: its last entry's line
+                if rz_valid[r, k]:
+                    out[i, rz_zone[r, k]] = np.nextafter(np.float64(rz_target[r, k]), np.inf)
+    return out
+
+
+def exit_lines_numpy(idx: SceneIndex, route: np.ndarray, valid: np.ndarray, n_z: int) -> np.ndarray:
+    """`exit_lines` as array expressions (the reference)."""
     zr_valid = idx.rz_valid[route] & valid[:, None]
     out = np.full((len(route), max(n_z, 1)), np.inf)
     ii = np.nonzero(zr_valid)[0]  # the vehicle of each valid (vehicle, zone) entry, row-major

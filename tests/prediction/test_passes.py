@@ -155,3 +155,26 @@ def test_begin_pass_resets_the_worlds_and_the_watch_of_the_worlds_it_rolls(monke
     assert np.all(np.isneginf(watch.lo[[0, 2]])) and np.all(watch.lo[1] == 0.0)
     assert np.all(es.k_stop == n_t) and es.row_open.all() and np.isinf(es.row_t).all()
     assert list(es.n_open) == [2, 0, 1] and list(es.held) == [False, True, False]
+
+
+@pytest.mark.parametrize("name", ["crossing", "merge", "roundabout", "same_entry", "bendplatz"])
+def test_exit_lines_match_their_reference(name):
+    """Each vehicle's exit line per zone, compiled and in numpy, on every route of a map (and an
+    invalid slot: no lines)."""
+    from pathlib import Path
+
+    from coopcli.map.scenario_io import load_scenario
+    from coopcli.prediction.exact import exit_lines, exit_lines_numpy
+    from coopcli.scene.index import build_scene_index
+
+    from . import scenes as S
+
+    real = Path(__file__).resolve().parents[2] / "maps" / "real" / "ind" / "bendplatz.json"
+    m = load_scenario(real) if name == "bendplatz" else getattr(S, name)()
+    idx = build_scene_index(m)
+    route = np.arange(idx.n_routes).repeat(2)
+    valid = np.ones(len(route), dtype=bool)
+    valid[1] = False
+    got, want = exit_lines(idx, route, valid, idx.n_zones), exit_lines_numpy(idx, route, valid, idx.n_zones)
+    assert got.shape == want.shape and np.array_equal(got, want)
+    assert np.isinf(got[1]).all() and (np.isfinite(got).any() or idx.n_zones == 0)
