@@ -164,33 +164,41 @@ def _near_samples(x: np.ndarray, y: np.ndarray, ia: np.ndarray, ib: np.ndarray, 
     y_lo, y_hi = np.empty((n, n_k), dtype=y.dtype), np.empty((n, n_k), dtype=y.dtype)
     for i in range(n):
         for k in range(n_k):
-            x_lo[i, k] = x_hi[i, k] = x[i, k * block]
-            y_lo[i, k] = y_hi[i, k] = y[i, k * block]
+            xl = xh = x[i, k * block]
+            yl = yh = y[i, k * block]
             for o in range(1, min(block, n_l - k * block)):
                 xv, yv = x[i, k * block + o], y[i, k * block + o]
-                x_lo[i, k], x_hi[i, k] = min(x_lo[i, k], xv), max(x_hi[i, k], xv)
-                y_lo[i, k], y_hi[i, k] = min(y_lo[i, k], yv), max(y_hi[i, k], yv)
+                xl, xh = min(xl, xv), max(xh, xv)
+                yl, yh = min(yl, yv), max(yh, yv)
+            x_lo[i, k], x_hi[i, k], y_lo[i, k], y_hi[i, k] = xl, xh, yl, yh
+    # the blocks whose boxes come that close, by p then k; then their samples counted and filled in
+    near_p, near_k = np.empty(len(ia) * n_k, dtype=np.intp), np.empty(len(ia) * n_k, dtype=np.intp)
+    n_near = 0
+    for p in range(len(ia)):
+        a, b = ia[p], ib[p]
+        for k in range(n_k):
+            gx = max(x_lo[b, k] - x_hi[a, k], x_lo[a, k] - x_hi[b, k])
+            gy = max(y_lo[b, k] - y_hi[a, k], y_lo[a, k] - y_hi[b, k])
+            # a gap below 0 counts as 0 (gx * 0 keeps the dtype)
+            g2 = (gx * gx if gx > 0 else gx * 0) + (gy * gy if gy > 0 else gy * 0)
+            if g2 <= r2[p]:
+                near_p[n_near], near_k[n_near] = p, k
+                n_near += 1
     count = 0
     for rep in range(2):  # count, then fill
         if rep:
             p_out, l_out = np.empty(count, dtype=np.intp), np.empty(count, dtype=np.intp)
             count = 0
-        for p in range(len(ia)):
+        for q in range(n_near):
+            p, k = near_p[q], near_k[q]
             a, b = ia[p], ib[p]
-            for k in range(n_k):
-                gx = max(x_lo[b, k] - x_hi[a, k], x_lo[a, k] - x_hi[b, k])
-                gy = max(y_lo[b, k] - y_hi[a, k], y_lo[a, k] - y_hi[b, k])
-                # a gap below 0 counts as 0 (gx * 0 keeps the dtype)
-                g2 = (gx * gx if gx > 0 else gx * 0) + (gy * gy if gy > 0 else gy * 0)
-                if not g2 <= r2[p]:
-                    continue
-                for ll in range(k * block, min((k + 1) * block, n_l)):
-                    dx = x[b, ll] - x[a, ll]
-                    dy = y[b, ll] - y[a, ll]
-                    if dx * dx + dy * dy <= r2[p]:
-                        if rep:
-                            p_out[count], l_out[count] = p, ll
-                        count += 1
+            for ll in range(k * block, min((k + 1) * block, n_l)):
+                dx = x[b, ll] - x[a, ll]
+                dy = y[b, ll] - y[a, ll]
+                if dx * dx + dy * dy <= r2[p]:
+                    if rep:
+                        p_out[count], l_out[count] = p, ll
+                    count += 1
     return p_out, l_out
 
 
