@@ -65,8 +65,8 @@ def rejected_sets(idx: SceneIndex, st: SceneState, sets: np.ndarray, pred: Predi
     if previous is not None and previous.any():
         mt = map_tables(idx)
         r = st.route
-        rej |= revokes_commitment(cp, s + hl, s - hl, v, mt.own_stop[r], mt.own_target[r], sp.cz,
-                                  previous & sp.cz.any(axis=-1), sets).any(axis=-1)
+        rej |= revokes_commitment(cp, s + hl, s - hl, v, mt.own_stop[r], mt.own_target[r], sp.cz, previous,
+                                  sets).any(axis=-1)
     return rej
 
 

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -171,6 +172,53 @@ def complete_set(q: np.ndarray, first: np.ndarray) -> np.ndarray:
     return out
 
 
+def _single_changes(ranked: Sequence[Change], conf: np.ndarray, committed: np.ndarray, base: np.ndarray,
+                    reach: np.ndarray, arr: np.ndarray) -> Iterator[Change]:
+    """The single changes of base (N, N) that are candidates, in order: the previous ranking, then by
+    pair in order of the later vehicle's arrival time arr (N,) [s]; per pair in base: reverse it,
+    remove it; per conflicting pair not in it: add it with the earlier-arriving CAV first, then the
+    other way round. Only changes of conflicting, uncommitted pairs that apply to base and close no
+    cycle (reach (N, N): the closure of base)."""
+    conf_l, com_l, base_l, reach_l = conf.tolist(), committed.tolist(), base.tolist(), reach.tolist()
+    alt_l = ((base.astype(np.int64) @ reach.astype(np.int64)) > 0).tolist()  # i reaches j over >= 2 pairs
+
+    def ok(ch: Change) -> bool:
+        kind, i, j = ch
+        if not conf_l[i][j] or com_l[i][j]:
+            return False
+        if kind == ADD:
+            return not (reach_l[j][i] or base_l[i][j] or base_l[j][i])
+        return base_l[i][j] and not (kind == REVERSE and alt_l[i][j])
+
+    yield from filter(ok, ranked)
+    ii, jj = np.nonzero(conf)
+    up = ii < jj
+    iu, ju = ii[up], jj[up]
+    arr_l = arr.tolist()
+    for k in np.argsort(np.maximum(arr[iu], arr[ju]), kind="stable").tolist():
+        i, j = int(iu[k]), int(ju[k])
+        if base_l[j][i]:
+            i, j = j, i
+        if base_l[i][j]:
+            chs: tuple[Change, ...] = ((REVERSE, i, j), (REMOVE, i, j))
+        else:
+            a, b = (i, j) if (arr_l[i], i) <= (arr_l[j], j) else (j, i)
+            chs = ((ADD, a, b), (ADD, b, a))
+        yield from filter(ok, chs)
+
+
+def _changed(base: np.ndarray, chs: Sequence[Change]) -> np.ndarray:
+    """(K, N, N) bool: base (N, N) with each change applied (`apply_change`; every change applies)."""
+    out = np.repeat(base[None], len(chs), axis=0)
+    rows = np.arange(len(chs))
+    kind = [ch[0] for ch in chs]
+    i, j = np.array([ch[1] for ch in chs]), np.array([ch[2] for ch in chs])
+    out[rows, i, j] = np.array([k == ADD for k in kind])
+    rev = np.array([k == REVERSE for k in kind])
+    out[rows[rev], j[rev], i[rev]] = True
+    return out
+
+
 class OptPlanner(PredictingPlanner):
     """Local search around P*_{k-1} (see the module docstring). `urgency`: HEUR's urgency for
     `fallback="heur"` (None: the shipped MLP_urg)."""
@@ -218,35 +266,31 @@ class OptPlanner(PredictingPlanner):
             base = with_committed(base, committed)
             reach = _closure(base)
         cap, prm = self.config.candidate_cap, self.params
-        out: list[np.ndarray] = []
-        changes: list[Change | None] = []
-        seen: dict[bytes, int] = {}  # packed set -> its index
         arr = arrival_times(problem)
         fifo_first = order_by_urgency(problem, -arr, self.config.fifo_window) if prm.complete else None
+        out: list[np.ndarray] = []
+        changes: list[Change | None] = []
+        seen: dict[bytes, int] = {}  # set's bytes -> its index
 
-        any_committed = bool(committed.any())
-
-        def push(p: np.ndarray | None, change: Change | None = None) -> int | None:
-            """Append p (completed, committed pairs in) unless it is there already; its index."""
-            if p is None:
-                return None
+        def push(sets: np.ndarray, chs: Sequence[Change | None]) -> list[int | None]:
+            """Append each set (K, N, N) (completed, committed pairs in) unless it is there already
+            or the cap is reached; the index of each (None: not added)."""
             if prm.complete:
-                p = complete_set(p, fifo_first)
-            if any_committed:
-                p = with_committed(p, committed)
-            key = np.packbits(p).tobytes()
-            if key in seen:
-                return seen[key]
-            if len(out) >= cap:
-                return None
-            seen[key] = len(out)
-            out.append(p)
-            changes.append(change)
-            return len(out) - 1
+                sets = np.stack([complete_set(p, fifo_first) for p in sets])
+            sets = with_committed(sets, committed)
+            at: list[int | None] = []
+            for p, ch in zip(sets, chs):
+                key = p.tobytes()
+                if key not in seen and len(out) < cap:
+                    seen[key] = len(out)
+                    out.append(p)
+                    changes.append(ch)
+                at.append(seen.get(key))
+            return at
 
-        push(base)
-        empty_at = push(np.zeros((n, n), dtype=bool))
-        heur_at = push(self._heur.priority_set(problem)) if self._heur is not None else None
+        heads = [base, np.zeros((n, n), dtype=bool)]
+        if self._heur is not None:
+            heads.append(self._heur.priority_set(problem))
         # combinations of the previous cycle's best single changes
         ranked = self._ranked_changes(problem)
         top = ranked[: prm.combo_top]
@@ -259,39 +303,17 @@ class OptPlanner(PredictingPlanner):
             if q is not None:
                 combos.append(q)
         if combos:
-            for q, bad in zip(combos, has_cycle(np.stack(combos))):
-                if not bad:
-                    push(q)
-        # single changes: the previous ranking first, then by pair (reach: the closure of base)
-        alt = (base.astype(np.int64) @ reach.astype(np.int64)) > 0  # alt[i, j]: i reaches j over >= 2 pairs
-
-        def single(ch: Change) -> np.ndarray | None:
-            kind, i, j = ch
-            if not conf[i, j] or committed[i, j]:
-                return None
-            if kind == ADD and reach[j, i]:
-                return None
-            if kind == REVERSE and alt[i, j]:
-                return None
-            return apply_change(base, ch)
-
-        for ch in ranked:
-            push(single(ch), ch)
-        iu, ju = np.nonzero(np.triu(conf, 1))
-        later = np.maximum(arr[iu], arr[ju])
-        for k in np.argsort(later, kind="stable"):
-            if len(out) >= cap:
+            heads += [q for q, bad in zip(combos, has_cycle(np.stack(combos))) if not bad]
+        at = push(np.stack(heads), [None] * len(heads))
+        empty_at = at[1]
+        heur_at = at[2] if self._heur is not None else None
+        # single changes: the previous ranking first, then by pair, as sets in blocks of what still fits
+        singles = _single_changes(ranked, conf, committed, base, reach, arr)
+        while len(out) < cap:
+            block = list(itertools.islice(singles, cap - len(out)))
+            if not block:
                 break
-            i, j = int(iu[k]), int(ju[k])
-            if base[j, i]:
-                i, j = j, i
-            if base[i, j]:
-                chs: list[Change] = [(REVERSE, i, j), (REMOVE, i, j)]
-            else:
-                a, b = (i, j) if (arr[i], i) <= (arr[j], j) else (j, i)
-                chs = [(ADD, a, b), (ADD, b, a)]
-            for ch in chs:
-                push(single(ch), ch)
+            push(_changed(base, block), block)
         return Candidates(np.stack(out), changes, empty_at, empty_at if prm.complete else None, heur_at)
 
     def _ranked_changes(self, problem: PlanningProblem) -> list[Change]:

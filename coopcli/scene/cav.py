@@ -156,7 +156,42 @@ def revokes_commitment(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.
 
 def lost_priorities(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.ndarray, i_stop: np.ndarray,
                     i_target: np.ndarray, conflict: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
-    """(..., N, N) bool: the pairs <i, j> of `revokes_commitment` (arguments as there)."""
+    """(..., N, N) bool: the pairs <i, j> of `revokes_commitment` (arguments as there). Compiled for
+    the planners' and the simulator's shapes (front, rear, v (N,) or (B, N), old (N, N), new (N, N) or
+    (B, N, N)); `lost_priorities_numpy` (any broadcast shapes) is the reference."""
+    if not (old.ndim == 2 and conflict.ndim == 3 and front.ndim in (1, 2) and front.shape == rear.shape == v.shape
+            and new.shape[-2:] == old.shape and new.ndim == front.ndim + 1
+            and (new.ndim == 2 or new.shape[0] == front.shape[0])):
+        return lost_priorities_numpy(p, front, rear, v, i_stop, i_target, conflict, old, new)
+    if new.ndim == 2:
+        return _lost_jit(p.b_reject, front[None], rear[None], v[None], i_stop, i_target, conflict, old, new[None])[0]
+    return _lost_jit(p.b_reject, front, rear, v, i_stop, i_target, conflict, old, new)
+
+
+@njit(cache=True)
+def _lost_jit(b_reject, front, rear, v, i_stop, i_target, conflict, old, new):
+    """`lost_priorities` of front, rear, v (B, N), old (N, N), new (B, N, N) -> (B, N, N)."""
+    b_n, n = front.shape
+    n_z = conflict.shape[2]
+    den = 2.0 * b_reject
+    out = np.zeros((b_n, n, n), dtype=np.bool_)
+    for b in range(b_n):
+        for i in range(n):
+            for j in range(n):
+                if not old[i, j] or new[b, i, j]:
+                    continue
+                for z in range(n_z):
+                    # i committed to z (cannot stop before its stop line, not past its target) and j not out of it
+                    if conflict[i, j, z] and rear[b, j] <= i_target[j, z] and rear[b, i] <= i_target[i, z] \
+                            and v[b, i] * v[b, i] / den > i_stop[i, z] - front[b, i]:
+                        out[b, i, j] = True
+                        break
+    return out
+
+
+def lost_priorities_numpy(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.ndarray, i_stop: np.ndarray,
+                          i_target: np.ndarray, conflict: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """`lost_priorities` as array expressions over any broadcast shapes (the reference)."""
     dropped = old & ~new  # (..., N, N) pairs taken away
     if not dropped.any():  # nothing taken away, nothing lost (the common case: the set keeps its pairs)
         lead = np.broadcast_shapes(front.shape[:-1], rear.shape[:-1], v.shape[:-1])

@@ -64,16 +64,15 @@ def receive_plan(cp: CAVParams, mt: MapTables, man: Maneuver, plan: Plan, trips_
                                      c.t_min[keep], c.t_max[keep], hl)):
         return None
     ok_pair = same[:, None] & same[None, :]
-    old = man.priority[0]
-    if old.any():  # only a pair in force can be taken away
+    old, new = man.priority[0], plan.priority & ok_pair
+    if (old & ~new).any():  # only a pair in force that the plan drops can be taken away
         # cz[i, j, z]: the true routes of i and j conflict in zone z (both in the scene)
         cz = mt.conflict[:, route][:, :, route].transpose(1, 2, 0) & valid[:, None, None] & valid[None, :, None]
-        if np.any(revokes_commitment(cp, front, rear, v, mt.own_stop[route], mt.own_target[route], cz, old,
-                                     plan.priority & ok_pair)):
+        if np.any(revokes_commitment(cp, front, rear, v, mt.own_stop[route], mt.own_target[route], cz, old, new)):
             return None
     n, n_z = man.t_min.shape[1:]
     tm = t_min_table(c.vehicle[keep], c.zone[keep], c.t_min[keep], n, n_z)
-    return Maneuver(priority=(plan.priority & ok_pair)[None], nc=(plan.nc & ok_pair)[None], t_min=tm[None])
+    return Maneuver(priority=new[None], nc=(plan.nc & ok_pair)[None], t_min=tm[None])
 
 
 def world_model(cfg: SimConfig) -> WorldModel:
