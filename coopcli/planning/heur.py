@@ -60,5 +60,5 @@ class HeurPlanner(PredictingPlanner):
 
     def steps(self, problem: PlanningProblem) -> Steps:
         st = replace(problem.state, nc=nc_lists(problem.index, problem.state))
-        p = order_by_urgency(replace(problem, state=st), self.urgency(problem), self.config.fifo_window)
+        p = order_by_urgency(problem, self.urgency(problem), self.config.fifo_window)  # (reads no NC lists)
         return (yield from plan_single_set(problem, st, p, self.config))

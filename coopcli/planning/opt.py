@@ -141,17 +141,32 @@ def apply_change(p: np.ndarray, change: Change) -> np.ndarray | None:
     return q
 
 
+def _rows(p: np.ndarray) -> list[int]:
+    """The rows of p (N, N) bool as Python ints (bit j of row i: p[i, j])."""
+    n = p.shape[0]
+    nb = (n + 7) // 8
+    packed = np.packbits(p, axis=1, bitorder="little").tobytes()
+    return [int.from_bytes(packed[i * nb:(i + 1) * nb], "little") for i in range(n)]
+
+
+def _reach(rows: list[int]) -> list[int]:
+    """The transitive closure of the relation given by rows (`_rows`): bit j of row i: a path of pairs
+    (length >= 1) leads from i to j. Warshall on the rows as ints: ~N^2 integer operations, no array call."""
+    reach = list(rows)
+    for k in range(len(reach)):
+        bit, via = 1 << k, reach[k]
+        for i, r in enumerate(reach):
+            if r & bit:
+                reach[i] = r | via
+    return reach
+
+
 def _closure(p: np.ndarray) -> np.ndarray:
     """reach[i, j] (N, N) bool: a path of pairs leads from i to j (length >= 1)."""
-    if not p.any():
-        return np.zeros(p.shape, dtype=bool)
-    reach = p.astype(np.float64)
-    for _ in range(max(int(np.ceil(np.log2(max(p.shape[0], 2)))), 1)):
-        longer = np.minimum(reach + reach @ reach, 1.0)
-        if np.array_equal(longer, reach):  # closed: further squaring changes nothing
-            break
-        reach = longer
-    return reach > 0
+    n = p.shape[0]
+    nb = (n + 7) // 8
+    out = np.frombuffer(b"".join(r.to_bytes(nb, "little") for r in _reach(_rows(p))), dtype=np.uint8)
+    return np.unpackbits(out.reshape(n, nb), axis=1, count=n, bitorder="little").astype(bool)
 
 
 def complete_set(q: np.ndarray, first: np.ndarray) -> np.ndarray:
@@ -172,23 +187,27 @@ def complete_set(q: np.ndarray, first: np.ndarray) -> np.ndarray:
     return out
 
 
-def _single_changes(ranked: Sequence[Change], conf: np.ndarray, committed: np.ndarray, base: np.ndarray,
-                    reach: np.ndarray, arr: np.ndarray) -> Iterator[Change]:
-    """The single changes of base (N, N) that are candidates, in order: the previous ranking, then by
-    pair in order of the later vehicle's arrival time arr (N,) [s]; per pair in base: reverse it,
-    remove it; per conflicting pair not in it: add it with the earlier-arriving CAV first, then the
-    other way round. Only changes of conflicting, uncommitted pairs that apply to base and close no
-    cycle (reach (N, N): the closure of base)."""
-    conf_l, com_l, base_l, reach_l = conf.tolist(), committed.tolist(), base.tolist(), reach.tolist()
-    alt_l = ((base.astype(np.int64) @ reach.astype(np.int64)) > 0).tolist()  # i reaches j over >= 2 pairs
+def _single_changes(ranked: Sequence[Change], conf: np.ndarray, committed: np.ndarray, base: list[int],
+                    reach: list[int], arr: np.ndarray) -> Iterator[Change]:
+    """The single changes of base that are candidates, in order: the previous ranking, then by pair
+    in order of the later vehicle's arrival time arr (N,) [s]; per pair in base: reverse it, remove
+    it; per conflicting pair not in it: add it with the earlier-arriving CAV first, then the other
+    way round. Only changes of conflicting, uncommitted pairs that apply to base and close no cycle.
+    base, reach: the rows (`_rows`) of the set and of its closure (`_reach`)."""
+    conf_l, com_l = conf.tolist(), committed.tolist()
+    alt = [0] * len(base)  # alt[i] bit j: i reaches j over >= 2 pairs
+    for i, row in enumerate(base):
+        for k, rk in enumerate(reach):
+            if row >> k & 1:
+                alt[i] |= rk
 
     def ok(ch: Change) -> bool:
         kind, i, j = ch
         if not conf_l[i][j] or com_l[i][j]:
             return False
         if kind == ADD:
-            return not (reach_l[j][i] or base_l[i][j] or base_l[j][i])
-        return base_l[i][j] and not (kind == REVERSE and alt_l[i][j])
+            return not (reach[j] >> i & 1 or base[i] >> j & 1 or base[j] >> i & 1)
+        return bool(base[i] >> j & 1) and not (kind == REVERSE and alt[i] >> j & 1)
 
     yield from filter(ok, ranked)
     ii, jj = np.nonzero(conf)
@@ -197,9 +216,9 @@ def _single_changes(ranked: Sequence[Change], conf: np.ndarray, committed: np.nd
     arr_l = arr.tolist()
     for k in np.argsort(np.maximum(arr[iu], arr[ju]), kind="stable").tolist():
         i, j = int(iu[k]), int(ju[k])
-        if base_l[j][i]:
+        if base[j] >> i & 1:
             i, j = j, i
-        if base_l[i][j]:
+        if base[i] >> j & 1:
             chs: tuple[Change, ...] = ((REVERSE, i, j), (REMOVE, i, j))
         else:
             a, b = (i, j) if (arr_l[i], i) <= (arr_l[j], j) else (j, i)
@@ -257,14 +276,16 @@ class OptPlanner(PredictingPlanner):
         n = st.n
         prev = problem.previous
         base = np.zeros((n, n), dtype=bool) if prev is None or prev.n != n else prev.priority & conf
-        reach = _closure(base)
-        if np.diagonal(reach).any():  # a cycle (`has_cycle`)
+        rows = _rows(base)
+        reach = _reach(rows)
+        if any(r >> i & 1 for i, r in enumerate(reach)):  # a cycle (`has_cycle`)
             base = np.zeros((n, n), dtype=bool)
-            reach = base.copy()
+            rows, reach = [0] * n, [0] * n
         committed = np.zeros((n, n), dtype=bool) if committed is None else committed
         if committed.any():
             base = with_committed(base, committed)
-            reach = _closure(base)
+            rows = _rows(base)
+            reach = _reach(rows)
         cap, prm = self.config.candidate_cap, self.params
         arr = arrival_times(problem)
         fifo_first = order_by_urgency(problem, -arr, self.config.fifo_window) if prm.complete else None
@@ -308,7 +329,7 @@ class OptPlanner(PredictingPlanner):
         empty_at = at[1]
         heur_at = at[2] if self._heur is not None else None
         # single changes: the previous ranking first, then by pair, as sets in blocks of what still fits
-        singles = _single_changes(ranked, conf, committed, base, reach, arr)
+        singles = _single_changes(ranked, conf, committed, rows, reach, arr)
         while len(out) < cap:
             block = list(itertools.islice(singles, cap - len(out)))
             if not block:

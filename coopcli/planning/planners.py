@@ -13,9 +13,9 @@ from coopcli.planning.constraints import (
     committed_pairs,
     conflicting_cavs,
     constraints_of,
-    live_pair_zones,
     nc_lists,
     rejected_sets,
+    scene_pairs,
     with_committed,
 )
 from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem
@@ -221,8 +221,6 @@ def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg
     if not p.any():
         return Plan.empty(n, nc=st.nc)
     nc = st.nc
-    live = live_pair_zones(idx, st)
-    zone = idx.rp_zone[st.route[:, None], st.route[None, :]]  # (N, N, Kp)
     n_pred = 0
     for _ in range(FIFO_PRUNE_ROUNDS + 1):
         pred = yield Ask(problem, p[None], cfg, st)
@@ -232,8 +230,9 @@ def plan_single_set(problem: PlanningProblem, st: SceneState, p: np.ndarray, cfg
             return Plan(priority=p, constraints=cons, nc=nc, order=pred.order[0], predictions=n_pred)
         # a pair whose first vehicle does not leave the shared zone within the horizon cannot be
         # fulfilled and orders nothing yet: drop it and predict the rest once more
-        ex = pred.zone_exit_t[0][np.arange(n)[:, None, None], zone]  # (N, N, Kp) exit of i
-        late = np.any(live & ~np.isfinite(ex), axis=-1) & p & ~committed
+        sp = scene_pairs(idx, st)
+        ex = pred.zone_exit_t[0][np.arange(n)[:, None, None], sp.zone]  # (N, N, Kp) exit of i
+        late = np.any(sp.live & ~np.isfinite(ex), axis=-1) & p & ~committed
         if not late.any():
             break
         p = p & ~late

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopcli.compiled import njit
 from coopcli.scene.cav import CAVParams
 from coopcli.scene.perception import StepTables
 from coopcli.scene.state import SLOW_SPEED
@@ -210,8 +211,24 @@ def clear_slot(man: Maneuver, row: int, i: int) -> None:
 
 
 def t_min_table(vehicle: np.ndarray, zone: np.ndarray, t_min: np.ndarray, n: int, n_z: int) -> np.ndarray:
-    """(N, Z) [s] the t_min each CAV honours per zone from constraint rows (the latest of its rows;
-    -inf: none): how the CAVs read a plan and how the predictor applies one."""
+    """(N, Z) [s] the t_min each CAV honours per zone from constraint rows (the latest of its finite
+    rows; -inf: none): how the CAVs read a plan and how the predictor applies one (compiled: a cycle
+    reads two plans; `t_min_table_numpy`: the reference)."""
+    return _t_min_table(vehicle, zone, t_min, n, n_z)
+
+
+@njit(cache=True)
+def _t_min_table(vehicle, zone, t_min, n, n_z):
+    tm = np.full((n, n_z), -np.inf)
+    for r in range(len(t_min)):
+        e = t_min[r]
+        if abs(e) < np.inf and e >= tm[vehicle[r], zone[r]]:  # >=: of equal rows the later, as np.maximum
+            tm[vehicle[r], zone[r]] = e
+    return tm
+
+
+def t_min_table_numpy(vehicle: np.ndarray, zone: np.ndarray, t_min: np.ndarray, n: int, n_z: int) -> np.ndarray:
+    """`t_min_table` as array expressions (the reference)."""
     tm = np.full((n, n_z), -np.inf)
     fin = np.isfinite(t_min)
     if fin.any():  # (ufunc.at costs more than the rest, even with no rows)
