@@ -59,9 +59,10 @@ def receive_plan(cp: CAVParams, mt: MapTables, man: Maneuver, plan: Plan, trips_
     same = (trips_then == trip) & valid & cav
     c = plan.constraints
     keep = same[c.vehicle] & same[c.partner]
+    if not keep.all():  # rows of vehicles that left or were reinserted since the snapshot drop out
+        c = Constraints(c.vehicle[keep], c.zone[keep], c.partner[keep], c.s[keep], c.t_min[keep], c.t_max[keep])
     front, rear = s + hl, s - hl
-    if keep.any() and np.any(rejects(cp, t, front, rear, v, mt.v_cap[route], c.vehicle[keep], c.s[keep],
-                                     c.t_min[keep], c.t_max[keep], hl)):
+    if len(c) and np.any(rejects(cp, t, front, rear, v, mt.v_cap[route], c.vehicle, c.s, c.t_min, c.t_max, hl)):
         return None
     ok_pair = same[:, None] & same[None, :]
     old, new = man.priority[0], plan.priority & ok_pair
@@ -71,7 +72,7 @@ def receive_plan(cp: CAVParams, mt: MapTables, man: Maneuver, plan: Plan, trips_
         if np.any(revokes_commitment(cp, front, rear, v, mt.own_stop[route], mt.own_target[route], cz, old, new)):
             return None
     n, n_z = man.t_min.shape[1:]
-    tm = t_min_table(c.vehicle[keep], c.zone[keep], c.t_min[keep], n, n_z)
+    tm = t_min_table(c.vehicle, c.zone, c.t_min, n, n_z)
     return Maneuver(priority=new[None], nc=(plan.nc & ok_pair)[None], t_min=tm[None])
 
 
