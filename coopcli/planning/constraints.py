@@ -62,7 +62,7 @@ def rejected_sets(idx: SceneIndex, st: SceneState, sets: np.ndarray, pred: Predi
     rej = rejected_candidates(cp.b_reject, cp.a_max, cp.t_max_slack, k * dt, np.ascontiguousarray(sets), sp.live,
                               sp.zone, sp.target_i, sp.stop_j, s, v, hl, step_tables(idx).v_cap[st.route],
                               pred.t_min, pred.zone_exit_t)
-    if previous is not None and previous.any():
+    if previous is not None and (previous & ~sets).any():  # only a set that drops a pair can take one away
         mt = map_tables(idx)
         r = st.route
         rej |= revokes_commitment(cp, s + hl, s - hl, v, mt.own_stop[r], mt.own_target[r], sp.cz, previous,

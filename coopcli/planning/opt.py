@@ -41,6 +41,7 @@ Our improvements, each an option (planner names `opt+complete`, `opt+cut`, `opt+
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
@@ -421,8 +422,9 @@ class OptPlanner(PredictingPlanner):
             best = ref  # not clearly better than arrival order: keep arrival order (predictions are optimistic)
         p = cand[best]
         # rank the improving single changes for the next cycle's combinations
-        ref_cost = masked[0] if np.isfinite(masked[0]) else np.inf
-        sing = [(masked[b], b) for b, ch in enumerate(changes) if ch is not None and masked[b] < ref_cost]
+        cost_l = masked.tolist()
+        ref_cost = cost_l[0] if math.isfinite(cost_l[0]) else math.inf
+        sing = [(cost_l[b], b) for b, ch in enumerate(changes) if ch is not None and cost_l[b] < ref_cost]
         ranked = tuple(changes[b] for _, b in sorted(sing) if b != best)  # type: ignore[misc]
         self._memory = _Memory(t=problem.t, priority=np.packbits(p).tobytes(), ranked=ranked)
         pb, rb = preds[which[best]], int(src[best])
