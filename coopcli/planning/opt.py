@@ -150,15 +150,28 @@ def _rows(p: np.ndarray) -> list[int]:
     return [int.from_bytes(packed[i * nb:(i + 1) * nb], "little") for i in range(n)]
 
 
+def _union(rows: list[int], bits: int) -> int:
+    """The union of rows[k] over the set bits k of `bits` (rows as `_rows`)."""
+    out = 0
+    while bits:
+        low = bits & -bits
+        out |= rows[low.bit_length() - 1]
+        bits ^= low
+    return out
+
+
 def _reach(rows: list[int]) -> list[int]:
     """The transitive closure of the relation given by rows (`_rows`): bit j of row i: a path of pairs
-    (length >= 1) leads from i to j. Warshall on the rows as ints: ~N^2 integer operations, no array call."""
+    (length >= 1) leads from i to j. Each row takes in the rows it reaches until nothing changes: work
+    in the number of pairs (a few per cycle), no array call."""
     reach = list(rows)
-    for k in range(len(reach)):
-        bit, via = 1 << k, reach[k]
+    changed = True
+    while changed:
+        changed = False
         for i, r in enumerate(reach):
-            if r & bit:
-                reach[i] = r | via
+            more = r | _union(reach, r)
+            if more != r:
+                reach[i], changed = more, True
     return reach
 
 
@@ -196,11 +209,7 @@ def _single_changes(ranked: Sequence[Change], conf: np.ndarray, committed: np.nd
     way round. Only changes of conflicting, uncommitted pairs that apply to base and close no cycle.
     base, reach: the rows (`_rows`) of the set and of its closure (`_reach`)."""
     conf_l, com_l = conf.tolist(), committed.tolist()
-    alt = [0] * len(base)  # alt[i] bit j: i reaches j over >= 2 pairs
-    for i, row in enumerate(base):
-        for k, rk in enumerate(reach):
-            if row >> k & 1:
-                alt[i] |= rk
+    alt = [_union(reach, row) for row in base]  # alt[i] bit j: i reaches j over >= 2 pairs
 
     def ok(ch: Change) -> bool:
         kind, i, j = ch
@@ -228,15 +237,18 @@ def _single_changes(ranked: Sequence[Change], conf: np.ndarray, committed: np.nd
 
 
 def _changed(base: np.ndarray, chs: Sequence[Change]) -> np.ndarray:
-    """(K, N, N) bool: base (N, N) with each change applied (`apply_change`; every change applies)."""
-    out = np.repeat(base[None], len(chs), axis=0)
-    rows = np.arange(len(chs))
-    kind = [ch[0] for ch in chs]
-    i, j = np.array([ch[1] for ch in chs]), np.array([ch[2] for ch in chs])
-    out[rows, i, j] = np.array([k == ADD for k in kind])
-    rev = np.array([k == REVERSE for k in kind])
-    out[rows[rev], j[rev], i[rev]] = True
-    return out
+    """(K, N, N) bool, read-only: base (N, N) with each change applied (`apply_change`; every change
+    applies), edited as bytes (a few item writes per set, no array call per set)."""
+    n = base.shape[0]
+    flat = base.tobytes()
+    out = []
+    for kind, i, j in chs:
+        q = bytearray(flat)
+        q[i * n + j] = kind == ADD
+        if kind == REVERSE:
+            q[j * n + i] = True
+        out.append(q)
+    return np.frombuffer(b"".join(out), dtype=bool).reshape(len(chs), n, n)
 
 
 class OptPlanner(PredictingPlanner):
