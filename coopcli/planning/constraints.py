@@ -6,7 +6,7 @@ import numpy as np
 
 from coopcli.planning.problem import Constraints
 from coopcli.scene.cav import CAVParams, lost_priorities, rejected_candidates, revokes_commitment
-from coopcli.scene.constraints import live_pair_zones, scene_pairs  # noqa: F401 (live_pair_zones: the planners')
+from coopcli.scene.constraints import constraint_rows, live_pair_zones, scene_pairs  # noqa: F401 (live_pair_zones: the planners')
 from coopcli.scene.perception import map_tables, step_tables
 from coopcli.prediction.rollout import Prediction
 from coopcli.scene.index import SceneIndex
@@ -28,22 +28,9 @@ def constraints_of(idx: SceneIndex, st: SceneState, priority: np.ndarray, pred: 
     """For every pair <i, j> of `priority` and every zone they share ahead: t_max of i at its target
     line (t + i's predicted exit time of that zone, rollout b) and t_min of j at its stop line: the
     t_min the prediction applied to j there (`Prediction.t_min`, the step engine: exactly what the
-    predicted CAV honoured), else t + i's predicted exit time."""
-    sp = scene_pairs(idx, st)
-    ii, jj, kk = np.nonzero(sp.live & priority[..., None])
-    z = sp.zone[ii, jj, kk]
-    t_exit = t + pred.zone_exit_t[b, ii, z]  # inf when i does not leave within the horizon
-    t_min = t_exit if pred.t_min is None else t + pred.t_min[b, jj, z]
-    n = len(ii)
-    inf = np.full(n, np.inf)
-    return Constraints(
-        vehicle=np.concatenate([ii, jj]),
-        zone=np.concatenate([z, z]),
-        partner=np.concatenate([jj, ii]),
-        s=np.concatenate([sp.target_i[ii, jj, kk], sp.stop_j[ii, jj, kk]]),
-        t_min=np.concatenate([-inf, t_min]),
-        t_max=np.concatenate([t_exit, inf]),
-    )
+    predicted CAV honoured), else t + i's predicted exit time (`scene.constraints.constraint_rows`)."""
+    t_min = None if pred.t_min is None else pred.t_min[b]
+    return Constraints(*constraint_rows(scene_pairs(idx, st), priority, pred.zone_exit_t[b], t_min, t))
 
 
 def rejected_sets(idx: SceneIndex, st: SceneState, sets: np.ndarray, pred: Prediction, cp: CAVParams, k: int,

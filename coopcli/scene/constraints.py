@@ -135,6 +135,62 @@ def _by_route_pair(idx: SceneIndex) -> tuple[np.ndarray, ...]:
     return rows + (conflict,)
 
 
+def constraint_rows(sp: ScenePairs, priority: np.ndarray, exit_t: np.ndarray, t_min: np.ndarray | None,
+                    t: float) -> tuple[np.ndarray, ...]:
+    """The constraint rows of priority set `priority` (N, N) bool: vehicle, zone, partner (int), s [m],
+    t_min, t_max [s] absolute (C,). Per pair <i, j> and zone k they share ahead (sp.live, row-major
+    over i, j, k): first i's t_max rows (t + exit_t[i, z] at its target line, -inf t_min), then j's
+    t_min rows at its stop line (t + t_min[j, z], or i's t_max when t_min is None; +inf t_max).
+    exit_t, t_min (N, Z) [s] relative to t: one rollout's exit times and applied t_min. Compiled
+    (`constraint_rows_numpy`: the reference)."""
+    return _constraint_rows(sp.live, sp.zone, sp.target_i, sp.stop_j, priority, exit_t,
+                            exit_t if t_min is None else t_min, t_min is not None, t)
+
+
+@njit(cache=True)
+def _constraint_rows(live, zone, target_i, stop_j, priority, exit_t, t_min, has_t_min, t):
+    n, kp = live.shape[0], live.shape[2]
+    m = 0
+    for i in range(n):
+        for j in range(n):
+            if priority[i, j]:
+                for k in range(kp):
+                    if live[i, j, k]:
+                        m += 1
+    vehicle, partner = np.empty(2 * m, dtype=np.intp), np.empty(2 * m, dtype=np.intp)
+    zone_o, s = np.empty(2 * m, dtype=zone.dtype), np.empty(2 * m, dtype=target_i.dtype)
+    t_lo, t_hi = np.empty(2 * m), np.empty(2 * m)
+    r = 0
+    for i in range(n):
+        for j in range(n):
+            if not priority[i, j]:
+                continue
+            for k in range(kp):
+                if not live[i, j, k]:
+                    continue
+                z = zone[i, j, k]
+                t_exit = t + exit_t[i, z]  # inf when i does not leave within the horizon
+                vehicle[r], zone_o[r], partner[r], s[r], t_lo[r], t_hi[r] = i, z, j, target_i[i, j, k], -np.inf, t_exit
+                q = m + r
+                vehicle[q], zone_o[q], partner[q], s[q], t_hi[q] = j, z, i, stop_j[i, j, k], np.inf
+                t_lo[q] = t + t_min[j, z] if has_t_min else t_exit
+                r += 1
+    return vehicle, zone_o, partner, s, t_lo, t_hi
+
+
+def constraint_rows_numpy(sp: ScenePairs, priority: np.ndarray, exit_t: np.ndarray, t_min: np.ndarray | None,
+                          t: float) -> tuple[np.ndarray, ...]:
+    """`constraint_rows` as array expressions (the reference)."""
+    ii, jj, kk = np.nonzero(sp.live & priority[..., None])
+    z = sp.zone[ii, jj, kk]
+    t_exit = t + exit_t[ii, z]
+    t_lo = t_exit if t_min is None else t + t_min[jj, z]
+    inf = np.full(len(ii), np.inf)
+    return (np.concatenate([ii, jj]), np.concatenate([z, z]), np.concatenate([jj, ii]),
+            np.concatenate([sp.target_i[ii, jj, kk], sp.stop_j[ii, jj, kk]]), np.concatenate([-inf, t_lo]),
+            np.concatenate([t_exit, inf]))
+
+
 def pair_rows(idx: SceneIndex, st: SceneState, sets: np.ndarray) -> tuple[np.ndarray, ...]:
     """Every (set b, pair <i, j> of it, zone k they share ahead) as index arrays b, i, j, k, z (zone
     index) of one length; sets (B, N, N) bool."""
