@@ -90,8 +90,6 @@ def cannot_meet(b_reject: float, a_max: float, t_max_slack: float, t: float, fro
 
 
 cannot_meet_jit = njit(cache=True, inline="always")(cannot_meet)
-# over broadcast float64 arrays (a compiled ufunc, built at import: no compile at the first plan received)
-_cannot_meet_rows = vectorize(["b1(" + ", ".join(["f8"] * 11) + ")"], cache=True)(cannot_meet)
 
 
 def rejects(p: CAVParams, t: float, front: np.ndarray, rear: np.ndarray, v: np.ndarray, v_cap: np.ndarray,
@@ -102,8 +100,17 @@ def rejects(p: CAVParams, t: float, front: np.ndarray, rear: np.ndarray, v: np.n
     front, rear, v, v_cap (N,) per vehicle [m, m, m/s, m/s] (float64); vehicle, s_line, t_min, t_max
     (C,) rows (s_line: the stop line for t_min rows, the target line for t_max rows); hl (N,) half
     lengths (unused: front and rear carry them)."""
-    return _cannot_meet_rows(p.b_reject, p.a_max, p.t_max_slack, t, front[vehicle], rear[vehicle], v[vehicle],
-                             v_cap[vehicle], s_line, t_min, t_max)
+    return _rejects(p.b_reject, p.a_max, p.t_max_slack, t, front, rear, v, v_cap, vehicle, s_line, t_min, t_max)
+
+
+@njit(cache=True)
+def _rejects(b_reject, a_max, t_max_slack, t, front, rear, v, v_cap, vehicle, s_line, t_min, t_max):
+    out = np.zeros(len(vehicle), dtype=np.bool_)
+    for c in range(len(vehicle)):
+        i = vehicle[c]
+        out[c] = cannot_meet_jit(b_reject, a_max, t_max_slack, t, front[i], rear[i], v[i], v_cap[i], s_line[c],
+                                 t_min[c], t_max[c])
+    return out
 
 
 @njit(cache=True)
