@@ -302,7 +302,8 @@ class OptPlanner(PredictingPlanner):
         cap, prm = self.config.candidate_cap, self.params
         arr = arrival_times(problem)
         fifo_first = order_by_urgency(problem, -arr, self.config.fifo_window) if prm.complete else None
-        out: list[np.ndarray] = []
+        blocks: list[np.ndarray] = []  # every block of sets pushed
+        picked: list[int] = []  # the row (over the blocks) of each candidate
         changes: list[Change | None] = []
         seen: dict[bytes, int] = {}  # set's bytes -> its index
 
@@ -313,13 +314,15 @@ class OptPlanner(PredictingPlanner):
                 sets = np.stack([complete_set(p, fifo_first) for p in sets])
             sets = with_committed(sets, committed)
             at: list[int | None] = []
-            for p, ch in zip(sets, chs):
-                key = p.tobytes()
-                if key not in seen and len(out) < cap:
-                    seen[key] = len(out)
-                    out.append(p)
+            flat, nn, row0 = sets.tobytes(), n * n, sum(len(b) for b in blocks)
+            for r, ch in enumerate(chs):
+                key = flat[r * nn:(r + 1) * nn]
+                if key not in seen and len(picked) < cap:
+                    seen[key] = len(picked)
+                    picked.append(row0 + r)
                     changes.append(ch)
                 at.append(seen.get(key))
+            blocks.append(sets)
             return at
 
         heads = [base, np.zeros((n, n), dtype=bool)]
@@ -343,12 +346,13 @@ class OptPlanner(PredictingPlanner):
         heur_at = at[2] if self._heur is not None else None
         # single changes: the previous ranking first, then by pair, as sets in blocks of what still fits
         singles = _single_changes(ranked, conf, committed, rows, reach, arr)
-        while len(out) < cap:
-            block = list(itertools.islice(singles, cap - len(out)))
+        while len(picked) < cap:
+            block = list(itertools.islice(singles, cap - len(picked)))
             if not block:
                 break
             push(_changed(base, block), block)
-        return Candidates(np.stack(out), changes, empty_at, empty_at if prm.complete else None, heur_at)
+        sets = np.concatenate(blocks)[picked]
+        return Candidates(sets, changes, empty_at, empty_at if prm.complete else None, heur_at)
 
     def _ranked_changes(self, problem: PlanningProblem) -> list[Change]:
         m, prev = self._memory, problem.previous
