@@ -41,7 +41,9 @@ Our improvements, each an option (planner names `opt+complete`, `opt+cut`, `opt+
 from __future__ import annotations
 
 import itertools
+import math
 import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -140,17 +142,45 @@ def apply_change(p: np.ndarray, change: Change) -> np.ndarray | None:
     return q
 
 
+def _rows(p: np.ndarray) -> list[int]:
+    """The rows of p (N, N) bool as Python ints (bit j of row i: p[i, j])."""
+    n = p.shape[0]
+    nb = (n + 7) // 8
+    packed = np.packbits(p, axis=1, bitorder="little").tobytes()
+    return [int.from_bytes(packed[i * nb:(i + 1) * nb], "little") for i in range(n)]
+
+
+def _union(rows: list[int], bits: int) -> int:
+    """The union of rows[k] over the set bits k of `bits` (rows as `_rows`)."""
+    out = 0
+    while bits:
+        low = bits & -bits
+        out |= rows[low.bit_length() - 1]
+        bits ^= low
+    return out
+
+
+def _reach(rows: list[int]) -> list[int]:
+    """The transitive closure of the relation given by rows (`_rows`): bit j of row i: a path of pairs
+    (length >= 1) leads from i to j. Each row takes in the rows it reaches until nothing changes: work
+    in the number of pairs (a few per cycle), no array call."""
+    reach = list(rows)
+    changed = True
+    while changed:
+        changed = False
+        for i, r in enumerate(reach):
+            more = r | _union(reach, r)
+            if more != r:
+                reach[i], changed = more, True
+    return reach
+
+
 def _closure(p: np.ndarray) -> np.ndarray:
     """reach[i, j] (N, N) bool: a path of pairs leads from i to j (length >= 1)."""
-    if not p.any():
-        return np.zeros(p.shape, dtype=bool)
-    reach = p.astype(np.float64)
-    for _ in range(max(int(np.ceil(np.log2(max(p.shape[0], 2)))), 1)):
-        longer = np.minimum(reach + reach @ reach, 1.0)
-        if np.array_equal(longer, reach):  # closed: further squaring changes nothing
-            break
-        reach = longer
-    return reach > 0
+    n = p.shape[0]
+    nb = (n + 7) // 8
+    out = np.frombuffer(b"".join(r.to_bytes(nb, "little") for r in _reach(_rows(p))), dtype=np.uint8)
+    return np.unpackbits(out.reshape(n, nb), axis=1, count=n, bitorder="little").astype(bool)
 
 
 def complete_set(q: np.ndarray, first: np.ndarray) -> np.ndarray:
@@ -169,6 +199,56 @@ def complete_set(q: np.ndarray, first: np.ndarray) -> np.ndarray:
             src[i], dst[j] = True, True
             reach |= src[:, None] & dst[None, :]
     return out
+
+
+def _single_changes(ranked: Sequence[Change], conf: np.ndarray, committed: np.ndarray, base: list[int],
+                    reach: list[int], arr: np.ndarray) -> Iterator[Change]:
+    """The single changes of base that are candidates, in order: the previous ranking, then by pair
+    in order of the later vehicle's arrival time arr (N,) [s]; per pair in base: reverse it, remove
+    it; per conflicting pair not in it: add it with the earlier-arriving CAV first, then the other
+    way round. Only changes of conflicting, uncommitted pairs that apply to base and close no cycle.
+    base, reach: the rows (`_rows`) of the set and of its closure (`_reach`)."""
+    conf_l, com_l = conf.tolist(), committed.tolist()
+    alt = [_union(reach, row) for row in base]  # alt[i] bit j: i reaches j over >= 2 pairs
+
+    def ok(ch: Change) -> bool:
+        kind, i, j = ch
+        if not conf_l[i][j] or com_l[i][j]:
+            return False
+        if kind == ADD:
+            return not (reach[j] >> i & 1 or base[i] >> j & 1 or base[j] >> i & 1)
+        return bool(base[i] >> j & 1) and not (kind == REVERSE and alt[i] >> j & 1)
+
+    yield from filter(ok, ranked)
+    ii, jj = np.nonzero(conf)
+    up = ii < jj
+    iu, ju = ii[up], jj[up]
+    arr_l = arr.tolist()
+    for k in np.argsort(np.maximum(arr[iu], arr[ju]), kind="stable").tolist():
+        i, j = int(iu[k]), int(ju[k])
+        if base[j] >> i & 1:
+            i, j = j, i
+        if base[i] >> j & 1:
+            chs: tuple[Change, ...] = ((REVERSE, i, j), (REMOVE, i, j))
+        else:
+            a, b = (i, j) if (arr_l[i], i) <= (arr_l[j], j) else (j, i)
+            chs = ((ADD, a, b), (ADD, b, a))
+        yield from filter(ok, chs)
+
+
+def _changed(base: np.ndarray, chs: Sequence[Change]) -> np.ndarray:
+    """(K, N, N) bool, read-only: base (N, N) with each change applied (`apply_change`; every change
+    applies), edited as bytes (a few item writes per set, no array call per set)."""
+    n = base.shape[0]
+    flat = base.tobytes()
+    out = []
+    for kind, i, j in chs:
+        q = bytearray(flat)
+        q[i * n + j] = kind == ADD
+        if kind == REVERSE:
+            q[j * n + i] = True
+        out.append(q)
+    return np.frombuffer(b"".join(out), dtype=bool).reshape(len(chs), n, n)
 
 
 class OptPlanner(PredictingPlanner):
@@ -209,44 +289,45 @@ class OptPlanner(PredictingPlanner):
         n = st.n
         prev = problem.previous
         base = np.zeros((n, n), dtype=bool) if prev is None or prev.n != n else prev.priority & conf
-        reach = _closure(base)
-        if np.diagonal(reach).any():  # a cycle (`has_cycle`)
+        rows = _rows(base)
+        reach = _reach(rows)
+        if any(r >> i & 1 for i, r in enumerate(reach)):  # a cycle (`has_cycle`)
             base = np.zeros((n, n), dtype=bool)
-            reach = base.copy()
+            rows, reach = [0] * n, [0] * n
         committed = np.zeros((n, n), dtype=bool) if committed is None else committed
         if committed.any():
             base = with_committed(base, committed)
-            reach = _closure(base)
+            rows = _rows(base)
+            reach = _reach(rows)
         cap, prm = self.config.candidate_cap, self.params
-        out: list[np.ndarray] = []
-        changes: list[Change | None] = []
-        seen: dict[bytes, int] = {}  # packed set -> its index
         arr = arrival_times(problem)
         fifo_first = order_by_urgency(problem, -arr, self.config.fifo_window) if prm.complete else None
+        blocks: list[np.ndarray] = []  # every block of sets pushed
+        picked: list[int] = []  # the row (over the blocks) of each candidate
+        changes: list[Change | None] = []
+        seen: dict[bytes, int] = {}  # set's bytes -> its index
 
-        any_committed = bool(committed.any())
-
-        def push(p: np.ndarray | None, change: Change | None = None) -> int | None:
-            """Append p (completed, committed pairs in) unless it is there already; its index."""
-            if p is None:
-                return None
+        def push(sets: np.ndarray, chs: Sequence[Change | None]) -> list[int | None]:
+            """Append each set (K, N, N) (completed, committed pairs in) unless it is there already
+            or the cap is reached; the index of each (None: not added)."""
             if prm.complete:
-                p = complete_set(p, fifo_first)
-            if any_committed:
-                p = with_committed(p, committed)
-            key = np.packbits(p).tobytes()
-            if key in seen:
-                return seen[key]
-            if len(out) >= cap:
-                return None
-            seen[key] = len(out)
-            out.append(p)
-            changes.append(change)
-            return len(out) - 1
+                sets = np.stack([complete_set(p, fifo_first) for p in sets])
+            sets = with_committed(sets, committed)
+            at: list[int | None] = []
+            flat, nn, row0 = sets.tobytes(), n * n, sum(len(b) for b in blocks)
+            for r, ch in enumerate(chs):
+                key = flat[r * nn:(r + 1) * nn]
+                if key not in seen and len(picked) < cap:
+                    seen[key] = len(picked)
+                    picked.append(row0 + r)
+                    changes.append(ch)
+                at.append(seen.get(key))
+            blocks.append(sets)
+            return at
 
-        push(base)
-        empty_at = push(np.zeros((n, n), dtype=bool))
-        heur_at = push(self._heur.priority_set(problem)) if self._heur is not None else None
+        heads = [base, np.zeros((n, n), dtype=bool)]
+        if self._heur is not None:
+            heads.append(self._heur.priority_set(problem))
         # combinations of the previous cycle's best single changes
         ranked = self._ranked_changes(problem)
         top = ranked[: prm.combo_top]
@@ -259,40 +340,19 @@ class OptPlanner(PredictingPlanner):
             if q is not None:
                 combos.append(q)
         if combos:
-            for q, bad in zip(combos, has_cycle(np.stack(combos))):
-                if not bad:
-                    push(q)
-        # single changes: the previous ranking first, then by pair (reach: the closure of base)
-        alt = (base.astype(np.int64) @ reach.astype(np.int64)) > 0  # alt[i, j]: i reaches j over >= 2 pairs
-
-        def single(ch: Change) -> np.ndarray | None:
-            kind, i, j = ch
-            if not conf[i, j] or committed[i, j]:
-                return None
-            if kind == ADD and reach[j, i]:
-                return None
-            if kind == REVERSE and alt[i, j]:
-                return None
-            return apply_change(base, ch)
-
-        for ch in ranked:
-            push(single(ch), ch)
-        iu, ju = np.nonzero(np.triu(conf, 1))
-        later = np.maximum(arr[iu], arr[ju])
-        for k in np.argsort(later, kind="stable"):
-            if len(out) >= cap:
+            heads += [q for q, bad in zip(combos, has_cycle(np.stack(combos))) if not bad]
+        at = push(np.stack(heads), [None] * len(heads))
+        empty_at = at[1]
+        heur_at = at[2] if self._heur is not None else None
+        # single changes: the previous ranking first, then by pair, as sets in blocks of what still fits
+        singles = _single_changes(ranked, conf, committed, rows, reach, arr)
+        while len(picked) < cap:
+            block = list(itertools.islice(singles, cap - len(picked)))
+            if not block:
                 break
-            i, j = int(iu[k]), int(ju[k])
-            if base[j, i]:
-                i, j = j, i
-            if base[i, j]:
-                chs: list[Change] = [(REVERSE, i, j), (REMOVE, i, j)]
-            else:
-                a, b = (i, j) if (arr[i], i) <= (arr[j], j) else (j, i)
-                chs = [(ADD, a, b), (ADD, b, a)]
-            for ch in chs:
-                push(single(ch), ch)
-        return Candidates(np.stack(out), changes, empty_at, empty_at if prm.complete else None, heur_at)
+            push(_changed(base, block), block)
+        sets = np.concatenate(blocks)[picked]
+        return Candidates(sets, changes, empty_at, empty_at if prm.complete else None, heur_at)
 
     def _ranked_changes(self, problem: PlanningProblem) -> list[Change]:
         m, prev = self._memory, problem.previous
@@ -378,8 +438,9 @@ class OptPlanner(PredictingPlanner):
             best = ref  # not clearly better than arrival order: keep arrival order (predictions are optimistic)
         p = cand[best]
         # rank the improving single changes for the next cycle's combinations
-        ref_cost = masked[0] if np.isfinite(masked[0]) else np.inf
-        sing = [(masked[b], b) for b, ch in enumerate(changes) if ch is not None and masked[b] < ref_cost]
+        cost_l = masked.tolist()
+        ref_cost = cost_l[0] if math.isfinite(cost_l[0]) else math.inf
+        sing = [(cost_l[b], b) for b, ch in enumerate(changes) if ch is not None and cost_l[b] < ref_cost]
         ranked = tuple(changes[b] for _, b in sorted(sing) if b != best)  # type: ignore[misc]
         self._memory = _Memory(t=problem.t, priority=np.packbits(p).tobytes(), ranked=ranked)
         pb, rb = preds[which[best]], int(src[best])

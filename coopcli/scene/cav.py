@@ -90,8 +90,6 @@ def cannot_meet(b_reject: float, a_max: float, t_max_slack: float, t: float, fro
 
 
 cannot_meet_jit = njit(cache=True, inline="always")(cannot_meet)
-# over broadcast float64 arrays (a compiled ufunc, built at import: no compile at the first plan received)
-_cannot_meet_rows = vectorize(["b1(" + ", ".join(["f8"] * 11) + ")"], cache=True)(cannot_meet)
 
 
 def rejects(p: CAVParams, t: float, front: np.ndarray, rear: np.ndarray, v: np.ndarray, v_cap: np.ndarray,
@@ -102,8 +100,17 @@ def rejects(p: CAVParams, t: float, front: np.ndarray, rear: np.ndarray, v: np.n
     front, rear, v, v_cap (N,) per vehicle [m, m, m/s, m/s] (float64); vehicle, s_line, t_min, t_max
     (C,) rows (s_line: the stop line for t_min rows, the target line for t_max rows); hl (N,) half
     lengths (unused: front and rear carry them)."""
-    return _cannot_meet_rows(p.b_reject, p.a_max, p.t_max_slack, t, front[vehicle], rear[vehicle], v[vehicle],
-                             v_cap[vehicle], s_line, t_min, t_max)
+    return _rejects(p.b_reject, p.a_max, p.t_max_slack, t, front, rear, v, v_cap, vehicle, s_line, t_min, t_max)
+
+
+@njit(cache=True)
+def _rejects(b_reject, a_max, t_max_slack, t, front, rear, v, v_cap, vehicle, s_line, t_min, t_max):
+    out = np.zeros(len(vehicle), dtype=np.bool_)
+    for c in range(len(vehicle)):
+        i = vehicle[c]
+        out[c] = cannot_meet_jit(b_reject, a_max, t_max_slack, t, front[i], rear[i], v[i], v_cap[i], s_line[c],
+                                 t_min[c], t_max[c])
+    return out
 
 
 @njit(cache=True)
@@ -156,7 +163,42 @@ def revokes_commitment(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.
 
 def lost_priorities(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.ndarray, i_stop: np.ndarray,
                     i_target: np.ndarray, conflict: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
-    """(..., N, N) bool: the pairs <i, j> of `revokes_commitment` (arguments as there)."""
+    """(..., N, N) bool: the pairs <i, j> of `revokes_commitment` (arguments as there). Compiled for
+    the planners' and the simulator's shapes (front, rear, v (N,) or (B, N), old (N, N), new (N, N) or
+    (B, N, N)); `lost_priorities_numpy` (any broadcast shapes) is the reference."""
+    if not (old.ndim == 2 and conflict.ndim == 3 and front.ndim in (1, 2) and front.shape == rear.shape == v.shape
+            and new.shape[-2:] == old.shape and new.ndim == front.ndim + 1
+            and (new.ndim == 2 or new.shape[0] == front.shape[0])):
+        return lost_priorities_numpy(p, front, rear, v, i_stop, i_target, conflict, old, new)
+    if new.ndim == 2:
+        return _lost_jit(p.b_reject, front[None], rear[None], v[None], i_stop, i_target, conflict, old, new[None])[0]
+    return _lost_jit(p.b_reject, front, rear, v, i_stop, i_target, conflict, old, new)
+
+
+@njit(cache=True)
+def _lost_jit(b_reject, front, rear, v, i_stop, i_target, conflict, old, new):
+    """`lost_priorities` of front, rear, v (B, N), old (N, N), new (B, N, N) -> (B, N, N)."""
+    b_n, n = front.shape
+    n_z = conflict.shape[2]
+    den = 2.0 * b_reject
+    out = np.zeros((b_n, n, n), dtype=np.bool_)
+    for b in range(b_n):
+        for i in range(n):
+            for j in range(n):
+                if not old[i, j] or new[b, i, j]:
+                    continue
+                for z in range(n_z):
+                    # i committed to z (cannot stop before its stop line, not past its target) and j not out of it
+                    if conflict[i, j, z] and rear[b, j] <= i_target[j, z] and rear[b, i] <= i_target[i, z] \
+                            and v[b, i] * v[b, i] / den > i_stop[i, z] - front[b, i]:
+                        out[b, i, j] = True
+                        break
+    return out
+
+
+def lost_priorities_numpy(p: CAVParams, front: np.ndarray, rear: np.ndarray, v: np.ndarray, i_stop: np.ndarray,
+                          i_target: np.ndarray, conflict: np.ndarray, old: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """`lost_priorities` as array expressions over any broadcast shapes (the reference)."""
     dropped = old & ~new  # (..., N, N) pairs taken away
     if not dropped.any():  # nothing taken away, nothing lost (the common case: the set keeps its pairs)
         lead = np.broadcast_shapes(front.shape[:-1], rear.shape[:-1], v.shape[:-1])
