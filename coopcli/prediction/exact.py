@@ -179,7 +179,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
     gone = np.zeros((b_n, n), dtype=np.bool_)
     left = np.zeros(n, dtype=np.bool_)
     m_grid = tb_grid_vmax.shape[1]
-    work = new_work(n, tb.target_u.shape[1])
+    work = new_work(n, tb.target_u.shape[1], b_n)
     idle = no_watch()
     worlds = np.zeros(b_n, dtype=np.intp)  # the worlds stepped (worlds[:b_on], ascending)
     b_on = 0

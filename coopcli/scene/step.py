@@ -28,6 +28,7 @@ both element by element).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -55,6 +56,12 @@ _reach = njit(cache=True, inline="always")(reach_time)
 _accepts = njit(cache=True, inline="always")(rule_accepts)
 _ballistic = njit(cache=True, inline="always")(ballistic)
 _can_stop = njit(cache=True, inline="always")(can_stop)
+
+
+@njit(cache=True, inline="always")
+def _same(x: float, y: float) -> bool:
+    """x and y are the same float, bit for bit (0.0 and -0.0 differ; NaN is never the same)."""
+    return x == y and math.copysign(1.0, x) == math.copysign(1.0, y)
 
 
 @njit(cache=True, inline="always")
@@ -204,7 +211,10 @@ def no_watch() -> TMinWatch:
 class StepWork(NamedTuple):
     """The step's work arrays (N,): front, rear, d_lead, v_judge, d_halt [m, m/s], jl, u (int),
     stuck, yields (bool); d_open (N, Z) [m]; the breaker's per group (at most N groups): g_best (int),
-    g_wait [s], g_any (bool). Their values carry nothing from one step to the next."""
+    g_wait [s], g_any (bool); the twins (`step_worlds`): order (B,) int the worlds in the order
+    stepped, dirty (N,) bool, dec (N,) int the vehicles deciding, the first world's decisions r_d_halt
+    [m], r_stuck, r_yields (N,) and its watched t_min comparisons r_thr (N, Z) [s] with r_st (N, Z) int
+    (0: none, 1: compared, 2: compared and logged). Their values carry nothing from one step to the next."""
 
     front: np.ndarray
     rear: np.ndarray
@@ -219,16 +229,27 @@ class StepWork(NamedTuple):
     g_best: np.ndarray
     g_wait: np.ndarray
     g_any: np.ndarray
+    order: np.ndarray
+    dirty: np.ndarray
+    dec: np.ndarray
+    r_d_halt: np.ndarray
+    r_stuck: np.ndarray
+    r_yields: np.ndarray
+    r_thr: np.ndarray
+    r_st: np.ndarray
 
 
 @njit(cache=True)
-def new_work(n: int, n_z: int) -> StepWork:
-    """Work arrays of a step of N vehicles on a map of n_z zones."""
+def new_work(n: int, n_z: int, b_n: int) -> StepWork:
+    """Work arrays of a step of B = b_n worlds of N vehicles on a map of n_z zones."""
     return StepWork(front=np.empty(n), rear=np.empty(n), d_lead=np.empty(n), v_judge=np.empty(n),
                     d_halt=np.empty(n), jl=np.zeros(n, dtype=np.intp), u=np.zeros(n, dtype=np.intp),
                     stuck=np.zeros(n, dtype=np.bool_), yields=np.zeros(n, dtype=np.bool_),
                     d_open=np.empty((n, n_z)), g_best=np.zeros(n, dtype=np.intp), g_wait=np.zeros(n),
-                    g_any=np.zeros(n, dtype=np.bool_))
+                    g_any=np.zeros(n, dtype=np.bool_), order=np.zeros(b_n, dtype=np.intp),
+                    dirty=np.zeros(n, dtype=np.bool_), dec=np.zeros(n, dtype=np.intp), r_d_halt=np.empty(n),
+                    r_stuck=np.zeros(n, dtype=np.bool_), r_yields=np.zeros(n, dtype=np.bool_), r_thr=np.empty((n, n_z)),
+                    r_st=np.zeros((n, n_z), dtype=np.int8))
 
 
 def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.ndarray, n_buf: int = 1,
@@ -293,7 +314,7 @@ def step(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneuv
     """Advance every world b of w by one step in place (maneuver row mrow[b], pf (B, N) perceived /
     true distance factors, time t [s] at the start of the step, step index k)."""
     b_n = w.s.shape[0]
-    step_worlds(tb, vp, c, w, man, mrow, pf, t, k, np.arange(b_n), b_n, new_work(w.s.shape[1], tb.target_u.shape[1]),
+    step_worlds(tb, vp, c, w, man, mrow, pf, t, k, np.arange(b_n), b_n, new_work(w.s.shape[1], tb.target_u.shape[1], b_n),
                 no_watch())
 
 
@@ -304,7 +325,14 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     work: the step's work arrays (`new_work`; a caller stepping often allocates them once); watch: the
     t_min decisions to record (`TMinWatch`). The records' arrays are bound once per step and the
     worlds' rows indexed in place, never taken as views (bound or viewed per world, their reference
-    counting cost ~20 % of a step)."""
+    counting cost ~20 % of a step).
+
+    Twins: a world whose state equals the first world's r0 at the start of the step (candidates that
+    differ in pairs whose vehicles are not yet near their zone: about half of a prediction's steps) is
+    stepped after r0 on r0's perception, and only its vehicles whose maneuver entries (priority, nc,
+    t_min, watched over their conflict entries and zones) differ from r0's decide anew; the others'
+    watched t_min decisions are logged as r0 made them. If those vehicles decide as in r0, the rest of
+    the step is r0's: the world takes r0's new state. Bit for bit what stepping it alone gives."""
     # the tables as locals (loads hoisted out of the loops)
     c_a_max_cav = c.a_max_cav
     c_a_reach_cav = c.a_reach_cav
@@ -389,53 +417,126 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     # work arrays shared by the worlds of the step
     front, rear, d_lead, v_judge, d_halt = work.front, work.rear, work.d_lead, work.v_judge, work.d_halt
     d_open, jl, u, stuck, yields = work.d_open, work.jl, work.u, work.stuck, work.yields
-    for wb in range(b_n):
+    order, dirty, dec = work.order, work.dirty, work.dec
+    r_d_halt, r_stuck, r_yields, r_thr, r_st = work.r_d_halt, work.r_stuck, work.r_yields, work.r_thr, work.r_st
+    n_buf = w_a_buf.shape[1]
+    any_cav = False
+    for j in range(n):
+        any_cav = any_cav or vp_cav[j]
+    # twins: the worlds whose state (every field of World but lead, which a step only writes) and pf
+    # are those of the first world r0 at the start of the step; stepped after r0 (order[1:n_tw + 1])
+    n_tw = 0
+    n_oth = 0
+    r0 = ix(worlds[0] if b_n else 0)
+    for wb in range(1, b_n):
         b = ix(worlds[wb])
+        same = True
+        for i in range(n):
+            same = (_same(w_s[b, i], w_s[r0, i]) and _same(w_v[b, i], w_v[r0, i]) and _same(w_a[b, i], w_a[r0, i])
+                    and _same(w_t_slow[b, i], w_t_slow[r0, i]) and w_valid[b, i] == w_valid[r0, i]
+                    and w_yields[b, i] == w_yields[r0, i] and _same(w_t_wait[b, i], w_t_wait[r0, i])
+                    and w_release[b, i] == w_release[r0, i] and _same(w_release_until[b, i], w_release_until[r0, i])
+                    and w_region[b, i] == w_region[r0, i] and w_n_deadlocks[b, i] == w_n_deadlocks[r0, i]
+                    and _same(w_a_ext[b, i], w_a_ext[r0, i]) and _same(pf[b, i], pf[r0, i]))
+            for r in range(n_buf):
+                same = same and _same(w_a_buf[b, r, i], w_a_buf[r0, r, i])
+            if not same:
+                break
+        if same:
+            n_tw += 1
+            order[n_tw] = b
+        else:
+            order[b_n - 1 - n_oth] = b  # (the others in any order: the worlds of a step are independent)
+            n_oth += 1
+    order[0] = r0
+    m0 = ix(mrow[r0])
+    for wo in range(b_n):
+        b = ix(order[wo])
         m = ix(mrow[b])  # the world's maneuver row
-        for i in range(n):
-            front[i] = w_s[b, i] + hl[i]
-            rear[i] = w_s[b, i] - hl[i]
-        # --- leaders on the true routes: the nearest vehicle ahead on i's path (shared stretches)
-        for i in range(n):
-            stuck[i] = False
-            yields[i] = False
-        for i in range(n):
-            best = BIG
-            bj = 0
-            s_i = w_s[b, i]
-            hl_i = hl[i]
-            for e in range(vp_lead_n[i] if w_valid[b, i] else 0):  # ascending j: the first minimum as over all vehicles
-                j_e = vp_lead_j[i, e]
-                j = ix(j_e)
-                s_j = w_s[b, j]
-                if w_valid[b, j] and (vp_lead_lo[i, e] <= s_j) and (s_j <= vp_lead_hi[i, e]):
-                    pos = s_j + vp_lead_off[i, e]
-                    if pos > s_i:
-                        g = pos - s_i - hl_i - hl[j]
-                        if g < best:
-                            best = g
-                            bj = j_e
-            d_lead[i] = best
-            jl[i] = bj
-            w_lead[b, i] = bj if best < 0.5 * BIG else -1
-        # --- perception of j: the set u of routes it may still take, and d_open[j, z] its front's
-        # distance to the stop line of zone z while it has not left z (NaN: left, or no vehicle), in
-        # the zones where others' entries read it (they read each many times); the judged speed of humans
-        any_cav = False
-        for j in range(n):
-            any_cav = any_cav or vp_cav[j]
-            u_j = tb_region_set[ix(route[j]), ix(w_region[b, j])]
-            u[j] = u_j
-            uj = ix(u_j)
-            front_j, rear_j, valid_j = front[j], rear[j], w_valid[b, j]
-            for a in range(vp_asked_n[j]):
-                z = ix(vp_asked_z[j, a])
-                d_open[j, z] = tb_stop_u[uj, z] - front_j if (valid_j and rear_j <= tb_target_u[uj, z]) else np.nan
-            vf = max(w_v[b, j], c_v_floor)
-            v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
+        twin = 0 < wo <= n_tw
+        keep = wo == 0 and n_tw > 0  # r0 keeps its decisions for its twins
+        n_dec = 0
+        if twin:
+            # a vehicle decides from the (equal) state and its own maneuver entries only: only those whose
+            # entries differ from r0's (dirty) decide anew, the others as in r0 (perception: r0's)
+            for i in range(n):
+                w_lead[b, i] = w_lead[r0, i]
+                ri = ix(route[i])
+                dirty_i = False
+                if not (vp_external[i] and not vp_known[i]):
+                    for q in range(tb_n_route_zones[ri]):
+                        z = ix(tb_route_zones[ri, q])
+                        if man_t_min[m, i, z] != man_t_min[m0, i, z] or (
+                                watch_on and watch_watched[b, i, z] != watch_watched[r0, i, z]):
+                            dirty_i = True
+                            break
+                        for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
+                            j = ix(vp_ent_j[i, ix(e)])
+                            if (man_nc[m, i, j] != man_nc[m0, i, j] or man_priority[m, i, j] != man_priority[m0, i, j]
+                                    or man_priority[m, j, i] != man_priority[m0, j, i]):
+                                dirty_i = True
+                                break
+                        if dirty_i:
+                            break
+                dirty[i] = dirty_i
+                if dirty_i:
+                    dec[n_dec] = i
+                    n_dec += 1
+                else:
+                    d_halt[i] = r_d_halt[i]
+                    stuck[i] = r_stuck[i]
+                    yields[i] = r_yields[i]
+        else:
+            n_dec = n
+            for i in range(n):
+                front[i] = w_s[b, i] + hl[i]
+                rear[i] = w_s[b, i] - hl[i]
+            # --- leaders on the true routes: the nearest vehicle ahead on i's path (shared stretches)
+            for i in range(n):
+                stuck[i] = False
+                yields[i] = False
+                dec[i] = i
+            for i in range(n):
+                best = BIG
+                bj = 0
+                s_i = w_s[b, i]
+                hl_i = hl[i]
+                for e in range(vp_lead_n[i] if w_valid[b, i] else 0):  # ascending j: the first minimum as over all vehicles
+                    j_e = vp_lead_j[i, e]
+                    j = ix(j_e)
+                    s_j = w_s[b, j]
+                    if w_valid[b, j] and (vp_lead_lo[i, e] <= s_j) and (s_j <= vp_lead_hi[i, e]):
+                        pos = s_j + vp_lead_off[i, e]
+                        if pos > s_i:
+                            g = pos - s_i - hl_i - hl[j]
+                            if g < best:
+                                best = g
+                                bj = j_e
+                d_lead[i] = best
+                jl[i] = bj
+                w_lead[b, i] = bj if best < 0.5 * BIG else -1
+            # --- perception of j: the set u of routes it may still take, and d_open[j, z] its front's
+            # distance to the stop line of zone z while it has not left z (NaN: left, or no vehicle), in
+            # the zones where others' entries read it (they read each many times); the judged speed of humans
+            for j in range(n):
+                u_j = tb_region_set[ix(route[j]), ix(w_region[b, j])]
+                u[j] = u_j
+                uj = ix(u_j)
+                front_j, rear_j, valid_j = front[j], rear[j], w_valid[b, j]
+                for a in range(vp_asked_n[j]):
+                    z = ix(vp_asked_z[j, a])
+                    d_open[j, z] = tb_stop_u[uj, z] - front_j if (valid_j and rear_j <= tb_target_u[uj, z]) else np.nan
+                vf = max(w_v[b, j], c_v_floor)
+                v_judge[j] = vf if c_gap_weight == 0.0 else vf ** (1.0 - c_gap_weight) * c_v_ref ** c_gap_weight
+        if keep and watch_on:
+            for i in range(n):
+                ri = ix(route[i])
+                for q in range(tb_n_route_zones[ri]):
+                    r_st[i, ix(tb_route_zones[ri, q])] = 0
         # --- decisions: the nearest halt line of every vehicle (zones on its own route only: elsewhere
-        # nothing stops it)
-        for i in range(n):
+        # nothing stops it; a twin: its dirty vehicles only)
+        for di in range(n_dec):
+            i = ix(dec[di])
             if vp_external[i] and not vp_known[i]:
                 d_halt[i] = BIG  # its decisions count for nobody and it applies a_ext: not computed
                 continue
@@ -533,10 +634,14 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                             thr = t + _earliest(d_stop_i, v_i, c_a_max_cav, tb_v_cap[ri])
                             # logged where the decision can change the step: unless another halt line
                             # here or nearer and another cause of waiting decide the same already
-                            if watched and not (dl_other and (stop or vmin_i <= d_line)):
+                            logged = watched and not (dl_other and (stop or vmin_i <= d_line))
+                            if logged:
                                 e_w = ix(watch_entry[b, i, z])
                                 watch_thr[e_w, k] = thr
                                 watch_halt[e_w, k] = thr < tm
+                            if keep and watched:  # replayed for r0's twins
+                                r_thr[i, z] = thr
+                                r_st[i, z] = 2 if logged else 1
                             if thr < tm:
                                 stop = True
                                 dl_other = True
@@ -560,6 +665,50 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             d_halt[i] = vmin_i
             stuck[i] = dl_stand and not dl_other
             yields[i] = y_i
+        if keep:
+            for i in range(n):
+                r_d_halt[i] = d_halt[i]
+                r_stuck[i] = stuck[i]
+                r_yields[i] = yields[i]
+        if twin:
+            # the clean vehicles' watched t_min decisions as r0 logged them (lo, hi: b's own bounds)
+            for i in range(n if watch_on else 0):
+                if dirty[i]:
+                    continue
+                ri = ix(route[i])
+                for q in range(tb_n_route_zones[ri]):
+                    z = ix(tb_route_zones[ri, q])
+                    st = r_st[i, z]  # (set only where watched in r0: clean, so in b too)
+                    if st:
+                        thr = r_thr[i, z]
+                        tm = man_t_min[m, i, z]
+                        if st == 2:
+                            e_w = ix(watch_entry[b, i, z])
+                            watch_thr[e_w, k] = thr
+                            watch_halt[e_w, k] = thr < tm
+                        if thr < tm:
+                            watch_lo[b, i, z] = max(watch_lo[b, i, z], thr)
+                        else:
+                            watch_hi[b, i, z] = min(watch_hi[b, i, z], thr)
+            same = True
+            for di in range(n_dec):
+                i = ix(dec[di])
+                same = same and d_halt[i] == r_d_halt[i] and stuck[i] == r_stuck[i] and yields[i] == r_yields[i]
+            if same:  # every decision as in r0: so is the rest of the step
+                for i in range(n):
+                    w_s[b, i] = w_s[r0, i]
+                    w_v[b, i] = w_v[r0, i]
+                    w_a[b, i] = w_a[r0, i]
+                    w_t_slow[b, i] = w_t_slow[r0, i]
+                    w_valid[b, i] = w_valid[r0, i]
+                    w_yields[b, i] = w_yields[r0, i]
+                    w_t_wait[b, i] = w_t_wait[r0, i]
+                    w_release[b, i] = w_release[r0, i]
+                    w_release_until[b, i] = w_release_until[r0, i]
+                    w_n_deadlocks[b, i] = w_n_deadlocks[r0, i]
+                    for r in range(n_buf):
+                        w_a_buf[b, r, i] = w_a_buf[r0, r, i]
+                continue
         for i in range(n):
             yields[i] = yields[i] and vp_known[i]
         # --- deadlock breaker: standing at its halt line only for standing vehicles it yields to
@@ -590,7 +739,6 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 w_release_until[b, kbest] = t + c_deadlock_release
                 w_n_deadlocks[b, kbest] += 1
         # --- accelerations (IDM toward the nearer of halt line and leader) and ballistic integration
-        n_buf = w_a_buf.shape[1]
         row = ix(k % n_buf)
         da = c_jerk_max * c_dt
         m_grid = tb_grid_vmax.shape[1]

@@ -12,7 +12,7 @@ from coopcli.map.scenario_io import load_scenario
 from coopcli.scene.cav import CAVParams
 from coopcli.scene.index import build_scene_index
 from coopcli.scene.perception import map_tables, perceive, regions, step_tables
-from coopcli.scene.step import Maneuver, new_world, refresh_regions, step
+from coopcli.scene.step import Maneuver, TMinWatch, new_work, new_world, refresh_regions, step, step_worlds
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, step_consts, vehicle_params
 from coopcli.simulation.scenario_sampling import sample_scenario
@@ -128,3 +128,73 @@ def test_an_external_vehicle_applies_its_given_acceleration_and_is_seen_by_the_o
         assert w.lead[0].tolist() == [-1, 0]  # the follower sees the external vehicle as its leader
         assert w.s[0, 0] - w.s[0, 1] - 4.5 > 0.5  # and keeps away from it
     assert w.v[0, 1] < 1.0 and w.a[0, 1] != 0.5  # it braked for it, on its own command
+
+
+def _twins_and_alone(scene, seed):
+    """Worlds of one state whose maneuver rows differ in a few entries, stepped together (as twins of the
+    first, `step_worlds`) and each alone: they must agree, t_min watch records included. Returns the
+    twin world-steps and those whose step parted the twin from the first world."""
+    m, idx, tb = scene
+    b_n, n_t = 6, 120
+    vp, w1, man, c = _random_world(m, idx, tb, seed, b_n)
+    rng = np.random.default_rng(200 + seed)
+    n, n_z = vp.route.shape[0], tb.own_stop.shape[1]
+    for b in range(1, b_n):
+        for x in w1:
+            x[b] = x[0]
+    cavs = np.nonzero(vp.cav & ~vp.external)[0]  # (an external CAV applies a_ext)
+    on_route = np.zeros((n, n_z), dtype=bool)  # (i, z): zone z is on i's route
+    for i in range(n):
+        on_route[i, tb.route_zones[vp.route[i], :tb.n_route_zones[vp.route[i]]]] = True
+    first = np.triu(rng.uniform(size=(n, n)) < 0.5, 1)  # row 1: every CAV pair ordered
+    man.priority[1] = (first | ~first.T) & ~np.eye(n, dtype=bool) & vp.cav[:, None] & vp.cav[None, :]
+    man.nc[1] = False
+    man.t_min[1] = -np.inf
+    for r in range(2, b_n + 1):  # row 1 with one CAV's pairs turned round, the CAVs held until 2 r [s]
+        man.priority[r] = man.priority[1]
+        man.nc[r] = man.nc[1]
+        man.t_min[r] = man.t_min[1]
+        i = cavs[r % len(cavs)]
+        man.priority[r, i, cavs], man.priority[r, cavs, i] = man.priority[1, cavs, i], man.priority[1, i, cavs]
+        man.priority[r, i, i] = False
+        man.t_min[r, cavs] = np.where(on_route[cavs], 2.0 * r, -np.inf)
+    watched = np.repeat((on_route & vp.cav[:, None])[None], b_n, axis=0)  # the CAVs' zones
+    watched[b_n - 1, rng.choice(cavs)] = False
+    entry = np.full(watched.shape, -1, dtype=np.intp)
+    entry[watched] = np.arange(int(watched.sum()))
+
+    def new_watch():
+        e = int(watched.sum())
+        return TMinWatch(True, watched, np.full(watched.shape, -np.inf), np.full(watched.shape, np.inf), entry,
+                         np.full((e, n_t), np.nan), np.zeros((e, n_t), dtype=bool))
+
+    w2 = type(w1)(*(x.copy() for x in w1))
+    watch1, watch2 = new_watch(), new_watch()
+    work = new_work(n, n_z, b_n)
+    mrow = np.arange(1, b_n + 1)
+    for b in range(b_n):
+        refresh_regions(tb, vp, w1, b)
+        refresh_regions(tb, vp, w2, b)
+    def same_state(b):  # world b's state is world 0's (lead: only written by a step)
+        return all(np.array_equal(x[b], x[0]) for f, x in zip(w1._fields, w1) if f != "lead")
+
+    twins = parted = 0
+    for k in range(n_t):
+        pf = np.repeat(np.exp(0.05 * rng.standard_normal((1, n))), b_n, axis=0)
+        twin = [b for b in range(1, b_n) if same_state(b)]
+        step_worlds(tb, vp, c, w1, man, mrow, pf, k * 0.1, k, np.arange(b_n), b_n, work, watch1)
+        twins += len(twin)
+        parted += sum(not same_state(b) for b in twin)
+        for b in range(b_n):
+            step_worlds(tb, vp, c, w2, man, mrow, pf, k * 0.1, k, np.array([b]), 1, work, watch2)
+        for f in w1._fields:
+            np.testing.assert_array_equal(getattr(w1, f), getattr(w2, f), err_msg=f"{f} at step {k}")
+        for f in ("lo", "hi", "thr", "halt"):
+            np.testing.assert_array_equal(getattr(watch1, f), getattr(watch2, f), err_msg=f"watch {f} at step {k}")
+    assert np.any(np.isfinite(watch1.thr))  # t_min decisions were logged
+    return twins, parted
+
+
+def test_twin_worlds_step_as_each_alone(scene):
+    counts = np.array([_twins_and_alone(scene, seed) for seed in range(3)])
+    assert np.all(counts[:, 0] > 0) and counts[:, 1].sum() > 0  # twins were stepped, some parted from the first
