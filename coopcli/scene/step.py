@@ -214,7 +214,13 @@ class StepWork(NamedTuple):
     g_wait [s], g_any (bool); the twins (`step_worlds`): order (B,) int the worlds in the order
     stepped, dirty (N,) bool, dec (N,) int the vehicles deciding, the first world's decisions r_d_halt
     [m], r_stuck, r_yields (N,) and its watched t_min comparisons r_thr (N, Z) [s] with r_st (N, Z) int
-    (0: none, 1: compared, 2: compared and logged). Their values carry nothing from one step to the next."""
+    (0: none, 1: compared, 2: compared and logged). Their values carry nothing from one step to the next,
+    but for the twins' table of vehicles whose priority, nc or watched entries differ from the first
+    world's: pn_dirty (B, N) bool, valid for world b while pn_row[b] (B,) int is its maneuver row (-1:
+    not built) and pn_ref (3,) int holds the first world, its row and watch.on; it holds as long as
+    man.priority, man.nc and watch.watched are unchanged (a caller changing them allocates new work or
+    sets pn_row[:] = -1; t_min is compared anew every step); pn_hint (B,) int the slot where world b's
+    state differed from the first's last (compared first: any slot is a valid hint)."""
 
     front: np.ndarray
     rear: np.ndarray
@@ -237,6 +243,10 @@ class StepWork(NamedTuple):
     r_yields: np.ndarray
     r_thr: np.ndarray
     r_st: np.ndarray
+    pn_dirty: np.ndarray
+    pn_row: np.ndarray
+    pn_ref: np.ndarray
+    pn_hint: np.ndarray
 
 
 @njit(cache=True)
@@ -249,7 +259,9 @@ def new_work(n: int, n_z: int, b_n: int) -> StepWork:
                     g_any=np.zeros(n, dtype=np.bool_), order=np.zeros(b_n, dtype=np.intp),
                     dirty=np.zeros(n, dtype=np.bool_), dec=np.zeros(n, dtype=np.intp), r_d_halt=np.empty(n),
                     r_stuck=np.zeros(n, dtype=np.bool_), r_yields=np.zeros(n, dtype=np.bool_), r_thr=np.empty((n, n_z)),
-                    r_st=np.zeros((n, n_z), dtype=np.int8))
+                    r_st=np.zeros((n, n_z), dtype=np.int8), pn_dirty=np.zeros((b_n, n), dtype=np.bool_),
+                    pn_row=np.full(b_n, -1, dtype=np.intp), pn_ref=np.full(3, -1, dtype=np.intp),
+                    pn_hint=np.zeros(b_n, dtype=np.intp))
 
 
 def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.ndarray, n_buf: int = 1,
@@ -428,10 +440,12 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     n_tw = 0
     n_oth = 0
     r0 = ix(worlds[0] if b_n else 0)
+    pn_dirty, pn_row, pn_ref, pn_hint = work.pn_dirty, work.pn_row, work.pn_ref, work.pn_hint
     for wb in range(1, b_n):
         b = ix(worlds[wb])
         same = True
-        for i in range(n):
+        for ii in range(-1, n):  # first the slot where b differed last (a world parted from r0 stays so)
+            i = ix(pn_hint[b] if ii < 0 else ii)
             same = (_same(w_s[b, i], w_s[r0, i]) and _same(w_v[b, i], w_v[r0, i]) and _same(w_a[b, i], w_a[r0, i])
                     and _same(w_t_slow[b, i], w_t_slow[r0, i]) and w_valid[b, i] == w_valid[r0, i]
                     and w_yields[b, i] == w_yields[r0, i] and _same(w_t_wait[b, i], w_t_wait[r0, i])
@@ -441,6 +455,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             for r in range(n_buf):
                 same = same and _same(w_a_buf[b, r, i], w_a_buf[r0, r, i])
             if not same:
+                pn_hint[b] = i
                 break
         if same:
             n_tw += 1
@@ -450,6 +465,12 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             n_oth += 1
     order[0] = r0
     m0 = ix(mrow[r0])
+    if n_tw and (pn_ref[0] != r0 or pn_ref[1] != m0 or pn_ref[2] != watch_on):  # the table is of another r0
+        for wb in range(pn_row.shape[0]):
+            pn_row[wb] = -1
+        pn_ref[0] = r0
+        pn_ref[1] = m0
+        pn_ref[2] = watch_on
     for wo in range(b_n):
         b = ix(order[wo])
         m = ix(mrow[b])  # the world's maneuver row
@@ -459,24 +480,35 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         if twin:
             # a vehicle decides from the (equal) state and its own maneuver entries only: only those whose
             # entries differ from r0's (dirty) decide anew, the others as in r0 (perception: r0's)
+            if pn_row[b] != m:  # its priority, nc and watched entries vs r0's: once per row (and r0)
+                for i in range(n):
+                    ri = ix(route[i])
+                    pn_i = False
+                    if not (vp_external[i] and not vp_known[i]):
+                        for q in range(tb_n_route_zones[ri]):
+                            z = ix(tb_route_zones[ri, q])
+                            if watch_on and watch_watched[b, i, z] != watch_watched[r0, i, z]:
+                                pn_i = True
+                                break
+                            for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
+                                j = ix(vp_ent_j[i, ix(e)])
+                                if (man_nc[m, i, j] != man_nc[m0, i, j] or man_priority[m, i, j] != man_priority[m0, i, j]
+                                        or man_priority[m, j, i] != man_priority[m0, j, i]):
+                                    pn_i = True
+                                    break
+                            if pn_i:
+                                break
+                    pn_dirty[b, i] = pn_i
+                pn_row[b] = m
             for i in range(n):
                 w_lead[b, i] = w_lead[r0, i]
-                ri = ix(route[i])
-                dirty_i = False
-                if not (vp_external[i] and not vp_known[i]):
-                    for q in range(tb_n_route_zones[ri]):
+                dirty_i = pn_dirty[b, i]
+                if not dirty_i and not (vp_external[i] and not vp_known[i]):
+                    ri = ix(route[i])
+                    for q in range(tb_n_route_zones[ri]):  # (t_min: changed between steps by the caller)
                         z = ix(tb_route_zones[ri, q])
-                        if man_t_min[m, i, z] != man_t_min[m0, i, z] or (
-                                watch_on and watch_watched[b, i, z] != watch_watched[r0, i, z]):
+                        if man_t_min[m, i, z] != man_t_min[m0, i, z]:
                             dirty_i = True
-                            break
-                        for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
-                            j = ix(vp_ent_j[i, ix(e)])
-                            if (man_nc[m, i, j] != man_nc[m0, i, j] or man_priority[m, i, j] != man_priority[m0, i, j]
-                                    or man_priority[m, j, i] != man_priority[m0, j, i]):
-                                dirty_i = True
-                                break
-                        if dirty_i:
                             break
                 dirty[i] = dirty_i
                 if dirty_i:

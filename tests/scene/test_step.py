@@ -150,14 +150,14 @@ def _twins_and_alone(scene, seed):
     man.priority[1] = (first | ~first.T) & ~np.eye(n, dtype=bool) & vp.cav[:, None] & vp.cav[None, :]
     man.nc[1] = False
     man.t_min[1] = -np.inf
-    for r in range(2, b_n + 1):  # row 1 with one CAV's pairs turned round, the CAVs held until 2 r [s]
+    for r in range(2, b_n + 1):  # row 1 with one CAV's pairs turned round and that CAV held until 2 r [s]
         man.priority[r] = man.priority[1]
         man.nc[r] = man.nc[1]
         man.t_min[r] = man.t_min[1]
         i = cavs[r % len(cavs)]
         man.priority[r, i, cavs], man.priority[r, cavs, i] = man.priority[1, cavs, i], man.priority[1, i, cavs]
         man.priority[r, i, i] = False
-        man.t_min[r, cavs] = np.where(on_route[cavs], 2.0 * r, -np.inf)
+        man.t_min[r, i] = np.where(on_route[i], 2.0 * r, -np.inf)
     watched = np.repeat((on_route & vp.cav[:, None])[None], b_n, axis=0)  # the CAVs' zones
     watched[b_n - 1, rng.choice(cavs)] = False
     entry = np.full(watched.shape, -1, dtype=np.intp)
@@ -175,17 +175,22 @@ def _twins_and_alone(scene, seed):
     for b in range(b_n):
         refresh_regions(tb, vp, w1, b)
         refresh_regions(tb, vp, w2, b)
-    def same_state(b):  # world b's state is world 0's (lead: only written by a step)
-        return all(np.array_equal(x[b], x[0]) for f, x in zip(w1._fields, w1) if f != "lead")
+    def same_state(b, r):  # world b's state is world r's (lead: only written by a step)
+        return all(np.array_equal(x[b], x[r]) for f, x in zip(w1._fields, w1) if f != "lead")
 
     twins = parted = 0
+    held = cavs[seed % len(cavs)]
     for k in range(n_t):
         pf = np.repeat(np.exp(0.05 * rng.standard_normal((1, n))), b_n, axis=0)
-        twin = [b for b in range(1, b_n) if same_state(b)]
-        step_worlds(tb, vp, c, w1, man, mrow, pf, k * 0.1, k, np.arange(b_n), b_n, work, watch1)
+        # from half-way on world 0 is left as it is: world 1 is the first, the twins' table is built anew
+        sel = np.arange(b_n) if k < n_t // 2 else np.arange(1, b_n)
+        # a t_min changed between steps (as `exact._hold_dynamic` does): a CAV held in world 0 for a while
+        man.t_min[1, held] = np.where(on_route[held] & (20 <= k < 30), np.inf, -np.inf)
+        twin = [b for b in sel[1:] if same_state(b, sel[0])]
+        step_worlds(tb, vp, c, w1, man, mrow, pf, k * 0.1, k, sel, len(sel), work, watch1)
         twins += len(twin)
-        parted += sum(not same_state(b) for b in twin)
-        for b in range(b_n):
+        parted += sum(not same_state(b, sel[0]) for b in twin)
+        for b in sel:
             step_worlds(tb, vp, c, w2, man, mrow, pf, k * 0.1, k, np.array([b]), 1, work, watch2)
         for f in w1._fields:
             np.testing.assert_array_equal(getattr(w1, f), getattr(w2, f), err_msg=f"{f} at step {k}")
