@@ -150,14 +150,14 @@ def _twins_and_alone(scene, seed):
     man.priority[1] = (first | ~first.T) & ~np.eye(n, dtype=bool) & vp.cav[:, None] & vp.cav[None, :]
     man.nc[1] = False
     man.t_min[1] = -np.inf
-    for r in range(2, b_n + 1):  # row 1 with one CAV's pairs turned round and that CAV held until 2 r [s]
+    for r in range(2, b_n + 1):  # row 1 with one CAV's pairs turned round, from row 3 on that CAV held until 2 r [s]
         man.priority[r] = man.priority[1]
         man.nc[r] = man.nc[1]
         man.t_min[r] = man.t_min[1]
         i = cavs[r % len(cavs)]
         man.priority[r, i, cavs], man.priority[r, cavs, i] = man.priority[1, cavs, i], man.priority[1, i, cavs]
         man.priority[r, i, i] = False
-        man.t_min[r, i] = np.where(on_route[i], 2.0 * r, -np.inf)
+        man.t_min[r, i] = np.where(on_route[i] & (r > 2), 2.0 * r, -np.inf)
     watched = np.repeat((on_route & vp.cav[:, None])[None], b_n, axis=0)  # the CAVs' zones
     watched[b_n - 1, rng.choice(cavs)] = False
     entry = np.full(watched.shape, -1, dtype=np.intp)
@@ -182,8 +182,13 @@ def _twins_and_alone(scene, seed):
     held = cavs[seed % len(cavs)]
     for k in range(n_t):
         pf = np.repeat(np.exp(0.05 * rng.standard_normal((1, n))), b_n, axis=0)
-        # from half-way on world 0 is left as it is: world 1 is the first, the twins' table is built anew
-        sel = np.arange(b_n) if k < n_t // 2 else np.arange(1, b_n)
+        # from step 40 on world 0 is left as it is: world 1 is the first, the others start as its twins
+        # again (the twins' table is built anew)
+        sel = np.arange(b_n) if k < 40 else np.arange(1, b_n)
+        if k == 40:
+            for x, y in zip(w1, w2):
+                x[2:] = x[1]
+                y[2:] = y[1]
         # a t_min changed between steps (as `exact._hold_dynamic` does): a CAV held in world 0 for a while
         man.t_min[1, held] = np.where(on_route[held] & (20 <= k < 30), np.inf, -np.inf)
         twin = [b for b in sel[1:] if same_state(b, sel[0])]
