@@ -19,14 +19,19 @@ from tests.prediction import scenes as S
 from tests.prediction.random_scenes import random_state
 
 
-@pytest.mark.parametrize("name", ["main-road", "t-junction", "roundabout-4", "right-before-left", "narrowing"])
-def test_compiled_pair_tables_equal_the_numpy_reference(name):
+def _random_scenes(name, seed, count=10):
+    """(index, rng, state) of `count` random scenes of 2-10 vehicles on the shipped map `name`."""
     m = S.shipped(name)
     idx = build_scene_index(m)
-    rng = np.random.default_rng(11)
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        yield idx, rng, random_state(m, idx, rng, int(rng.integers(2, 11)))
+
+
+@pytest.mark.parametrize("name", ["main-road", "t-junction", "roundabout-4", "right-before-left", "narrowing"])
+def test_compiled_pair_tables_equal_the_numpy_reference(name):
     conflicts = 0
-    for _ in range(10):
-        st = random_state(m, idx, rng, int(rng.integers(2, 11)))
+    for idx, rng, st in _random_scenes(name, 11):
         # some vehicles past a zone's target line and some slots empty, as in the simulator
         st.s[rng.uniform(size=st.n) < 0.2] += 30.0
         st.valid[rng.uniform(size=st.n) < 0.15] = False
@@ -41,12 +46,8 @@ def test_compiled_pair_tables_equal_the_numpy_reference(name):
 
 @pytest.mark.parametrize("name", ["main-road", "roundabout-4", "right-before-left"])
 def test_compiled_constraint_rows_equal_the_numpy_reference(name):
-    m = S.shipped(name)
-    idx = build_scene_index(m)
-    rng = np.random.default_rng(7)
     rows = 0
-    for _ in range(10):
-        st = random_state(m, idx, rng, int(rng.integers(2, 11)))
+    for idx, rng, st in _random_scenes(name, 7):
         st.is_cav[:] = st.valid
         sp = _scene_pairs(idx, st)
         p = sp.conflicting & (rng.uniform(size=(st.n, st.n)) < 0.5)
