@@ -196,7 +196,8 @@ def on_shared(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, off: np.ndarray
     pair's stretch k (its bounds widened by margin [m], e.g. its half length), pos (..., S) [m] its
     position in a's frame. valid, lo, hi, off (..., S): the pair's `SceneIndex.sh_*` rows. The one
     place a position is carried into another route's frame (the step's compiled leader search
-    reads the same tables)."""
+    and the compiled spawn gap test, `simulation.scenario_sampling.gap_ok`, read the same tables;
+    the gap test is checked against its numpy form over this function, `gap_ok_numpy`)."""
     s = np.asarray(s_b, dtype=np.float64)[..., None]
     mg = np.asarray(margin, dtype=np.float64)[..., None]
     return valid & (lo - mg <= s) & (s <= hi + mg), s + off
