@@ -208,3 +208,51 @@ def _twins_and_alone(scene, seed):
 def test_twin_worlds_step_as_each_alone(scene):
     counts = np.array([_twins_and_alone(scene, seed) for seed in range(3)])
     assert np.all(counts[:, 0] > 0) and counts[:, 1].sum() > 0  # twins were stepped, some parted from the first
+
+
+@pytest.mark.parametrize("name", ("main-road", "roundabout-4", "t-junction", "right-before-left"))  # (narrowing: no
+# single pair of its sampled scenes changes a decision within the 8 s, so it could not see a wrong table)
+def test_a_twin_of_a_new_first_world_finds_its_vehicles_against_that_world(name):
+    """Rows 1 and 3 are the same set, row 2 differs from them in one CAV pair only. Worlds 0-2 (rows 1-3)
+    step from one state; from step 30 on world 0 is left out, so world 1 is the first world and world 2,
+    put into world 1's state, its twin. World 2's vehicles that decide anew must now be found against row
+    2 (the pair's two CAVs), not against row 1 (none): stepped together, it steps as alone."""
+    m = load_scenario(MAPS / f"{name}.json")
+    idx = build_scene_index(m)
+    tb = step_tables(idx)
+    parted = 0
+    for seed in range(4):
+        vp, w0, man, c = _random_world(m, idx, tb, seed, 3)
+        n, n_z = vp.route.shape[0], tb.own_stop.shape[1]
+        cavs = [int(i) for i in np.nonzero(vp.cav & ~vp.external)[0]]
+        for x in w0:
+            x[1:] = x[0]
+        man.nc[:] = False
+        man.t_min[:] = -np.inf
+        base = np.triu(np.ones((n, n), dtype=bool), 1) & vp.cav[:, None] & vp.cav[None, :]
+        off = TMinWatch(False, np.zeros((3, n, n_z), dtype=bool), np.zeros((3, n, n_z)), np.zeros((3, n, n_z)),
+                        np.zeros((3, n, n_z), dtype=np.intp), np.zeros((0, 1)), np.zeros((0, 1), dtype=bool))
+        for a, b in [(a, b) for a in cavs for b in cavs if a < b]:
+            man.priority[1] = man.priority[3] = base
+            man.priority[2] = base
+            man.priority[2, a, b], man.priority[2, b, a] = False, True
+            w1 = type(w0)(*(x.copy() for x in w0))
+            for k in range(3):
+                refresh_regions(tb, vp, w1, k)
+            w2 = type(w1)(*(x.copy() for x in w1))
+            work = new_work(n, n_z, 3)
+            mrow = np.arange(1, 4)
+            pf = np.ones((3, n))
+            for k in range(80):
+                sel = np.arange(3) if k < 30 else np.arange(1, 3)
+                if k == 30:
+                    for x, y in zip(w1, w2):
+                        x[2] = x[1]
+                        y[2] = y[1]
+                step_worlds(tb, vp, c, w1, man, mrow, pf, k * 0.1, k, sel, len(sel), work, off)
+                for q in sel:
+                    step_worlds(tb, vp, c, w2, man, mrow, pf, k * 0.1, k, np.array([q]), 1, new_work(n, n_z, 3), off)
+                for f in w1._fields:
+                    np.testing.assert_array_equal(getattr(w1, f), getattr(w2, f), err_msg=f"{f} at step {k}, pair {a, b}")
+                parted += k > 30 and not np.array_equal(w2.s[1], w2.s[2])
+    assert parted > 0  # the pair's orientation made worlds 1 and 2 part: the test can see a wrong table
