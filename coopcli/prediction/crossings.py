@@ -26,21 +26,27 @@ def first_crossings(line: np.ndarray, x: np.ndarray, shift: np.ndarray,
         for i in range(n):
             sh = shift[i]
             for k in range(n_zr):
-                lk = line[i, k]
-                c = 0
-                for s in range(n_t1):
-                    if x[b, i, s] + sh < lk:
-                        c += 1
+                c, tt[b, i, k] = first_crossing(x, b, i, sh, line[i, k], t, dt)
                 e[b, i, k] = c
                 hit[b, i, k] = c < n_t1
-                if c == 0:
-                    tt[b, i, k] = 0.0
-                elif c >= n_t1:
-                    tt[b, i, k] = np.inf
-                else:
-                    tt[b, i, k] = crossing_time(np.float64(x[b, i, c - 1] + sh), np.float64(x[b, i, c] + sh),
-                                                np.float64(lk), t[c - 1], dt)
     return e, tt, hit
+
+
+@njit(cache=True, inline="always")
+def first_crossing(x: np.ndarray, b: int, i: int, sh: float, line: float, t: np.ndarray, dt: float) -> tuple[int, float]:
+    """`first_crossings` of one vehicle i of rollout b (x (B, N, T+1) [m]) and one line [m]: the samples
+    at which x + sh is still before the line, and the interpolated time [s] (0 / inf: already / never)."""
+    n_t1 = x.shape[2]
+    c = 0
+    for s in range(n_t1):
+        if x[b, i, s] + sh < line:
+            c += 1
+    if c == 0:
+        return c, 0.0
+    if c >= n_t1:
+        return c, np.inf
+    return c, crossing_time(np.float64(x[b, i, c - 1] + sh), np.float64(x[b, i, c] + sh), np.float64(line), t[c - 1],
+                            dt)
 
 
 @njit(cache=True, inline="always")

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from coopcli.compiled import njit
 
-from coopcli.prediction.crossings import crossing_time, first_crossings
+from coopcli.prediction.crossings import first_crossing, first_crossings
 from coopcli.prediction.early_stop import EarlyStop, clear
 from coopcli.prediction.restart import restart_steps, rewind
 from coopcli.scene.constraints import t_min_of_exits
@@ -85,17 +85,9 @@ def settle(s_b: np.ndarray, sel: np.ndarray, line: np.ndarray, shift: np.ndarray
         tn[:] = -np.inf
         for r in range(row_off[b], row_off[b + 1]):
             i, j, z = ii[r], jj[r], zz[r]
-            lk, sh = line[i, z], shift[i]
-            c = 0  # as first_crossings: the samples before the line
-            for k in range(n_t1):
-                if s_b[b, i, k] + sh < lk:
-                    c += 1
-            if c == 0:
-                e = 0.0
-            elif c >= n_t1:
+            c, e = first_crossing(s_b, b, i, shift[i], line[i, z], t, dt)
+            if c >= n_t1:
                 continue  # never within the horizon: sets no t_min
-            else:
-                e = crossing_time(s_b[b, i, c - 1] + sh, s_b[b, i, c] + sh, lk, t[c - 1], dt)
             if e > tn[j, z]:
                 tn[j, z] = e
         done = check and watch.on

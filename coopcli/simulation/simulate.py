@@ -55,7 +55,11 @@ def receive_plan(cp: CAVParams, mt: MapTables, man: Maneuver, plan: Plan, trips_
     `trips_then`), or None if a CAV rejects it: a constraint it cannot meet (cav.rejects) or a
     priority taken away that it can no longer give up (cav.revokes_commitment). On None the
     maneuver in force stays (emptying it took priority away from CAVs that could no longer stop)
-    and the caller counts an abort. s, v, hl (N,) [m, m/s, m]; shared by the native and SUMO loops."""
+    and the caller counts an abort. An empty plan received while nothing is in force returns man itself.
+    s, v, hl (N,) [m, m/s, m]; shared by the native and SUMO loops."""
+    if not (len(plan.constraints) or plan.priority.any() or plan.nc.any() or man.priority[0].any()
+            or man.nc[0].any()) and bool(np.all(man.t_min[0] == -np.inf)):
+        return man  # nothing sent, nothing in force (planners without CAV pairs, every cycle): it stays so
     same = (trips_then == trip) & valid & cav
     c = plan.constraints
     keep = same[c.vehicle] & same[c.partner]
@@ -74,15 +78,6 @@ def receive_plan(cp: CAVParams, mt: MapTables, man: Maneuver, plan: Plan, trips_
     n, n_z = man.t_min.shape[1:]
     tm = t_min_table(c.vehicle, c.zone, c.t_min, n, n_z)
     return Maneuver(priority=new[None], nc=(plan.nc & ok_pair)[None], t_min=tm[None])
-
-
-def _changes_nothing(plan: Plan, man: Maneuver, b: slice) -> bool:
-    """Receiving `plan` leaves the maneuver in force of the slots b (row 0 of man) as it is: the plan
-    has no pair, NC entry or constraint, and nothing is in force (`receive_plan` would accept it, as no
-    pair is taken away, and return the empty maneuver). Planners without CAV pairs (none, or no
-    conflicting CAVs) send such plans every cycle."""
-    return not (len(plan.constraints) or plan.priority.any() or plan.nc.any() or man.priority[0, b, b].any()
-                or man.nc[0, b, b].any()) and bool(np.all(man.t_min[0, b] == -np.inf))
 
 
 def world_model(cfg: SimConfig) -> WorldModel:
@@ -312,8 +307,6 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
             b = r.blk
             while r.pending and r.pending[0][0] <= t + 1e-9:
                 _, plan, trips_then = r.pending.pop(0)
-                if _changes_nothing(plan, man, b):
-                    continue
                 in_force = Maneuver(priority=man.priority[:, b, b], nc=man.nc[:, b, b], t_min=man.t_min[:, b])
                 received = receive_plan(cp, mt, in_force, plan, trips_then, t, trip[b], valid[b], cav[b], route[b], s[b],
                                         v[b], hl[b])
