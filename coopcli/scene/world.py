@@ -171,9 +171,12 @@ def batched_params(vps: Sequence[VehicleParams]) -> VehicleParams:
         if name == "group":
             parts = [np.full(len(vp.route), r, dtype=np.intp) for r, vp in enumerate(vps)]
         elif name in _PADDED:
-            width = max(p.shape[1] for p in parts)
-            parts = [np.pad(p + (off if name in _SLOT_LISTS else 0), ((0, 0), (0, width - p.shape[1])))
-                     for p, off in zip(parts, offsets)]
+            # zero-padded to the widest run's lists (one write per run: np.pad costs ~50 us a call)
+            out = np.zeros((int(offsets[-1]), max(p.shape[1] for p in parts)), dtype=np.result_type(*parts))
+            for p, a, b in zip(parts, offsets[:-1], offsets[1:]):
+                out[a:b, :p.shape[1]] = p + a if name in _SLOT_LISTS else p
+            fields[name] = out
+            continue
         fields[name] = np.ascontiguousarray(np.concatenate(parts, axis=0))
     return VehicleParams(**fields)
 
