@@ -39,8 +39,9 @@ class EarlyStop(NamedTuple):
     man.t_min[b + 1]); world b's t_min entries (j, z) are ent_j / ent_z[ent_off[b]:ent_off[b + 1]],
     entry e's pair rows [row_off[e]:row_off[e + 1]] with the partner's slot row_i, the line row_line
     [m] and the shift row_shift [m] (-half length) the exit times cross; t (T+1,) [s] sample times;
-    a_max [m/s^2] the CAVs' acceleration limit. Out: k_stop (B,) the last sample recorded of world b
-    (T: the whole pass). Work: row_t (R,) [s] the partner's exit (inf: surely none),
+    a_max [m/s^2] the CAVs' acceleration limit; min_slots: the rolled worlds x vehicles below which a
+    pass is rolled to the end (EARLY_STOP_MIN when built, `for_pass`). Out: k_stop (B,) the last sample
+    recorded of world b (T: the whole pass). Work: row_t (R,) [s] the partner's exit (inf: surely none),
     row_open (R,) not yet known, n_open (B,) rows of b not yet known."""
 
     on: bool
@@ -54,6 +55,7 @@ class EarlyStop(NamedTuple):
     row_shift: np.ndarray
     t: np.ndarray
     a_max: float
+    min_slots: int
     k_stop: np.ndarray
     row_t: np.ndarray
     row_open: np.ndarray
@@ -72,8 +74,8 @@ def early_stop(on: bool, b_n: int, pos: np.ndarray, ii: np.ndarray, jj: np.ndarr
         return EarlyStop(on=False, held=np.zeros(b_n, dtype=bool), ent_off=np.zeros(b_n + 1, dtype=np.intp),
                          ent_j=e_i, ent_z=e_i, row_off=np.zeros(1, dtype=np.intp), row_i=e_i, row_line=e_f,
                          row_shift=e_f, t=np.ascontiguousarray(t, dtype=np.float64), a_max=float(a_max),
-                         k_stop=np.full(b_n, n_t, dtype=np.intp), row_t=e_f, row_open=np.zeros(0, dtype=bool),
-                         n_open=np.zeros(b_n, dtype=np.intp))
+                         min_slots=int(EARLY_STOP_MIN), k_stop=np.full(b_n, n_t, dtype=np.intp), row_t=e_f,
+                         row_open=np.zeros(0, dtype=bool), n_open=np.zeros(b_n, dtype=np.intp))
     order = np.lexsort((zz, jj, pos))
     pos, ii, jj, zz = pos[order], ii[order], jj[order], zz[order]
     key = (pos * (jj.max(initial=0) + 1) + jj) * (zz.max(initial=0) + 1) + zz
@@ -87,16 +89,20 @@ def early_stop(on: bool, b_n: int, pos: np.ndarray, ii: np.ndarray, jj: np.ndarr
                      ent_j=jj[ent].astype(np.intp), ent_z=zz[ent].astype(np.intp), row_off=row_off,
                      row_i=ii.astype(np.intp), row_line=np.ascontiguousarray(line[ii, zz], dtype=np.float64),
                      row_shift=np.ascontiguousarray(shift[ii], dtype=np.float64), t=np.ascontiguousarray(t, dtype=np.float64),
-                     a_max=float(a_max), k_stop=np.full(b_n, n_t, dtype=np.intp), row_t=np.full(len(key), np.inf),
-                     row_open=np.ones(len(key), dtype=bool), n_open=n_open)
+                     a_max=float(a_max), min_slots=int(EARLY_STOP_MIN), k_stop=np.full(b_n, n_t, dtype=np.intp),
+                     row_t=np.full(len(key), np.inf), row_open=np.ones(len(key), dtype=bool), n_open=n_open)
 
 
+@njit(cache=True)
 def for_pass(es: EarlyStop, last: bool, rolled: int, n: int, n_rows: int) -> EarlyStop:
     """es as the record of a pass that rolls `rolled` worlds of n slots with n_rows pair rows: off for
-    the last pass, without rows, or below EARLY_STOP_MIN vehicle slots (there the roll costs less than
-    the record's bookkeeping)."""
-    on = es.on and not last and rolled * n >= EARLY_STOP_MIN and n_rows > 0
-    return es if on == es.on else es._replace(on=on)
+    the last pass, without rows, or below es.min_slots vehicle slots (there the roll costs less than
+    the record's bookkeeping). Compiled: `exact.fixed_point` calls it between its passes."""
+    on = es.on and not last and rolled * n >= es.min_slots and n_rows > 0
+    if on == es.on:
+        return es
+    return EarlyStop(on, es.held, es.ent_off, es.ent_j, es.ent_z, es.row_off, es.row_i, es.row_line, es.row_shift,
+                     es.t, es.a_max, es.min_slots, es.k_stop, es.row_t, es.row_open, es.n_open)
 
 
 @njit(cache=True, inline="always")

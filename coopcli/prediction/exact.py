@@ -22,7 +22,9 @@ has converged with the new t_min, bit for bit what that pass would return. Conve
 times are all known (`early_stop`, compiled roll only): the rest of that pass would be overwritten.
 And a further pass starts a candidate at the last mark before the first step whose t_min decision
 can flip under its new t_min (`restart`, compiled roll only): up to there it would step as the pass
-before did, whose samples it keeps. The passes roll in place on the B candidates' records.
+before did, whose samples it keeps. The passes roll in place on the B candidates' records, all of
+them in one compiled call (`fixed_point`: numba types and unboxes the records once per prediction,
+not once per pass and call).
 The t_min a pass *used* is returned with it: the plan sends exactly those, so the CAVs reproduce the
 final pass whether or not the iteration converged (converged: t_min equals the partner's predicted
 exit, the tightest feasible order).
@@ -40,8 +42,8 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.protocol import Driver, DriverModel
 from coopcli.prediction import rollout_numba
-from coopcli.prediction import passes
 from coopcli.prediction.early_stop import EarlyStop, early_stop, for_pass, freeze, next_pass_certain, track_exits
+from coopcli.prediction.passes import begin_pass, first_rows, first_rows_numpy, settle, settle_numpy
 from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, commands
 from coopcli.scene.cav import CAVParams
 from coopcli.scene.constraints import pair_rows
@@ -51,7 +53,7 @@ from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
 from coopcli.prediction.restart import Marks, is_mark, marks, resume, take
 from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, ix, new_work, new_world,
-                               no_watch, refresh_groups, refresh_regions, share_world, step_worlds)
+                               no_watch, refresh_groups, refresh_regions, share_world, step_worlds, world_copies)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, batched_params, leave_at, step_consts, vehicle_params
 
@@ -369,63 +371,134 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     nc = state.nc if prev_nc is None else np.asarray(prev_nc, dtype=bool)
     tm_prev = np.full((n, n_z), -np.inf) if prev_t_min is None else np.ascontiguousarray(prev_t_min, dtype=np.float64)
     bb, ii, jj, _, zz = pair_rows(idx, state, cand)  # by world (bb ascending)
-    # first guess: where a yielding CAV keeps exactly its partners of the previous set in a zone, the
-    # t_min it honours now (the previous prediction's exit times); elsewhere held until the partner left
-    row_off, watched, entry, lo, hi, thr, halt, t_in, dyn, held = (passes.first_rows if compiled else passes.first_rows_numpy)(
-        bb, ii, jj, zz, np.ascontiguousarray(prev), tm_prev, b_n, n_t)
-    run = roll if compiled else roll_numpy
     hl = 0.5 * state.length
     shift = -hl.astype(np.float64)
     t = np.arange(n_t + 1) * dt
     line = exit_lines(idx, route, valid, n_z)
-    settle = passes.settle if compiled else passes.settle_numpy
+    cand = np.ascontiguousarray(cand)
+    t_slow = np.ascontiguousarray(state.t_slow, dtype=np.float64)
+    prev = np.ascontiguousarray(prev)
+    valid = np.ascontiguousarray(valid, dtype=bool)
+    if compiled:
+        es = early_stop(max_passes > 1, b_n, bb, ii, jj, zz, line, shift, t, consts.a_max_cav, n_t)
+        s_b, v_b, vm_b, a_b, t_used = fixed_point(tb, vp, consts, lrn, es, n_keep, n_t, period, max_passes, s0, v0, a0,
+                                                  valid, t_slow, prev, cand, np.ascontiguousarray(nc, dtype=bool),
+                                                  np.ascontiguousarray(state.nc, dtype=bool), tm_prev, bb, ii, jj, zz,
+                                                  line, shift, t)
+    else:
+        s_b, v_b, vm_b, a_b, t_used = _fixed_point_numpy(tb, vp, consts, lrn, n_keep, n_t, period, max_passes, s0, v0,
+                                                         a0, valid, t_slow, prev, cand, nc, state.nc, tm_prev, bb, ii,
+                                                         jj, zz, line, shift, t)
+    # (T(+1), N, B), the layout of `predict`, as views of the (B, N, T(+1)) records (Prediction's)
+    s_o, v_o, a_o, vm_o = (x.transpose(2, 1, 0) for x in (s_b, v_b, a_b, vm_b))
+    return s_o, v_o, vm_o, a_o, t_used
+
+
+def _fixed_point(tb: StepTables, vp: VehicleParams, c: StepConsts, lrn: LearnedHDVs, es_all: EarlyStop, n_keep: int,
+                 n_t: int, period: int, max_passes: int, s0: np.ndarray, v0: np.ndarray, a0: np.ndarray,
+                 valid: np.ndarray, t_slow: np.ndarray, prev: np.ndarray, cand: np.ndarray, nc_prev: np.ndarray,
+                 nc: np.ndarray, tm_prev: np.ndarray, bb: np.ndarray, ii: np.ndarray, jj: np.ndarray, zz: np.ndarray,
+                 line: np.ndarray, shift: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The passes of `rollout_step` (numba-compiled below: one call per prediction, the records made
+    inside; `_fixed_point_numpy` is the same loop with the numpy roll): s, v, v_max (B, N, T+1), a
+    (B, N, T) of the candidates cand (B, N, N) and the t_min (B, N, Z) [s] they honoured. The scene
+    s0, v0, a0, t_slow, valid (N,); the previous maneuver prev, nc_prev (N, N), tm_prev (N, Z) [s];
+    the candidates' NC lists nc (N, N); their pair rows bb (ascending), ii, jj, zz (R,) (`pair_rows`);
+    the exit lines line (N, Z) [m] crossed at shift (N,) [m], sample times t (T+1,) [s]; es_all the
+    early-stop record of every pass (`early_stop`)."""
+    b_n, n = cand.shape[0], cand.shape[1]
+    n_z = tm_prev.shape[1]
+    # first guess: where a yielding CAV keeps exactly its partners of the previous set in a zone, the
+    # t_min it honours now (the previous prediction's exit times); elsewhere held until the partner left
+    row_off, watched, entry, lo, hi, thr, halt, t_in, dyn, held = first_rows(bb, ii, jj, zz, prev, tm_prev, b_n, n_t)
     # the records of every pass: the worlds are the B candidates, each pass rolls (and overwrites) some of them
+    s_b = np.empty((b_n, n, n_t + 1))
+    v_b = np.empty((b_n, n, n_t + 1))
+    vm_b = np.empty((b_n, n, n_t + 1))
+    a_b = np.empty((b_n, n, n_t))
+    priority = np.empty((b_n + 1, n, n), dtype=np.bool_)
+    priority[0] = prev
+    priority[1:] = cand
+    m_nc = np.empty((b_n + 1, n, n), dtype=np.bool_)
+    m_nc[0] = nc_prev
+    m_nc[1:] = nc
+    t_min = np.full((b_n + 1, n, n_z), -np.inf)
+    t_min[0] = tm_prev
+    man = Maneuver(priority, m_nc, t_min)
+    watch = TMinWatch(True, watched, lo, hi, entry, thr, halt)
+    mk = marks(max_passes > 1, b_n, n, n_keep, n_t)
+    k_last = np.full(b_n, n_t, dtype=np.intp)  # the last sample each candidate's last pass recorded
+    w = world_copies(b_n, s0, v0, a0, valid, 1, t_slow)  # the worlds of every pass (`passes.begin_pass`)
+    w0 = world_copies(1, s0, v0, a0, valid, 1, t_slow)  # their state before a pass after the first
+    on = np.empty(b_n, dtype=np.intp)
+    no_dyn = np.zeros((0, 4), dtype=np.intp)
+    not_held = np.zeros(b_n, dtype=np.bool_)
+    t_used = np.empty_like(t_in)
+    sel = np.arange(b_n)
+    for p in range(1, max(max_passes, 1) + 1):
+        # pass p rolls candidates sel (ascending): pass 1 every one from 0 with the rows dyn held until
+        # the partner has left; a further pass with no rows held, each from the mark where it can first
+        # differ from its pass before (`restart`); a pass not the last stops a candidate whose next pass
+        # is certain (`early_stop`)
+        first = p == 1
+        p_dyn = dyn if first else no_dyn
+        p_held = held if first else not_held
+        n_rows = begin_pass(w, w0, not first, man, t_in, on, sel, not first and mk.on, watch, mk.k0, mk.every, k_last,
+                            es_all, p_held, row_off)
+        es = for_pass(es_all, p >= max_passes, len(sel), n, n_rows)
+        roll(tb, vp, c, w, man, n_keep, n_t, period, p_dyn, lrn, watch, es, on, mk, s_b, v_b, a_b, vm_b)
+        k_last[sel] = es.k_stop[sel]
+        # t_in becomes the t_next of each candidate's pass, t_used the t_min it used (a candidate whose
+        # decisions t_next leaves as they were is done: the next pass would roll out the same and find the
+        # same exits; it converged, with t_next as the t_min used)
+        sel = settle(s_b, sel, line, shift, t, row_off, ii, jj, zz, watch, p < max_passes, p_held, t_in, t_used)
+        if not len(sel):
+            break
+    return s_b, v_b, vm_b, a_b, t_used
+
+
+fixed_point = njit(cache=True)(_fixed_point)
+
+
+def _fixed_point_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, lrn: LearnedHDVs, n_keep: int, n_t: int,
+                       period: int, max_passes: int, s0: np.ndarray, v0: np.ndarray, a0: np.ndarray, valid: np.ndarray,
+                       t_slow: np.ndarray, prev: np.ndarray, cand: np.ndarray, nc_prev: np.ndarray, nc: np.ndarray,
+                       tm_prev: np.ndarray, bb: np.ndarray, ii: np.ndarray, jj: np.ndarray, zz: np.ndarray,
+                       line: np.ndarray, shift: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, ...]:
+    """`fixed_point` with the numpy roll and reference tables (no watch, marks or early stop: every
+    pass rolls its candidates from 0 to the end)."""
+    b_n, n = cand.shape[0], cand.shape[1]
+    n_z = tm_prev.shape[1]
+    row_off, watched, entry, lo, hi, thr, halt, t_in, dyn, held = first_rows_numpy(bb, ii, jj, zz, prev, tm_prev,
+                                                                                   b_n, n_t)
     s_b, v_b, vm_b = (np.empty((b_n, n, n_t + 1)) for _ in range(3))
     a_b = np.empty((b_n, n, n_t))
     man = Maneuver(priority=np.concatenate([prev[None], cand]), nc=np.empty((b_n + 1, n, n), dtype=bool),
                    t_min=np.full((b_n + 1, n, n_z), -np.inf))
-    man.nc[0] = nc
-    man.nc[1:] = state.nc
+    man.nc[0] = nc_prev
+    man.nc[1:] = nc
     man.t_min[0] = tm_prev
-    watch = TMinWatch(on=compiled, watched=watched, lo=lo, hi=hi, entry=entry, thr=thr, halt=halt)
-    mk = marks(compiled and max_passes > 1, b_n, n, n_keep, n_t)
-    k_last = np.full(b_n, n_t, dtype=np.intp)  # the last sample each candidate's last pass recorded
-    w = new_world(b_n, s0, v0, a0, valid, 1, state.t_slow)  # the worlds of every pass (`passes.begin_pass`)
-    w0: list[World] = []  # their state before a pass, made for the first pass after the first
-    es_all = early_stop(compiled and max_passes > 1, b_n, bb, ii, jj, zz, line, shift, t, consts.a_max_cav, n_t)
+    watch = TMinWatch(on=False, watched=watched, lo=lo, hi=hi, entry=entry, thr=thr, halt=halt)
+    mk = marks(False, b_n, n, n_keep, n_t)
+    es_all = early_stop(False, b_n, bb, ii, jj, zz, line, shift, t, c.a_max_cav, n_t)
+    k_last = np.full(b_n, n_t, dtype=np.intp)
+    w = new_world(b_n, s0, v0, a0, valid, 1, t_slow)
+    w0 = new_world(1, s0, v0, a0, valid, 1, t_slow)
     on = np.empty(b_n, dtype=np.intp)
     no_dyn = np.zeros((0, 4), dtype=np.intp)
     not_held = np.zeros(b_n, dtype=bool)
-
-    def one_pass(sel: np.ndarray, t_min: np.ndarray, dyn: np.ndarray, held: np.ndarray, restart: bool, last: bool) -> None:
-        """Roll out candidates sel (ascending) with t_min (B, N, Z), the rows dyn (maneuver row, i, j, z)
-        held until the partner has left instead (held (B,): the candidates with such rows); restart:
-        each from the mark where it can first differ from its pass before (`restart`), else from 0;
-        last: no pass follows (else a candidate whose next pass is certain stops early, `early_stop`).
-        Their samples land in the records (s_b, ...)."""
-        if restart and not w0:
-            w0.append(new_world(1, s0, v0, a0, valid, 1, state.t_slow))
-        n_rows = passes.begin_pass(w, w0[0] if w0 else w, bool(w0), man, t_min, on, sel, restart and mk.on, watch, mk.k0,
-                                   mk.every, k_last, es_all, held, row_off)
-        es = for_pass(es_all, last, len(sel), n, n_rows)
-        run(tb, vp, consts, w, man, n_keep, n_t, period, dyn, lrn, watch, es, on, mk, s_b, v_b, a_b, vm_b)
-        k_last[sel] = es.k_stop[sel]
-
-    everyone = np.arange(b_n)
-    one_pass(everyone, t_in, dyn, held, False, max_passes <= 1)
-    # t_in becomes the t_next of each candidate's pass, t_used the t_min it used (a candidate whose
-    # decisions t_next leaves as they were is done: the next pass would roll out the same and find the
-    # same exits; it converged, with t_next as the t_min used)
     t_used = np.empty_like(t_in)
-    todo = settle(s_b, everyone, line, shift, t, row_off, ii, jj, zz, watch, max_passes > 1, held, t_in, t_used)
-    for p in range(2, max_passes + 1):
-        if not len(todo):
+    sel = np.arange(b_n)
+    for p in range(1, max(max_passes, 1) + 1):
+        first = p == 1
+        p_dyn = dyn if first else no_dyn
+        p_held = held if first else not_held
+        begin_pass(w, w0, not first, man, t_in, on, sel, False, watch, mk.k0, mk.every, k_last, es_all, p_held, row_off)
+        roll_numpy(tb, vp, c, w, man, n_keep, n_t, period, p_dyn, lrn, watch, es_all, on, mk, s_b, v_b, a_b, vm_b)
+        sel = settle_numpy(s_b, sel, line, shift, t, row_off, ii, jj, zz, watch, p < max_passes, p_held, t_in, t_used)
+        if not len(sel):
             break
-        one_pass(todo, t_in, no_dyn, not_held, True, p >= max_passes)
-        todo = settle(s_b, todo, line, shift, t, row_off, ii, jj, zz, watch, p < max_passes, not_held, t_in, t_used)
-    # (T(+1), N, B), the layout of `predict`, as views of the (B, N, T(+1)) records (Prediction's)
-    s_o, v_o, a_o, vm_o = (x.transpose(2, 1, 0) for x in (s_b, v_b, a_b, vm_b))
-    return s_o, v_o, vm_o, a_o, t_used
+    return s_b, v_b, vm_b, a_b, t_used
 
 
 VP_CACHE = 8  # vehicle parameter records remembered (oldest dropped first)

@@ -50,17 +50,18 @@ class Marks(NamedTuple):
     n_deadlocks: np.ndarray
 
 
-def marks(on: bool, b_n: int, n: int, n_keep: int, n_t: int, every: int = EVERY) -> Marks:
-    """The marks of a roll of b_n worlds of n slots over n_t steps (off: 1-sized arrays, nothing taken)."""
+@njit(cache=True)
+def marks(on: bool, b_n: int, n: int, n_keep: int, n_t: int) -> Marks:
+    """The marks of a roll of b_n worlds of n slots over n_t steps, every EVERY steps (off: 1-sized
+    arrays, nothing taken). Compiled: `exact.fixed_point` makes them."""
+    every = EVERY
     c = (n_t - n_keep) // every + 1 if on and n_keep <= n_t else 0
     shape = (max(c, 1), b_n, n) if c else (1, 1, 1)
-
-    def f(dtype=np.float64):
-        return np.empty(shape, dtype=dtype)
-
-    return Marks(on=c > 0, k0=n_keep, every=every, s=f(), v=f(), a=f(), t_slow=f(), t_wait=f(), release_until=f(),
-                 gone_v=f(), valid=f(bool), yields=f(bool), release=f(bool), gone=f(bool), region=f(np.intp),
-                 n_deadlocks=f(np.intp))
+    f64, b8, ip = np.float64, np.bool_, np.intp
+    return Marks(c > 0, n_keep, every, np.empty(shape, f64), np.empty(shape, f64), np.empty(shape, f64),
+                 np.empty(shape, f64), np.empty(shape, f64), np.empty(shape, f64), np.empty(shape, f64),
+                 np.empty(shape, b8), np.empty(shape, b8), np.empty(shape, b8), np.empty(shape, b8),
+                 np.empty(shape, ip), np.empty(shape, ip))
 
 
 @njit(cache=True, inline="always")

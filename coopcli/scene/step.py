@@ -269,17 +269,30 @@ def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.n
     """B copies of one scene's state (N,) (nobody waiting, no breaker pick)."""
     n = len(s)
 
-    def rep(x, dtype=np.float64):
-        out = np.empty((b_n, n), dtype=dtype)
-        out[:] = np.asarray(x, dtype=dtype)
-        return out
+    def vec(x, dtype=np.float64):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=dtype), (n,)))
 
-    return World(s=rep(s), v=rep(v), a=rep(a), t_slow=rep(0.0 if t_slow is None else t_slow),
-                 valid=rep(valid, bool), yields=np.zeros((b_n, n), dtype=bool), t_wait=np.zeros((b_n, n)),
-                 release=np.zeros((b_n, n), dtype=bool), release_until=np.zeros((b_n, n)),
-                 region=np.zeros((b_n, n), dtype=np.intp), a_buf=np.zeros((b_n, n_buf, n)),
-                 n_deadlocks=np.zeros((b_n, n), dtype=np.intp), a_ext=np.zeros((b_n, n)),
-                 lead=np.full((b_n, n), -1, dtype=np.intp))
+    return world_copies(b_n, vec(s), vec(v), vec(a), vec(valid, bool), n_buf, vec(0.0 if t_slow is None else t_slow))
+
+
+@njit(cache=True)
+def world_copies(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.ndarray, n_buf: int,
+                 t_slow: np.ndarray) -> World:
+    """`new_world` of float64 s, v, a, t_slow and bool valid (N,) (compiled: the predictor makes its
+    worlds inside `prediction.exact.fixed_point`)."""
+    n = len(s)
+    w = World(np.empty((b_n, n)), np.empty((b_n, n)), np.empty((b_n, n)), np.empty((b_n, n)),
+              np.empty((b_n, n), dtype=np.bool_), np.zeros((b_n, n), dtype=np.bool_), np.zeros((b_n, n)),
+              np.zeros((b_n, n), dtype=np.bool_), np.zeros((b_n, n)), np.zeros((b_n, n), dtype=np.intp),
+              np.zeros((b_n, n_buf, n)), np.zeros((b_n, n), dtype=np.intp), np.zeros((b_n, n)),
+              np.full((b_n, n), -1, dtype=np.intp))
+    for b in range(b_n):
+        w.s[b] = s
+        w.v[b] = v
+        w.a[b] = a
+        w.t_slow[b] = t_slow
+        w.valid[b] = valid
+    return w
 
 
 @njit(cache=True, inline="always")

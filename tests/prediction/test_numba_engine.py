@@ -215,6 +215,7 @@ def test_a_pass_whose_t_min_decisions_stay_is_skipped_exactly(name, monkeypatch)
         first = predict(idx, st, kw["previous_set"][None], DRIVERS["idm"], horizon=12.0)
         tm = first.t_min[0] + rng.normal(0.0, 1e-3, first.t_min[0].shape)  # -inf stays -inf
         cases.append((idx, st, sets, dict(kw, previous_t_min=tm)))
+    monkeypatch.setattr(exact, "fixed_point", exact._fixed_point)  # its passes in Python: the calls of roll seen
     monkeypatch.setattr(exact, "roll", counted(exact.roll, "numba"))
     monkeypatch.setattr(exact, "roll_numpy", counted(exact.roll_numpy, "numpy"))
     for idx, st, sets, kw in cases:
@@ -240,6 +241,7 @@ def test_a_pass_ended_early_changes_no_result(name, drv, monkeypatch):
         run(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, watch, es, *out)
         stopped.append(int(np.sum(es.k_stop < n_t)))  # worlds stepped to fewer than the n_t steps
 
+    monkeypatch.setattr(exact, "fixed_point", exact._fixed_point)
     monkeypatch.setattr(exact, "roll", counted)
     for seed in SEEDS:
         idx, st, sets, kw = _random_case(name, seed)
@@ -266,6 +268,7 @@ def test_a_pass_restarted_at_a_mark_changes_no_result(name, drv, monkeypatch):
         run(tb, vp, c, w, man, n_keep, n_t, period, dyn, lrn, watch, es, start, *out)
         restarted.append(int(np.sum(start > 0)))
 
+    monkeypatch.setattr(exact, "fixed_point", exact._fixed_point)
     monkeypatch.setattr(exact, "roll", counted)
     for seed in SEEDS:
         idx, st, sets, kw = _random_case(name, seed)
@@ -274,6 +277,27 @@ def test_a_pass_restarted_at_a_mark_changes_no_result(name, drv, monkeypatch):
             for f in ("s", "v", "a", "v_max", "t_min"):
                 assert np.array_equal(getattr(a, f), getattr(b, f)), (seed, f)
     assert sum(restarted) > 0
+
+
+@pytest.mark.parametrize("drv", ["idm", "mlp"])
+@pytest.mark.parametrize("name", ["main-road", "t-junction", "roundabout-4"])
+def test_the_compiled_pass_loop_is_its_python_loop(name, drv, monkeypatch):
+    """`exact.fixed_point` (all passes in one compiled call) predicts bit for bit what its Python
+    function does (the same loop calling the compiled pieces one by one), with passes that end early
+    and restart (the size below which passes run to the end set to 0)."""
+    from coopcli.prediction import early_stop, exact
+
+    monkeypatch.setattr(early_stop, "EARLY_STOP_MIN", 0)
+    compiled = exact.fixed_point
+    for seed in SEEDS:
+        idx, st, sets, kw = _random_case(name, seed)
+        for case in (kw, dict(kw, previous_set=None)):
+            monkeypatch.setattr(exact, "fixed_point", compiled)
+            a = predict(idx, st, sets, DRIVERS[drv], engine="numba", **case)
+            monkeypatch.setattr(exact, "fixed_point", exact._fixed_point)
+            b = predict(idx, st, sets, DRIVERS[drv], engine="numba", **case)
+            for f in ("s", "v", "a", "v_max", "t_min"):
+                assert np.array_equal(getattr(a, f), getattr(b, f)), (seed, f)
 
 
 def test_invalid_slots_and_a_general_idm_exponent():
