@@ -69,28 +69,62 @@ def early_stop(on: bool, b_n: int, pos: np.ndarray, ii: np.ndarray, jj: np.ndarr
     of the pair rows; line (N, Z) [m] the exit lines (`exact.exit_lines`) per vehicle and zone (inf: not on
     its route); shift (N,) [m]. Off (on False, no rows, or fewer than EARLY_STOP_MIN vehicle slots
     over all worlds: no pass would stop early, `for_pass`): empty tables."""
-    if not on or not len(pos) or b_n * len(shift) < EARLY_STOP_MIN:
+    def ints(x):
+        return np.ascontiguousarray(x, dtype=np.intp)
+
+    def floats(x):
+        return np.ascontiguousarray(x, dtype=np.float64)
+
+    return stop_record(bool(on), b_n, ints(pos), ints(ii), ints(jj), ints(zz), floats(line), floats(shift), floats(t),
+                       float(a_max), n_t, int(EARLY_STOP_MIN))
+
+
+@njit(cache=True)
+def stop_record(on: bool, b_n: int, pos: np.ndarray, ii: np.ndarray, jj: np.ndarray, zz: np.ndarray,
+                line: np.ndarray, shift: np.ndarray, t: np.ndarray, a_max: float, n_t: int,
+                min_slots: int) -> EarlyStop:
+    """`early_stop` below min_slots vehicle slots (compiled: `exact.fixed_point` builds it; rows sorted
+    by world, CAV and zone, each entry's first row opening it)."""
+    if not on or len(pos) == 0 or b_n * len(shift) < min_slots:
         e_i, e_f = np.zeros(0, dtype=np.intp), np.zeros(0)
-        return EarlyStop(on=False, held=np.zeros(b_n, dtype=bool), ent_off=np.zeros(b_n + 1, dtype=np.intp),
-                         ent_j=e_i, ent_z=e_i, row_off=np.zeros(1, dtype=np.intp), row_i=e_i, row_line=e_f,
-                         row_shift=e_f, t=np.ascontiguousarray(t, dtype=np.float64), a_max=float(a_max),
-                         min_slots=int(EARLY_STOP_MIN), k_stop=np.full(b_n, n_t, dtype=np.intp), row_t=e_f,
-                         row_open=np.zeros(0, dtype=bool), n_open=np.zeros(b_n, dtype=np.intp))
-    order = np.lexsort((zz, jj, pos))
-    pos, ii, jj, zz = pos[order], ii[order], jj[order], zz[order]
-    key = (pos * (jj.max(initial=0) + 1) + jj) * (zz.max(initial=0) + 1) + zz
-    first = np.ones(len(key), dtype=bool)
-    first[1:] = key[1:] != key[:-1]
-    ent = np.nonzero(first)[0]  # each entry's first row
-    row_off = np.append(ent, len(key)).astype(np.intp)
-    ent_off = np.searchsorted(pos[ent], np.arange(b_n + 1)).astype(np.intp)
-    n_open = np.bincount(pos, minlength=b_n).astype(np.intp)
-    return EarlyStop(on=on, held=np.zeros(b_n, dtype=bool), ent_off=ent_off,
-                     ent_j=jj[ent].astype(np.intp), ent_z=zz[ent].astype(np.intp), row_off=row_off,
-                     row_i=ii.astype(np.intp), row_line=np.ascontiguousarray(line[ii, zz], dtype=np.float64),
-                     row_shift=np.ascontiguousarray(shift[ii], dtype=np.float64), t=np.ascontiguousarray(t, dtype=np.float64),
-                     a_max=float(a_max), min_slots=int(EARLY_STOP_MIN), k_stop=np.full(b_n, n_t, dtype=np.intp),
-                     row_t=np.full(len(key), np.inf), row_open=np.ones(len(key), dtype=bool), n_open=n_open)
+        return EarlyStop(False, np.zeros(b_n, dtype=np.bool_), np.zeros(b_n + 1, dtype=np.intp), e_i, e_i,
+                         np.zeros(1, dtype=np.intp), e_i, e_f, e_f, t, a_max, min_slots,
+                         np.full(b_n, n_t, dtype=np.intp), e_f, np.zeros(0, dtype=np.bool_),
+                         np.zeros(b_n, dtype=np.intp))
+    n_r = len(pos)
+    key = (pos * (jj.max() + 1) + jj) * (zz.max() + 1) + zz  # grows with (pos, jj, zz): a stable sort is lexsort's
+    order = np.argsort(key, kind="mergesort")
+    n_e = 0
+    for q in range(n_r):
+        if q == 0 or key[order[q]] != key[order[q - 1]]:
+            n_e += 1
+    row_off = np.empty(n_e + 1, dtype=np.intp)
+    ent_j = np.empty(n_e, dtype=np.intp)
+    ent_z = np.empty(n_e, dtype=np.intp)
+    ent_off = np.zeros(b_n + 1, dtype=np.intp)
+    n_open = np.zeros(b_n, dtype=np.intp)
+    row_i = np.empty(n_r, dtype=np.intp)
+    row_line = np.empty(n_r)
+    row_shift = np.empty(n_r)
+    e = 0
+    for q in range(n_r):
+        r = order[q]
+        if q == 0 or key[r] != key[order[q - 1]]:
+            row_off[e] = q
+            ent_j[e] = jj[r]
+            ent_z[e] = zz[r]
+            ent_off[pos[r] + 1] += 1
+            e += 1
+        n_open[pos[r]] += 1
+        row_i[q] = ii[r]
+        row_line[q] = line[ii[r], zz[r]]
+        row_shift[q] = shift[ii[r]]
+    row_off[n_e] = n_r
+    for b in range(b_n):
+        ent_off[b + 1] += ent_off[b]
+    return EarlyStop(on, np.zeros(b_n, dtype=np.bool_), ent_off, ent_j, ent_z, row_off, row_i, row_line, row_shift, t,
+                     a_max, min_slots, np.full(b_n, n_t, dtype=np.intp), np.full(n_r, np.inf),
+                     np.ones(n_r, dtype=np.bool_), n_open)
 
 
 @njit(cache=True)

@@ -38,14 +38,15 @@ from typing import NamedTuple
 import numpy as np
 from coopcli.compiled import njit
 
-from coopcli.models.gap_acceptance import RuleGapAcceptance
-from coopcli.models.idm import IDM
+from coopcli.models.gap_acceptance import GapAcceptanceParams, RuleGapAcceptance
+from coopcli.models.idm import IDM, IDMParams
 from coopcli.models.protocol import Driver, DriverModel
 from coopcli.prediction import rollout_numba
-from coopcli.prediction.early_stop import EarlyStop, early_stop, for_pass, freeze, next_pass_certain, track_exits
+from coopcli.prediction import early_stop as stops
+from coopcli.prediction.early_stop import (EarlyStop, early_stop, for_pass, freeze, next_pass_certain, stop_record,
+                                         track_exits)
 from coopcli.prediction.passes import begin_pass, first_rows, first_rows_numpy, settle, settle_numpy
 from coopcli.prediction.rollout_numba import LearnedDriver, LearnedScene, Scratch, commands
-from coopcli.scene.cav import CAVParams
 from coopcli.scene.constraints import pair_rows
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.interactions import Interactions, build_interactions
@@ -348,19 +349,15 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     cav = state.is_cav & valid
     acc_m, gap_m = getattr(driver, "acc", None), getattr(driver, "gap", None)
     # learned HDVs take no IDM or rule value from here (they are external), only the step's bookkeeping does
-    idm = acc_m.params if type(acc_m) is IDM else IDM().params
-    gap = gap_m.params if type(gap_m) is RuleGapAcceptance else RuleGapAcceptance().params
-    hdv = HDVValues(a=idm.a, b=idm.b, T=idm.T, s0=idm.s0, b_max=idm.b_max, stop_margin=idm.stop_margin,
-                    speed_factor=1.0, t_c=gap.critical_gap, t_f=gap.follow_up, a_reach=gap.a_reach)
-    s_exit = idx.s_exit if idx.s_exit is not None else idx.length
+    idm = acc_m.params if type(acc_m) is IDM else DEFAULT_IDM
+    gap = gap_m.params if type(gap_m) is RuleGapAcceptance else DEFAULT_GAP
     ext = ~cav & valid if learned else np.zeros(n, dtype=bool)
-    s_leave = leave_at(s_exit[route], idx.length[route], world.exit_margin)
     if scenes is None:
-        vp = _vehicle_params(tb, cav, world.cav, hdv, route, state.length, s_leave, ext)
+        vp = _vehicle_params(idx, tb, world, idm, gap, cav, route, state.length, ext)
     else:
         if learned:
             raise ValueError("rollout_step joins scenes with the IDM + rule driver only")
-        vp = batched_params([_vehicle_params(tb, cav[b], world.cav, hdv, route[b], state.length[b], s_leave[b], ext[b])
+        vp = batched_params([_vehicle_params(idx, tb, world, idm, gap, cav[b], route[b], state.length[b], ext[b])
                              for b in scenes])
     lrn = _learned_hdvs(idx, state, inter, driver if learned else None, ext, compiled)
     consts = step_consts(world, dt, v_floor=gap.v_floor_major)
@@ -374,18 +371,17 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     hl = 0.5 * state.length
     shift = -hl.astype(np.float64)
     t = np.arange(n_t + 1) * dt
-    line = exit_lines(idx, route, valid, n_z)
     cand = np.ascontiguousarray(cand)
     t_slow = np.ascontiguousarray(state.t_slow, dtype=np.float64)
     prev = np.ascontiguousarray(prev)
     valid = np.ascontiguousarray(valid, dtype=bool)
     if compiled:
-        es = early_stop(max_passes > 1, b_n, bb, ii, jj, zz, line, shift, t, consts.a_max_cav, n_t)
-        s_b, v_b, vm_b, a_b, t_used = fixed_point(tb, vp, consts, lrn, es, n_keep, n_t, period, max_passes, s0, v0, a0,
-                                                  valid, t_slow, prev, cand, np.ascontiguousarray(nc, dtype=bool),
-                                                  np.ascontiguousarray(state.nc, dtype=bool), tm_prev, bb, ii, jj, zz,
-                                                  line, shift, t)
+        s_b, v_b, vm_b, a_b, t_used = fixed_point(
+            tb, vp, consts, lrn, int(stops.EARLY_STOP_MIN), n_keep, n_t, period, max_passes, s0, v0, a0, valid, t_slow,
+            prev, cand, np.ascontiguousarray(nc, dtype=bool), np.ascontiguousarray(state.nc, dtype=bool), tm_prev, bb,
+            ii, jj, zz, idx.rz_valid, idx.rz_zone, idx.rz_target, np.ascontiguousarray(route, dtype=np.intp), shift, t)
     else:
+        line = exit_lines(idx, route, valid, n_z)
         s_b, v_b, vm_b, a_b, t_used = _fixed_point_numpy(tb, vp, consts, lrn, n_keep, n_t, period, max_passes, s0, v0,
                                                          a0, valid, t_slow, prev, cand, nc, state.nc, tm_prev, bb, ii,
                                                          jj, zz, line, shift, t)
@@ -394,20 +390,23 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     return s_o, v_o, vm_o, a_o, t_used
 
 
-def _fixed_point(tb: StepTables, vp: VehicleParams, c: StepConsts, lrn: LearnedHDVs, es_all: EarlyStop, n_keep: int,
+def _fixed_point(tb: StepTables, vp: VehicleParams, c: StepConsts, lrn: LearnedHDVs, min_slots: int, n_keep: int,
                  n_t: int, period: int, max_passes: int, s0: np.ndarray, v0: np.ndarray, a0: np.ndarray,
                  valid: np.ndarray, t_slow: np.ndarray, prev: np.ndarray, cand: np.ndarray, nc_prev: np.ndarray,
                  nc: np.ndarray, tm_prev: np.ndarray, bb: np.ndarray, ii: np.ndarray, jj: np.ndarray, zz: np.ndarray,
-                 line: np.ndarray, shift: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, ...]:
+                 rz_valid: np.ndarray, rz_zone: np.ndarray, rz_target: np.ndarray, route: np.ndarray, shift: np.ndarray,
+                 t: np.ndarray) -> tuple[np.ndarray, ...]:
     """The passes of `rollout_step` (numba-compiled below: one call per prediction, the records made
     inside; `_fixed_point_numpy` is the same loop with the numpy roll): s, v, v_max (B, N, T+1), a
     (B, N, T) of the candidates cand (B, N, N) and the t_min (B, N, Z) [s] they honoured. The scene
     s0, v0, a0, t_slow, valid (N,); the previous maneuver prev, nc_prev (N, N), tm_prev (N, Z) [s];
     the candidates' NC lists nc (N, N); their pair rows bb (ascending), ii, jj, zz (R,) (`pair_rows`);
-    the exit lines line (N, Z) [m] crossed at shift (N,) [m], sample times t (T+1,) [s]; es_all the
-    early-stop record of every pass (`early_stop`)."""
+    the map's rz_valid, rz_zone, rz_target and the routes route (N,) (`exit_lines`), whose lines the
+    exits cross at shift (N,) [m]; sample times t (T+1,) [s]; min_slots: `early_stop`'s limit."""
     b_n, n = cand.shape[0], cand.shape[1]
     n_z = tm_prev.shape[1]
+    line = _exit_lines(rz_valid, rz_zone, rz_target, route, valid, max(n_z, 1))
+    es_all = stop_record(max_passes > 1, b_n, bb, ii, jj, zz, line, shift, t, c.a_max_cav, n_t, min_slots)
     # first guess: where a yielding CAV keeps exactly its partners of the previous set in a zone, the
     # t_min it honours now (the previous prediction's exit times); elsewhere held until the partner left
     row_off, watched, entry, lo, hi, thr, halt, t_in, dyn, held = first_rows(bb, ii, jj, zz, prev, tm_prev, b_n, n_t)
@@ -501,22 +500,31 @@ def _fixed_point_numpy(tb: StepTables, vp: VehicleParams, c: StepConsts, lrn: Le
     return s_b, v_b, vm_b, a_b, t_used
 
 
-VP_CACHE = 8  # vehicle parameter records remembered (oldest dropped first)
+DEFAULT_IDM = IDM().params  # the step's values for HDVs a learned driver moves (unused but for bookkeeping)
+DEFAULT_GAP = RuleGapAcceptance().params
+# vehicle parameter records remembered (oldest dropped first): a batch of runs (`simulate_runs`) predicts
+# its runs' scenes in turn, each for as long as no vehicle enters or leaves it
+VP_CACHE = 64
 _VP: dict[tuple, tuple[StepTables, VehicleParams]] = {}
 
 
-def _vehicle_params(tb: StepTables, cav: np.ndarray, cp: CAVParams, hdv: HDVValues, route: np.ndarray, length: np.ndarray,
-                    s_leave: np.ndarray, ext: np.ndarray) -> VehicleParams:
-    """`vehicle_params` of a prediction (no reaction lag), read-only. The planner predicts scenes
+def _vehicle_params(idx: SceneIndex, tb: StepTables, world: WorldModel, idm: IDMParams, gap: GapAcceptanceParams,
+                    cav: np.ndarray, route: np.ndarray, length: np.ndarray, ext: np.ndarray) -> VehicleParams:
+    """`vehicle_params` of a prediction on map idx (tables tb) with the HDVs' idm and gap values (no
+    reaction lag, leaving world.exit_margin past the exit), read-only. The planner predicts scenes
     whose kinds, routes and lengths change only when a vehicle enters, so the record (its neighbour
     lists above all) is remembered for the last few, keyed on the values it is built from."""
-    arrays = (cav, route, length, s_leave, ext)
-    key = (cp, hdv) + tuple(a.dtype.char for a in arrays) + tuple(a.tobytes() for a in arrays)
+    arrays = (cav, route, length, ext)
+    key = (world.cav, world.exit_margin, idm, gap) + tuple(a.dtype.char for a in arrays) + tuple(a.tobytes() for a in arrays)
     hit = _VP.get(key)
     if hit is None or hit[0] is not tb:
         if len(_VP) >= VP_CACHE:
             _VP.pop(next(iter(_VP)))
-        hit = (tb, vehicle_params(cav, cp, hdv, route, length, np.zeros(len(route), dtype=np.intp), s_leave, tb,
+        hdv = HDVValues(a=idm.a, b=idm.b, T=idm.T, s0=idm.s0, b_max=idm.b_max, stop_margin=idm.stop_margin,
+                        speed_factor=1.0, t_c=gap.critical_gap, t_f=gap.follow_up, a_reach=gap.a_reach)
+        s_exit = idx.s_exit if idx.s_exit is not None else idx.length
+        s_leave = leave_at(s_exit[route], idx.length[route], world.exit_margin)
+        hit = (tb, vehicle_params(cav, world.cav, hdv, route, length, np.zeros(len(route), dtype=np.intp), s_leave, tb,
                                   external=ext))
         _VP[key] = hit
     return hit[1]

@@ -178,3 +178,37 @@ def test_exit_lines_match_their_reference(name):
     got, want = exit_lines(idx, route, valid, idx.n_zones), exit_lines_numpy(idx, route, valid, idx.n_zones)
     assert got.shape == want.shape and np.array_equal(got, want)
     assert np.isinf(got[1]).all() and (np.isfinite(got).any() or idx.n_zones == 0)
+
+
+def test_the_early_stop_record_lists_each_worlds_entries_and_their_rows_in_order(monkeypatch):
+    """`early_stop` sorts the pair rows by world, yielding CAV and zone (rows of one entry in their
+    order given): world b's entries are ent_off[b]:ent_off[b + 1], entry e's rows row_off[e]:row_off[e + 1]
+    with each row's partner, exit line and shift; every row open, none stopped. Below EARLY_STOP_MIN
+    vehicle slots, or switched off: no rows."""
+    from coopcli.prediction import early_stop as es_mod
+
+    monkeypatch.setattr(es_mod, "EARLY_STOP_MIN", 0)
+    for seed in range(4):
+        _, line, shift, t, _, ii, jj, zz, _, _, _ = _case(seed)
+        rng = np.random.default_rng(seed)
+        b_n, n_t = 5, len(t) - 1
+        bb = rng.integers(0, b_n, len(ii))  # in any order
+        es = early_stop(True, b_n, bb, ii, jj, zz, line, shift, t, 2.5, n_t)
+        order = np.lexsort((zz, jj, bb))
+        rows = [(bb[r], jj[r], zz[r], ii[r]) for r in order]
+        got = []
+        for b in range(b_n):
+            for e in range(es.ent_off[b], es.ent_off[b + 1]):
+                for r in range(es.row_off[e], es.row_off[e + 1]):
+                    got.append((b, es.ent_j[e], es.ent_z[e], es.row_i[r]))
+                    assert es.row_line[r] == line[es.row_i[r], es.ent_z[e]] and es.row_shift[r] == shift[es.row_i[r]]
+        assert got == rows
+        keys = [(b, j, z) for b, j, z, _ in rows]
+        assert len(es.ent_j) == len(set(keys)) and es.row_off[-1] == len(rows)
+        assert es.on and list(es.n_open) == list(np.bincount(bb, minlength=b_n)) and es.row_open.all()
+        assert np.all(es.k_stop == n_t) and np.isinf(es.row_t).all() and es.a_max == 2.5
+        assert not early_stop(False, b_n, bb, ii, jj, zz, line, shift, t, 2.5, n_t).on
+        monkeypatch.setattr(es_mod, "EARLY_STOP_MIN", b_n * len(shift) + 1)
+        off = early_stop(True, b_n, bb, ii, jj, zz, line, shift, t, 2.5, n_t)
+        assert not off.on and len(off.row_i) == 0 and list(off.ent_off) == [0] * (b_n + 1)
+        monkeypatch.setattr(es_mod, "EARLY_STOP_MIN", 0)
