@@ -53,10 +53,7 @@ def arrival_times(problem: PlanningProblem) -> np.ndarray:
     where no zone is ahead."""
     idx, st = problem.index, problem.state
     front = st.s + 0.5 * st.length
-    r = st.route
-    ahead = idx.rz_valid[r] & (idx.rz_target[r] > front[:, None])
-    d = np.where(ahead, idx.rz_stop[r] - front[:, None], np.inf).min(axis=1)
-    return d / np.maximum(st.v, U_V_FLOOR)
+    return (idx.next_stop(st.route, front) - front) / np.maximum(st.v, U_V_FLOOR)
 
 
 def plan_cost(pred: Prediction, problem: PlanningProblem, config: PlannerConfig,

@@ -43,16 +43,9 @@ def urgency_features(idx: SceneIndex, st: SceneState) -> np.ndarray:
     valid = st.valid
     hl = 0.5 * st.length
     front = st.s + hl
-    r = st.route
-    ahead = idx.rz_valid[r] & (idx.rz_target[r] > front[:, None])
-    stop = np.where(ahead, idx.rz_stop[r], np.inf).min(axis=1)  # (N,) stop line of the next zone
+    stop = idx.next_stop(st.route, front)  # (N,) stop line of the next zone
     d_stop = np.minimum(stop - front, D_STOP_CAP)
-    # on[i, j, k]: vehicle j is on i's path in stretch k, at p[i, j, k] in i's arc length
-    on, p = idx.on_path(r[:, None], r[None, :], st.s[None, :])
-    on &= (valid[:, None] & valid[None, :] & ~np.eye(st.n, dtype=bool))[..., None]
-    si, stop_i, hl_j = st.s[:, None, None], stop[:, None, None], hl[None, :, None]
-    n_lead = np.sum(np.any(on & (p > si) & (p - hl_j < stop_i), axis=-1), axis=1)
-    n_foll = np.sum(np.any(on & (p < si), axis=-1), axis=1)
+    n_lead, n_foll = idx.queues(st.route, st.s, hl, stop, valid)
     x = np.stack([d_stop, st.v, n_lead, n_foll], axis=1).astype(float)
     return np.where(valid[:, None], x, 0.0)
 

@@ -55,7 +55,8 @@ def live_pair_zones(idx: SceneIndex, st: SceneState) -> np.ndarray:
     return scene_pairs(idx, st).live
 
 
-PAIRS_CACHE = 8  # scenes remembered (oldest dropped first)
+PAIRS_CACHE = 64  # scenes remembered (oldest dropped first): a batch of runs (experiments.spec.BATCH = 16)
+# plans its cycles side by side, each scene asked for again after the others' predictions
 _PAIRS: dict[tuple, tuple[SceneIndex, ScenePairs]] = {}
 
 

@@ -20,6 +20,7 @@ from typing import TypeVar
 import numpy as np
 from scipy.spatial import cKDTree
 
+from coopcli.compiled import njit
 from coopcli.geometry.polyline import project, wrap_angle
 from coopcli.map.scenario import ScenarioMap
 
@@ -139,7 +140,19 @@ class SceneIndex:
 
     def pose_nearest(self, route: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """x, y, heading (float32) at the nearest COLLISION_DS sample of (route, s): within
-        COLLISION_DS / 2 of the exact pose along the route. For the batched collision check."""
+        COLLISION_DS / 2 of the exact pose along the route. For the batched collision check.
+        route (N, 1) int with s (N, L) float: one compiled pass (`_nearest_poses`); other shapes
+        (broadcast): `pose_nearest_numpy`, the reference."""
+        s = np.asarray(s)
+        route = np.asarray(route)
+        if s.ndim == 2 and route.shape == (s.shape[0], 1) and s.dtype in (np.float32, np.float64):
+            scale, half = s.dtype.type(1.0 / COLLISION_DS), s.dtype.type(0.5)  # numpy's arithmetic: in s's dtype
+            return _nearest_poses(*self.collision_grid(), np.ascontiguousarray(route[:, 0], dtype=np.intp), s, scale,
+                                  half)
+        return self.pose_nearest_numpy(route, s)
+
+    def pose_nearest_numpy(self, route: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`pose_nearest` as array expressions over broadcast shapes (the reference)."""
         x, y, h = self.collision_grid()
         mc = x.shape[1]
         i = (np.asarray(s) * (1.0 / COLLISION_DS) + 0.5).astype(np.intp)
@@ -184,10 +197,96 @@ class SceneIndex:
         i = np.clip(np.rint(s / self.ds), 0, m - 1).astype(np.intp)
         return table[route, i]
 
+    def next_stop(self, route: np.ndarray, front: np.ndarray) -> np.ndarray:
+        """(N,) [m] the stop line of the next zone of each vehicle on route (N,) int with its front at
+        front (N,) [m]: the first zone of its route whose target line is ahead of the front (inf: none).
+        Compiled (`next_stop_numpy`: the reference)."""
+        return _next_stop(self.rz_valid, self.rz_stop, self.rz_target, np.ascontiguousarray(route, dtype=np.intp),
+                          np.asarray(front, dtype=np.float64))
+
+    def next_stop_numpy(self, route: np.ndarray, front: np.ndarray) -> np.ndarray:
+        """`next_stop` as array expressions (the reference)."""
+        ahead = self.rz_valid[route] & (self.rz_target[route] > front[:, None])
+        return np.where(ahead, self.rz_stop[route], np.inf).min(axis=1)
+
+    def queues(self, route: np.ndarray, s: np.ndarray, hl: np.ndarray, stop: np.ndarray,
+               valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """n_lead, n_foll (N,) int: per vehicle i the other valid vehicles j on its path (`on_path`,
+        any stretch) ahead of it whose rear is before stop[i] [m] (a line in i's frame), and those
+        behind it. route (N,) int, s, hl (N,) [m] centres and half lengths, valid (N,) bool.
+        Compiled (`queues_numpy`: the reference)."""
+        return _queues(self.sh_valid, self.sh_lo, self.sh_hi, self.sh_off, np.ascontiguousarray(route, dtype=np.intp),
+                       np.asarray(s, dtype=np.float64), np.asarray(hl, dtype=np.float64),
+                       np.asarray(stop, dtype=np.float64), np.asarray(valid, dtype=np.bool_))
+
+    def queues_numpy(self, route: np.ndarray, s: np.ndarray, hl: np.ndarray, stop: np.ndarray,
+                     valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`queues` as array expressions (the reference)."""
+        # on[i, j, k]: vehicle j is on i's path in stretch k, at p[i, j, k] in i's arc length
+        on, p = self.on_path(route[:, None], route[None, :], s[None, :])
+        on &= (valid[:, None] & valid[None, :] & ~np.eye(len(s), dtype=bool))[..., None]
+        si, stop_i, hl_j = s[:, None, None], stop[:, None, None], hl[None, :, None]
+        n_lead = np.sum(np.any(on & (p > si) & (p - hl_j < stop_i), axis=-1), axis=1)
+        n_foll = np.sum(np.any(on & (p < si), axis=-1), axis=1)
+        return n_lead, n_foll
+
     def on_path(self, ra: np.ndarray, rb: np.ndarray, s_b: np.ndarray,
                 margin: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """`on_shared` for vehicles on routes rb at s_b [m] seen from routes ra (broadcast together)."""
         return on_shared(self.sh_valid[ra, rb], self.sh_lo[ra, rb], self.sh_hi[ra, rb], self.sh_off[ra, rb], s_b, margin)
+
+
+@njit(cache=True)
+def _nearest_poses(gx: np.ndarray, gy: np.ndarray, gh: np.ndarray, route: np.ndarray, s: np.ndarray, scale, half):
+    """`SceneIndex.pose_nearest` of route (N,) and s (N, L) on the collision grid gx, gy, gh (R, Mc):
+    the sample int(s * scale + half) in the dtype of s (scale, half of it), at most the last one, read
+    from the flat grid as numpy's take does (a negative index counts from the end)."""
+    n, n_l = s.shape
+    mc = gx.shape[1]
+    fx, fy, fh = gx.ravel(), gy.ravel(), gh.ravel()
+    x, y, h = np.empty((n, n_l), dtype=gx.dtype), np.empty((n, n_l), dtype=gy.dtype), np.empty((n, n_l), dtype=gh.dtype)
+    for i in range(n):
+        r0 = route[i] * mc
+        for k in range(n_l):
+            f = min(int(s[i, k] * scale + half), mc - 1) + r0
+            x[i, k], y[i, k], h[i, k] = fx[f], fy[f], fh[f]
+    return x, y, h
+
+
+@njit(cache=True)
+def _next_stop(rz_valid, rz_stop, rz_target, route, front):
+    out = np.full(len(route), np.inf)
+    for i in range(len(route)):
+        r = route[i]
+        for k in range(rz_valid.shape[1]):
+            if rz_valid[r, k] and rz_target[r, k] > front[i] and rz_stop[r, k] < out[i]:
+                out[i] = rz_stop[r, k]
+    return out
+
+
+@njit(cache=True)
+def _queues(sh_valid, sh_lo, sh_hi, sh_off, route, s, hl, stop, valid):
+    n, n_s = len(route), sh_valid.shape[2]
+    n_lead, n_foll = np.zeros(n, dtype=np.intp), np.zeros(n, dtype=np.intp)
+    for i in range(n):
+        if not valid[i]:
+            continue
+        for j in range(n):
+            if j == i or not valid[j]:
+                continue
+            lead = foll = False
+            a, b = route[i], route[j]
+            for k in range(n_s):
+                # j on i's path in stretch k at p in i's frame, as `on_shared`
+                if sh_valid[a, b, k] and sh_lo[a, b, k] <= s[j] and s[j] <= sh_hi[a, b, k]:
+                    p = s[j] + sh_off[a, b, k]
+                    lead = lead or (p > s[i] and p - hl[j] < stop[i])
+                    foll = foll or p < s[i]
+            if lead:
+                n_lead[i] += 1
+            if foll:
+                n_foll[i] += 1
+    return n_lead, n_foll
 
 
 def on_shared(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, off: np.ndarray, s_b: np.ndarray,

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopcli.compiled import njit
 from coopcli.scene.index import SceneIndex, on_shared
 from coopcli.scene.state import SceneState
 
@@ -26,7 +27,43 @@ VALUE_DTYPE = np.float32  # the rollout's dtype: tiny per-step arrays, float32 h
 
 
 def assumed_routes(idx: SceneIndex, st: SceneState) -> tuple[np.ndarray, np.ndarray]:
-    """Route (N,) and centre arc length (N,) every vehicle is predicted on (CAVs: their own)."""
+    """Route (N,) and centre arc length (N,) every vehicle is predicted on (CAVs: their own); compiled
+    (`assumed_routes_numpy`: the reference)."""
+    valid, lo, hi, off = idx.derived("_sh_slot0_by_b", lambda: _slot0_by_b(idx))
+    return _assumed_routes(valid, lo, hi, off, idx.rz_valid, idx.rz_target, np.ascontiguousarray(st.route, dtype=np.intp),
+                           np.asarray(st.s, dtype=np.float64), st.candidate_routes, st.is_cav)
+
+
+@njit(cache=True)
+def _assumed_routes(valid, lo, hi, off, rz_valid, rz_target, r_now, s, candidate_routes, is_cav):
+    n, n_r = len(r_now), valid.shape[1]
+    best = np.empty(n, dtype=np.intp)
+    s_best = np.empty(n)
+    for i in range(n):
+        a = r_now[i]
+        top = -2
+        for c in range(n_r):
+            # c runs through i's position (slot 0 of the pair: the common start), as `on_shared`
+            s_c = s[i] + off[a, c]
+            if c == a:
+                score = n_r
+            elif candidate_routes[i, c] and not is_cav[i] and valid[a, c] and lo[a, c] <= s[i] and s[i] <= hi[a, c]:
+                score = 0
+            else:
+                score = -1
+            if score >= 0:
+                ahead = 0
+                for k in range(rz_valid.shape[1]):
+                    if rz_valid[c, k] and rz_target[c, k] >= s_c:
+                        ahead += 1
+                score += ahead * 4 * n_r + 2 * n_r - c
+            if score > top:  # the first maximum
+                top, best[i], s_best[i] = score, c, s_c
+    return best, s_best
+
+
+def assumed_routes_numpy(idx: SceneIndex, st: SceneState) -> tuple[np.ndarray, np.ndarray]:
+    """`assumed_routes` as array expressions (the reference)."""
     n_r = idx.n_routes
     r_now = st.route
     # s_c[i, c]: vehicle i's s on candidate route c, where c runs through i's position
@@ -116,7 +153,27 @@ def _pad_rows(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def pair_zones(idx: SceneIndex, st: SceneState, route: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """pz_zone, pz_valid (N, N, Kp) of vehicles on `route` (N,): the zone of the k-th conflict of i's
-    and j's routes, and whether it is one (both valid, i != j)."""
+    and j's routes, and whether it is one (both valid, i != j). Compiled (`pair_zones_numpy`: the reference)."""
+    return _pair_zones(idx.rp_zone, idx.rp_valid, np.ascontiguousarray(route, dtype=np.intp),
+                       np.asarray(st.valid, dtype=np.bool_))
+
+
+@njit(cache=True)
+def _pair_zones(rp_zone, rp_valid, route, valid):
+    n, kp = len(route), rp_zone.shape[2]
+    zone = np.empty((n, n, kp), dtype=rp_zone.dtype)
+    ok = np.empty((n, n, kp), dtype=np.bool_)
+    for i in range(n):
+        for j in range(n):
+            both = valid[i] and valid[j] and i != j
+            for k in range(kp):
+                zone[i, j, k] = rp_zone[route[i], route[j], k]
+                ok[i, j, k] = both and rp_valid[route[i], route[j], k]
+    return zone, ok
+
+
+def pair_zones_numpy(idx: SceneIndex, st: SceneState, route: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`pair_zones` as array expressions (the reference)."""
     ok = st.valid[:, None] & st.valid[None, :] & ~np.eye(st.n, dtype=bool)
     ri, rj = route[:, None], route[None, :]
     return idx.rp_zone[ri, rj], idx.rp_valid[ri, rj] & ok[..., None]
