@@ -207,7 +207,7 @@ def _pairs(n: int, length: np.ndarray, width: np.ndarray, valid: np.ndarray | No
     """The pairs (ia, ib) to test (default all i < j, both valid) and their squared sums of
     bounding-circle radii (in dtype)."""
     ia, ib = _upper_pairs(n) if pairs is None else pairs
-    if valid is not None:
+    if valid is not None and not valid.all():
         keep = valid[ia] & valid[ib]
         ia, ib = ia[keep], ib[keep]
     radius = 0.5 * np.hypot(np.asarray(length, dtype=float), np.asarray(width, dtype=float))

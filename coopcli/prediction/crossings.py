@@ -173,16 +173,52 @@ def zone_times_numpy(e_in: np.ndarray, t_in: np.ndarray, e_out: np.ndarray, t_ou
 
 @njit(cache=True)
 def zone_events(stop: np.ndarray, target: np.ndarray, x: np.ndarray, shift: np.ndarray, t: np.ndarray,
-                zid: np.ndarray, zr_valid: np.ndarray, pz: np.ndarray, pv: np.ndarray, cand: np.ndarray,
-                n_z: int) -> tuple[np.ndarray, ...]:
-    """The evaluation of a rollout's zones in one call: `first_crossings` of the stop lines stop by
-    the fronts (x + shift) and of the target lines target by the rears (x - shift), their
-    `zone_times` and `pair_zone_events`. x (B, N, T+1) [m]; stop, target (N, Zr), shift (N,) [m] in
-    the dtype of x; the rest as there. Returns entry_t, exit_t, on_zone, rank, conflict, order,
-    unfulfilled."""
+                zid: np.ndarray, zr_valid: np.ndarray, route: np.ndarray, valid: np.ndarray, pz: np.ndarray,
+                pv: np.ndarray, cand: np.ndarray, overlap: np.ndarray, n_z: int) -> tuple[np.ndarray, ...]:
+    """The evaluation of a rollout's zones in one call: `first_crossings` of the stop lines by the
+    fronts (x + shift) and of the target lines by the rears (x - shift), their `zone_times` and
+    `pair_zone_events`. stop, target (R, Zr) [m] in the dtype of x, zid (R, Zr) int, zr_valid (R, Zr)
+    bool: each route's zone lines, read on the vehicles' routes route (N,) int (entries of invalid
+    vehicles valid (N,) False are none); x (B, N, T+1) [m]; shift (N,) [m] in the dtype of x; overlap
+    (B, N, N) bool the rectangles' hits; the rest as there. Returns entry_t, exit_t, entered, exited
+    (B, N, Zp) (entered / exited: the time is finite), on_zone, rank, conflict, order, unfulfilled,
+    and collision, any_unfulfilled (B,): an overlap or a zone conflict / an unfulfilled pair."""
     n_t1 = x.shape[2]
-    e_in, t_in, _ = first_crossings(stop, x, shift, t)
-    e_out, t_out, _ = first_crossings(target, x, -shift, t)
-    entry_t, exit_t, e_idx, x_idx, on_zone, rank = zone_times(e_in, t_in, e_out, t_out, zid, zr_valid, n_z, n_t1)
+    n, n_zr = len(route), stop.shape[1]
+    line_in, line_out = np.empty((n, n_zr), dtype=stop.dtype), np.empty((n, n_zr), dtype=target.dtype)
+    zid_n, valid_n = np.empty((n, n_zr), dtype=zid.dtype), np.empty((n, n_zr), dtype=np.bool_)
+    for i in range(n):
+        r = route[i]
+        for k in range(n_zr):
+            line_in[i, k], line_out[i, k], zid_n[i, k] = stop[r, k], target[r, k], zid[r, k]
+            valid_n[i, k] = zr_valid[r, k] and valid[i]
+    e_in, t_in, _ = first_crossings(line_in, x, shift, t)
+    e_out, t_out, _ = first_crossings(line_out, x, -shift, t)
+    entry_t, exit_t, e_idx, x_idx, on_zone, rank = zone_times(e_in, t_in, e_out, t_out, zid_n, valid_n, n_z, n_t1)
     conflict, order, unfulfilled = pair_zone_events(e_idx, x_idx, pz, pv, cand, n_t1)
-    return entry_t, exit_t, on_zone, rank, conflict, order, unfulfilled
+    b_n = x.shape[0]
+    collision, any_unf = np.zeros(b_n, dtype=np.bool_), np.zeros(b_n, dtype=np.bool_)
+    for b in range(b_n):
+        for i in range(n):
+            for j in range(n):
+                if overlap[b, i, j] or conflict[b, i, j]:
+                    collision[b] = True
+                if unfulfilled[b, i, j]:
+                    any_unf[b] = True
+    return (entry_t, exit_t, np.isfinite(entry_t), np.isfinite(exit_t), on_zone, rank, conflict, order, unfulfilled,
+            collision, any_unf)
+
+
+def zone_events_numpy(stop: np.ndarray, target: np.ndarray, x: np.ndarray, shift: np.ndarray, t: np.ndarray,
+                      zid: np.ndarray, zr_valid: np.ndarray, route: np.ndarray, valid: np.ndarray, pz: np.ndarray,
+                      pv: np.ndarray, cand: np.ndarray, overlap: np.ndarray, n_z: int) -> tuple[np.ndarray, ...]:
+    """`zone_events` with its gathers, scatters and reductions as array expressions (the reference;
+    the crossings themselves by `first_crossings`)."""
+    n_t1 = x.shape[2]
+    e_in, t_in, _ = first_crossings(stop[route], x, shift, t)
+    e_out, t_out, _ = first_crossings(target[route], x, -shift, t)
+    entry_t, exit_t, e_idx, x_idx, on_zone, rank = zone_times_numpy(e_in, t_in, e_out, t_out, zid[route],
+                                                                    zr_valid[route] & valid[:, None], n_z, n_t1)
+    conflict, order, unfulfilled = pair_zone_events_numpy(e_idx, x_idx, pz, pv, cand, n_t1)
+    return (entry_t, exit_t, np.isfinite(entry_t), np.isfinite(exit_t), on_zone, rank, conflict, order, unfulfilled,
+            np.any(overlap | conflict, axis=(1, 2)), np.any(unfulfilled, axis=(1, 2)))

@@ -386,24 +386,17 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndar
               s: np.ndarray, v: np.ndarray, v_max: np.ndarray, a: np.ndarray,
               previous_order: np.ndarray | None, overlap: np.ndarray, s_tnb: np.ndarray,
               t_min: np.ndarray | None) -> Prediction:
-    b_n, n, n_t1 = s.shape
     n_z = idx.n_zones
-    hl = 0.5 * state.length
     valid = state.valid
-    zr_valid = idx.rz_valid[route] & valid[:, None]  # (N, Zr)
     f = s_tnb.dtype
     stop, target = idx.derived(f"_zone_lines_{f.char}", lambda: _zone_lines(idx, f))
     # entry: the front reaches the stop line; exit: the rear is strictly past the target line;
     # the pair-zone step intervals [entry, exit) (pz, pv (N, N, Kp): `interactions.pair_zones`)
-    entry_t, exit_t, on_zone, rank, zone_conflict, order, unfulfilled = zone_events(
-        stop[route], target[route], s_tnb.transpose(2, 1, 0), hl.astype(f), t, idx.rz_zone[route], zr_valid,
-        pz, pv, cand, n_z)
-    entry_t, exit_t, on_zone = entry_t[..., :n_z], exit_t[..., :n_z], on_zone[:, :n_z]
-    entered = np.isfinite(entry_t)
-    exited = np.isfinite(exit_t)
-
-    collision = np.any(overlap | zone_conflict, axis=(1, 2))
-    any_unf = np.any(unfulfilled, axis=(1, 2))
+    ev = zone_events(stop, target, s_tnb.transpose(2, 1, 0), (0.5 * state.length).astype(f), t, idx.rz_zone,
+                     idx.rz_valid, np.ascontiguousarray(route, dtype=np.intp), valid, pz, pv, cand, overlap, n_z)
+    entry_t, exit_t, entered, exited, on_zone, rank, zone_conflict, order, unfulfilled, collision, any_unf = ev
+    entry_t, exit_t, entered, exited = entry_t[..., :n_z], exit_t[..., :n_z], entered[..., :n_z], exited[..., :n_z]
+    on_zone = on_zone[:, :n_z]
     w = weights(state.t_slow)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
     loss = time_loss(v, v_max, w, dt, valid)

@@ -30,8 +30,9 @@ def assumed_routes(idx: SceneIndex, st: SceneState) -> tuple[np.ndarray, np.ndar
     """Route (N,) and centre arc length (N,) every vehicle is predicted on (CAVs: their own); compiled
     (`assumed_routes_numpy`: the reference)."""
     valid, lo, hi, off = idx.derived("_sh_slot0_by_b", lambda: _slot0_by_b(idx))
-    return _assumed_routes(valid, lo, hi, off, idx.rz_valid, idx.rz_target, np.ascontiguousarray(st.route, dtype=np.intp),
-                           np.asarray(st.s, dtype=np.float64), st.candidate_routes, st.is_cav)
+    return _assumed_routes(valid, lo, hi, off, idx.rz_valid, idx.rz_target,
+                           np.ascontiguousarray(st.route, dtype=np.intp), np.asarray(st.s, dtype=np.float64),
+                           st.candidate_routes, st.is_cav)
 
 
 @njit(cache=True)

@@ -435,3 +435,32 @@ def test_t_min_of_exits_match_their_reference(seed):
     assert np.array_equal(got, want) and np.isfinite(got).any() and np.isneginf(got).any()
     empty = [r[:0] for r in rows]
     assert np.array_equal(t_min_of_exits(*empty, exit_t, b_n, n, n_z), np.full((b_n, n, n_z), -np.inf))
+
+
+@pytest.mark.parametrize("name", ["crossing", "roundabout"])
+def test_zone_events_match_their_reference(name):
+    """The compiled evaluation of a rollout's zones (lines read on the vehicles' routes, crossings,
+    ranks, pair-zone events, the collision and unfulfilled flags) equals its array expressions, on
+    predicted rollouts with an invalid vehicle and random overlaps."""
+    from coopcli.prediction.crossings import zone_events, zone_events_numpy
+    from coopcli.prediction.rollout import _zone_lines
+    from coopcli.scene.interactions import pair_zones
+
+    seen = np.zeros(4, dtype=bool)  # some entry, exit, collision and all-fulfilled candidate among the cases
+    for seed in SEEDS:
+        idx, st, sets, kw = _random_case(name, seed)
+        pred = predict(idx, st, sets, DRIVERS["idm"], **kw)
+        rng = np.random.default_rng(seed)
+        x = pred.s.astype(np.float32)
+        stop, target = _zone_lines(idx, x.dtype)
+        valid = st.valid.copy()
+        valid[-1] = False
+        overlap = rng.uniform(size=(len(sets), st.n, st.n)) < 0.02
+        args = (stop, target, x, (0.5 * st.length).astype(x.dtype), pred.t, idx.rz_zone, idx.rz_valid, pred.route,
+                valid, *pair_zones(idx, st, pred.route), sets, overlap, idx.n_zones)
+        got, want = zone_events(*args), zone_events_numpy(*args)
+        for g, w in zip(got, want):
+            assert g.dtype == w.dtype and g.shape == w.shape and np.array_equal(g, w)
+        seen |= [got[2].any(), got[3].any(), got[9].any(), not got[10].all()]
+    assert seen.all()
+
