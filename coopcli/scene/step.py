@@ -572,6 +572,20 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             if vp_external[i] and not vp_known[i]:
                 d_halt[i] = BIG  # its decisions count for nobody and it applies a_ext: not computed
                 continue
+            if not w_valid[b, i]:
+                # not in the scene (left it: ~1/3 of a prediction's decisions): it reads no entry, so only a
+                # CAV's t_min at a zone still ahead can halt it (and be logged); otherwise it halts nowhere
+                ri = ix(route[i])
+                ahead = False
+                for q in range(tb_n_route_zones[ri] if vp_cav[i] else 0):
+                    if tb_own_stop[ri, ix(tb_route_zones[ri, q])] - front[i] > 0:
+                        ahead = True
+                        break
+                if not ahead:
+                    d_halt[i] = BIG
+                    stuck[i] = False
+                    yields[i] = False
+                    continue
             # i's values as locals: the loops below store to arrays, after which numba (LLVM) would
             # load them again (an array may alias any other)
             ri = ix(route[i])

@@ -99,6 +99,38 @@ def test_kernel_equals_the_numpy_reference(scene, seed):
     assert np.any(w1.lead >= 0) and np.any(vp.external)  # leaders and external slots were exercised
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_kernel_equals_the_numpy_reference_with_slots_out_of_the_scene(scene, seed):
+    """Slots without a vehicle (left the scene, or not yet in it), CAVs among them with a zone still
+    ahead and a t_min there (the kernel skips the decisions of the others): every field as the reference,
+    a_buf (their own commands, which read their halt lines) included."""
+    m, idx, tb = scene
+    b_n = 3
+    vp, w1, man, c = _random_world(m, idx, tb, seed, b_n)
+    rng = np.random.default_rng(200 + seed)
+    out = rng.uniform(size=w1.valid.shape) < 0.4
+    w1.valid[:] = ~out
+    w1.v[out] = 0.0
+    man.t_min[:] = np.where(rng.uniform(size=man.t_min.shape) < 0.5, rng.uniform(0, 15, man.t_min.shape), -np.inf)
+    w2 = type(w1)(*(x.copy() for x in w1))
+    mrow = np.arange(1, b_n + 1)
+    pf = np.ones((b_n, vp.route.shape[0]))
+    halted = False
+    for k in range(100):
+        if k % 2 == 0:
+            for b in range(b_n):
+                refresh_regions(tb, vp, w1, b)
+                refresh_numpy(tb, vp, w2, b)
+        step(tb, vp, c, w1, man, mrow, pf, k * 0.1, k)
+        step_numpy(tb, vp, c, w2, man, mrow, pf, k * 0.1, k)
+        for f in w1._fields:
+            np.testing.assert_array_equal(getattr(w1, f), getattr(w2, f), err_msg=f"{f} at step {k}")
+        # an out-of-scene CAV's own command (standing, no leader) below IDM's free-road a: its t_min halt line
+        halted |= bool(np.any(out & vp.cav & ~vp.external & (w1.a_buf[:, k % w1.a_buf.shape[1]] < vp.a)))
+    assert np.any(out & vp.cav) and np.any(out & ~vp.cav)
+    assert halted
+
+
 @pytest.mark.parametrize("engine", ["kernel", "numpy"])
 def test_an_external_vehicle_applies_its_given_acceleration_and_is_seen_by_the_others(engine):
     # two cars on one route of the t-junction: the leader (slot 0) is driven from outside and brakes
