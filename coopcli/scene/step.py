@@ -612,7 +612,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             # to someone counts, and the search stops at the first refusal
             n_q = tb_n_route_zones[ri]
             d_first = BIG
-            for q in range(n_q):
+            for q in range(n_q if has_lead else 0):  # (without a leader nothing is led)
                 z = ix(tb_route_zones[ri, q])
                 d_hold = tb_own_hold[ri, z] - front_i
                 d_first = min(d_first, d_hold if d_hold > 0 else tb_own_stop[ri, z] - front_i)
