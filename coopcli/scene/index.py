@@ -277,9 +277,9 @@ def _queues(sh_valid, sh_lo, sh_hi, sh_off, route, s, hl, stop, valid):
             lead = foll = False
             a, b = route[i], route[j]
             for k in range(n_s):
-                # j on i's path in stretch k at p in i's frame, as `on_shared`
-                if sh_valid[a, b, k] and sh_lo[a, b, k] <= s[j] and s[j] <= sh_hi[a, b, k]:
-                    p = s[j] + sh_off[a, b, k]
+                # j on i's path in stretch k at p in i's frame
+                on, p = on_stretch(sh_valid[a, b, k], sh_lo[a, b, k], sh_hi[a, b, k], sh_off[a, b, k], s[j], 0.0)
+                if on:
                     lead = lead or (p > s[i] and p - hl[j] < stop[i])
                     foll = foll or p < s[i]
             if lead:
@@ -289,14 +289,22 @@ def _queues(sh_valid, sh_lo, sh_hi, sh_off, route, s, hl, stop, valid):
     return n_lead, n_foll
 
 
+@njit(cache=True, inline="always")
+def on_stretch(valid: bool, lo: float, hi: float, off: float, s_b: float, margin: float) -> tuple[bool, float]:
+    """`on_shared` of one vehicle and one stretch, for compiled loops (the same comparisons and sum)."""
+    return valid and lo - margin <= s_b and s_b <= hi + margin, s_b + off
+
+
 def on_shared(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, off: np.ndarray, s_b: np.ndarray,
               margin: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Where a vehicle on route b at s_b [m] (...) is on route a's path: on (..., S) it lies in the
     pair's stretch k (its bounds widened by margin [m], e.g. its half length), pos (..., S) [m] its
     position in a's frame. valid, lo, hi, off (..., S): the pair's `SceneIndex.sh_*` rows. The one
-    place a position is carried into another route's frame (the step's compiled leader search
-    and the compiled spawn gap test, `simulation.scenario_sampling.gap_ok`, read the same tables;
-    the gap test is checked against its numpy form over this function, `gap_ok_numpy`)."""
+    place a position is carried into another route's frame; compiled loops take it one stretch at a
+    time from `on_stretch` (the spawn gap test `simulation.scenario_sampling.gap_ok`, the urgency
+    queues `SceneIndex.queues`, `interactions.assumed_routes`; each checked against its numpy form
+    over this function). The step's compiled leader search reads the same tables, its bounds per
+    neighbour built once (`scene.world.vehicle_params`)."""
     s = np.asarray(s_b, dtype=np.float64)[..., None]
     mg = np.asarray(margin, dtype=np.float64)[..., None]
     return valid & (lo - mg <= s) & (s <= hi + mg), s + off

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopcli.compiled import njit
-from coopcli.scene.index import SceneIndex, on_shared
+from coopcli.scene.index import SceneIndex, on_shared, on_stretch
 from coopcli.scene.state import SceneState
 
 PAD = 1e6  # [m] line position of padding entries: far behind every vehicle
@@ -44,11 +44,11 @@ def _assumed_routes(valid, lo, hi, off, rz_valid, rz_target, r_now, s, candidate
         a = r_now[i]
         top = -2
         for c in range(n_r):
-            # c runs through i's position (slot 0 of the pair: the common start), as `on_shared`
-            s_c = s[i] + off[a, c]
+            # c runs through i's position (slot 0 of the pair: the common start)
+            on, s_c = on_stretch(valid[a, c], lo[a, c], hi[a, c], off[a, c], s[i], 0.0)
             if c == a:
                 score = n_r
-            elif candidate_routes[i, c] and not is_cav[i] and valid[a, c] and lo[a, c] <= s[i] and s[i] <= hi[a, c]:
+            elif candidate_routes[i, c] and not is_cav[i] and on:
                 score = 0
             else:
                 score = -1

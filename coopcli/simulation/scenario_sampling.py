@@ -16,7 +16,7 @@ import numpy as np
 
 from coopcli.compiled import njit
 from coopcli.geometry.rectangles import overlap
-from coopcli.scene.index import SceneIndex
+from coopcli.scene.index import SceneIndex, on_stretch
 from coopcli.simulation.hdv import HDVDraw, HDVParams, draw_hdv
 
 CAR_LENGTH = 4.5  # [m]
@@ -89,9 +89,10 @@ def _gap_bad(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, off: np.ndarray,
     for k in range(routes.shape[0]):
         rb = routes[k]
         for q in range(valid.shape[1]):
-            if not (valid[rb, q] and lo[rb, q] - hls[k] <= ss[k] and ss[k] <= hi[rb, q] + hls[k]):
+            on, p = on_stretch(valid[rb, q], lo[rb, q], hi[rb, q], off[rb, q], ss[k], hls[k])
+            if not on:
                 continue
-            d = (ss[k] + off[rb, q]) - s
+            d = p - s
             bumper = abs(d) - hl - hls[k]
             if (d >= 0 and bumper < need_ahead) or (d < 0 and bumper < s0 + headway * vs[k]):
                 return True
