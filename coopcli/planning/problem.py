@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -122,6 +122,11 @@ class Plan:
         z = np.zeros((n, n), dtype=bool)
         return Plan(z, Constraints.empty(), z.copy() if nc is None else nc, z.copy(), t=t)
 
+    def timed(self, t: float, run_ms: float) -> Plan:
+        """The plan with its problem's time t [s] and run time [ms] (`dataclasses.replace` costs ~10 us
+        a call: it is made for every run's every cycle)."""
+        return Plan(self.priority, self.constraints, self.nc, self.order, t, run_ms, self.predictions, self.fallback)
+
 
 @dataclass(frozen=True)
 class PlanningProblem:
@@ -170,7 +175,7 @@ class Planner(ABC):
         self.warm(problem)
         t0 = time.perf_counter()
         p = self._plan(problem)
-        return replace(p, t=problem.t, run_ms=(time.perf_counter() - t0) * 1e3)
+        return p.timed(problem.t, (time.perf_counter() - t0) * 1e3)
 
     @abstractmethod
     def _plan(self, problem: PlanningProblem) -> Plan: ...

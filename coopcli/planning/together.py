@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import replace
 
 import numpy as np
 
@@ -60,5 +59,5 @@ def plan_together(planners: Sequence[Planner], problems: Sequence[PlanningProble
                 del live[k]
             own[k] += time.perf_counter() - t0
     for k in joined:
-        plans[k] = replace(plans[k], t=problems[k].t, run_ms=own[k] * 1e3)
+        plans[k] = plans[k].timed(problems[k].t, own[k] * 1e3)
     return plans  # type: ignore[return-value]

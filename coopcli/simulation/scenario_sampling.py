@@ -85,17 +85,24 @@ def _gap_bad(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, off: np.ndarray,
              routes: np.ndarray, ss: np.ndarray, vs: np.ndarray, hls: np.ndarray, s0: float, headway: float) -> bool:
     """Some other vehicle k is too close (`gap_ok_numpy`'s test, element by element); valid, lo, hi, off
     (R, S): route r's rows of the index's shared stretches (`on_shared`)."""
-    need_ahead = s0 + headway * v
     for k in range(routes.shape[0]):
-        rb = routes[k]
-        for q in range(valid.shape[1]):
-            on, p = on_stretch(valid[rb, q], lo[rb, q], hi[rb, q], off[rb, q], ss[k], hls[k])
-            if not on:
-                continue
-            d = p - s
-            bumper = abs(d) - hl - hls[k]
-            if (d >= 0 and bumper < need_ahead) or (d < 0 and bumper < s0 + headway * vs[k]):
-                return True
+        if _too_close(valid, lo, hi, off, s, v, hl, routes[k], ss[k], vs[k], hls[k], s0, headway):
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _too_close(valid: np.ndarray, lo: np.ndarray, hi: np.ndarray, off: np.ndarray, s: float, v: float, hl: float,
+               rb: int, sk: float, vk: float, hlk: float, s0: float, headway: float) -> bool:
+    """`_gap_bad`'s test of one other vehicle (route rb, centre sk, speed vk, half length hlk)."""
+    for q in range(valid.shape[1]):
+        on, p = on_stretch(valid[rb, q], lo[rb, q], hi[rb, q], off[rb, q], sk, hlk)
+        if not on:
+            continue
+        d = p - s
+        bumper = abs(d) - hl - hlk
+        if (d >= 0 and bumper < s0 + headway * v) or (d < 0 and bumper < s0 + headway * vk):
+            return True
     return False
 
 
@@ -221,6 +228,56 @@ def reinsert_position(idx: SceneIndex, r: int, v: float, hl: float, before: floa
             return float(s)
         s -= step
     return None
+
+
+def next_reinsertion(idx: SceneIndex, i0: int, valid: np.ndarray, group: np.ndarray, route: np.ndarray, s: np.ndarray,
+                     v: np.ndarray, hl: np.ndarray, before: float, step: float = 1.0) -> tuple[int, float]:
+    """The first empty slot i >= i0 that `reinsert_position` places, among the valid slots of its own
+    group (run), and its centre s [m]; (-1, 0.0) if none. Slots (N,): valid, group (int, ascending),
+    route, s, v [m/s], hl [m]. Compiled: the simulator scans every waiting slot in every step
+    (`next_reinsertion_numpy` is the reference)."""
+    i, pos = _next_fit(int(i0), valid, np.asarray(group, dtype=np.intp), np.asarray(route, dtype=np.intp), s, v, hl,
+                       first_stop(idx), float(before), float(step), idx.sh_valid, idx.sh_lo, idx.sh_hi, idx.sh_off,
+                       float(SPAWN_S0), float(SPAWN_HEADWAY))
+    return int(i), float(pos)
+
+
+@njit(cache=True)
+def _next_fit(i0: int, valid: np.ndarray, group: np.ndarray, route: np.ndarray, s: np.ndarray, v: np.ndarray,
+              hl: np.ndarray, stop0: np.ndarray, before: float, step: float, sh_valid: np.ndarray, sh_lo: np.ndarray,
+              sh_hi: np.ndarray, sh_off: np.ndarray, s0: float, headway: float) -> tuple[int, float]:
+    n = valid.shape[0]
+    for i in range(i0, n):
+        if valid[i]:
+            continue
+        r = route[i]
+        x = stop0[r] - before - hl[i]
+        if hl[i] > x:  # (Python's max(x, hl): x unless hl is larger)
+            x = hl[i]
+        while x >= hl[i]:
+            bad = False
+            for j in range(n):
+                if valid[j] and group[j] == group[i] and _too_close(sh_valid[r], sh_lo[r], sh_hi[r], sh_off[r], x, v[i],
+                                                                    hl[i], route[j], s[j], v[j], hl[j], s0, headway):
+                    bad = True
+                    break
+            if not bad:
+                return i, x
+            x -= step
+    return -1, 0.0
+
+
+def next_reinsertion_numpy(idx: SceneIndex, i0: int, valid: np.ndarray, group: np.ndarray, route: np.ndarray,
+                           s: np.ndarray, v: np.ndarray, hl: np.ndarray, before: float,
+                           step: float = 1.0) -> tuple[int, float]:
+    """`next_reinsertion` by `reinsert_position` slot by slot (the reference)."""
+    for i in np.nonzero(~valid[i0:])[0] + i0:
+        others = valid & (group == group[i])
+        pos = reinsert_position(idx, int(route[i]), float(v[i]), float(hl[i]), before, route[others], s[others],
+                                v[others], hl[others], step)
+        if pos is not None:
+            return int(i), pos
+    return -1, 0.0
 
 
 def reinsert_speed(idx: SceneIndex, r: int, s: float, hl: float, v: float) -> float:

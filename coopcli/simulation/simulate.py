@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -40,9 +40,10 @@ from coopcli.scene.world import (
 )
 from coopcli.simulation.config import SimConfig
 from coopcli.simulation.hdv import PerceptionNoise
-from coopcli.simulation.kernels import collide, pose
+from coopcli.simulation.kernels import collide, events, events_numpy, pose
 from coopcli.simulation.run import CollisionKind, SimRun
-from coopcli.simulation.scenario_sampling import SimScenario, reinsert_position, reinsert_speed, sample_scenario
+from coopcli.simulation.scenario_sampling import (SimScenario, next_reinsertion, next_reinsertion_numpy, reinsert_speed,
+                                                 sample_scenario)
 
 BIG = 1e9  # [m] "no obstacle" in masked minima
 HDV_MODEL_NAME = "idm+stochastic-gap (coopcli.simulation.hdv)"
@@ -57,8 +58,7 @@ def receive_plan(cp: CAVParams, mt: MapTables, man: Maneuver, plan: Plan, trips_
     maneuver in force stays (emptying it took priority away from CAVs that could no longer stop)
     and the caller counts an abort. An empty plan received while nothing is in force returns man itself.
     s, v, hl (N,) [m, m/s, m]; shared by the native and SUMO loops."""
-    if not (len(plan.constraints) or plan.priority.any() or plan.nc.any() or man.priority[0].any()
-            or man.nc[0].any()) and bool(np.all(man.t_min[0] == -np.inf)):
+    if sends_nothing(plan) and not (man.priority[0].any() or man.nc[0].any()) and bool(np.all(man.t_min[0] == -np.inf)):
         return man  # nothing sent, nothing in force (planners without CAV pairs, every cycle): it stays so
     same = (trips_then == trip) & valid & cav
     c = plan.constraints
@@ -181,9 +181,15 @@ class _Run:
         self.previous: Plan | None = None
         self.n_aborts = 0
         self.n_violations = 0
+        self.quiet = False  # known: nothing is in force (no pair, NC entry or t_min); reinsertion only clears
 
 
-_SLOT_FIELDS = tuple(f.name for f in fields(SceneState) if f.name != "nc")  # (N, ...) per slot: a run's are its block
+def run_state(seen: SceneState, b: slice) -> SceneState:
+    """The scene of one run: its slots b of the batch's observed state, with empty NC lists."""
+    n = b.stop - b.start
+    return SceneState(route=seen.route[b], s=seen.s[b], v=seen.v[b], a=seen.a[b], length=seen.length[b],
+                      width=seen.width[b], is_cav=seen.is_cav[b], t_slow=seen.t_slow[b],
+                      candidate_routes=seen.candidate_routes[b], nc=np.zeros((n, n), dtype=bool), valid=seen.valid[b])
 
 
 def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimConfig = SimConfig(), *,
@@ -197,6 +203,8 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
     decides an overrun); False: each run plans alone (the same plans)."""
     step_fn = step_numpy if reference else step_kernel
     refresh = refresh_numpy if reference else refresh_slots
+    events_fn = events_numpy if reference else events
+    reinsert_fn = next_reinsertion_numpy if reference else next_reinsertion
     cfg = config
     idx = scene_index(scenario)
     mt = map_tables(idx)
@@ -239,6 +247,7 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
     route = np.concatenate([r.sc.route for r in runs])
     hl = 0.5 * length
     sx_slot = s_exit[route]
+    se_slot = s_entry[route]  # (a slot keeps its route: reinsertion starts it on it again)
     consts = sim_step_consts(cfg)
     n_buf = int(vp.lag.max()) + 1
     v_noise = np.where(cav, 0.0, np.concatenate([r.sc.drivers.noise for r in runs]))
@@ -291,9 +300,7 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
             refresh(tb, vp, w, 0, 0, n)
             seen = observed_state(idx, mt, route, s, v, a, length, width, cav, valid, w.t_slow[0], np.zeros((0, 0), dtype=bool),
                                   cfg.hdv_routes_known)
-            problems = [PlanningProblem(index=idx, state=SceneState(**{f: getattr(seen, f)[r.blk] for f in _SLOT_FIELDS},
-                                                                    nc=np.zeros((r.sc.n, r.sc.n), dtype=bool)),
-                                        t=t, previous=r.previous, driver=driver, world=wm) for r in runs]
+            problems = [PlanningProblem(idx, run_state(seen, r.blk), t, r.previous, driver, wm) for r in runs]
             # the runs' cycles side by side, their predictions joined (each plan is the one made alone)
             # (realtime: an overrun decides, so every cycle is timed alone)
             plans = plan_together([r.pl for r in runs], problems) if joined and not cfg.realtime and len(runs) > 1 \
@@ -307,14 +314,19 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
             b = r.blk
             while r.pending and r.pending[0][0] <= t + 1e-9:
                 _, plan, trips_then = r.pending.pop(0)
+                if r.quiet and sends_nothing(plan):
+                    continue  # nothing sent, nothing in force: what receive_plan returns is the maneuver as it is
                 in_force = Maneuver(priority=man.priority[:, b, b], nc=man.nc[:, b, b], t_min=man.t_min[:, b])
                 received = receive_plan(cp, mt, in_force, plan, trips_then, t, trip[b], valid[b], cav[b], route[b], s[b],
                                         v[b], hl[b])
                 if received is None:
                     r.n_aborts += 1
                     r.previous = None
+                elif received is in_force:  # (receive_plan's "nothing sent, nothing in force")
+                    r.quiet = True
                 else:
                     man.priority[:, b, b], man.nc[:, b, b], man.t_min[:, b] = received
+                    r.quiet = False
 
         # --- THE step (coopcli.scene.step): decisions, deadlock breaker, accelerations, integration
         s_old = s.copy()
@@ -322,24 +334,19 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
         pf = np.exp(v_noise * noise.step())[None]  # perceived / true distance
         step_fn(tb, vp, consts, w, man, mrow, pf, t, step)
         # events of the step: front over a stop line, rear over a target line, scene entry / exit
-        f0, f1, r0, r1 = s_old + hl, s + hl, s_old - hl, s - hl
-        ent = valid_old[:, None] & (f0[:, None] < i_stop) & (f1[:, None] >= i_stop) & (pass_of >= 0)
-        ext = valid_old[:, None] & (r0[:, None] <= i_target) & (r1[:, None] > i_target) & (pass_of >= 0)
-        se = s_entry[route]
-        if ent.any():
-            for i, z in zip(*np.nonzero(ent)):
-                r = runs[run_of[i]]
-                tc = t + dt * (i_stop[i, z] - f0[i]) / max(f1[i] - f0[i], 1e-9)
-                r.log.passes["t_enter"][pass_of[i, z]] = tc
-                if cav[i] and man.t_min[0, i, z] > tc + 1e-6:
-                    r.n_violations += 1
-        if ext.any():
-            for i, z in zip(*np.nonzero(ext)):
-                runs[run_of[i]].log.passes["t_exit"][pass_of[i, z]] = t + dt * (i_target[i, z] - r0[i]) / max(r1[i] - r0[i], 1e-9)
-        for i in np.nonzero(valid_old & (s_old < se) & (s >= se))[0]:
+        enter, t_enter, leave, t_exit, entered, ended, t_end = events_fn(s_old, s, valid_old, hl, i_stop, i_target,
+                                                                         pass_of, se_slot, sx_slot, t, dt)
+        for (i, z), tc in zip(enter.tolist(), t_enter.tolist()):
+            r = runs[run_of[i]]
+            r.log.passes["t_enter"][pass_of[i, z]] = tc
+            if cav[i] and man.t_min[0, i, z] > tc + 1e-6:
+                r.n_violations += 1
+        for (i, z), tc in zip(leave.tolist(), t_exit.tolist()):
+            runs[run_of[i]].log.passes["t_exit"][pass_of[i, z]] = tc
+        for i in entered.tolist():
             runs[run_of[i]].log.trips["entered"][trip[i]] = True
-        for i in np.nonzero(valid_old & (s_old < sx_slot) & (s >= sx_slot))[0]:
-            runs[run_of[i]].log.trips["t_end"][trip[i]] = t + dt * (sx_slot[i] - s_old[i]) / max(s[i] - s_old[i], 1e-9)
+        for i, tc in zip(ended.tolist(), t_end.tolist()):
+            runs[run_of[i]].log.trips["t_end"][trip[i]] = tc
         # trip ends and reinsertion (each run's slots see only their own run)
         t1 = (step + 1) * dt
         gone = valid & (s > vp.s_leave)
@@ -348,18 +355,18 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
             valid &= ~gone
             v[:] = np.where(gone, np.minimum(v, cfg.reinsert_v_cap), v)
             changed[run_of[gone]] = True
-        for i in np.nonzero(~valid)[0] if t1 <= cfg.reinsert_until else ():
-            others = valid & (run_of == run_of[i])
-            pos_i = reinsert_position(idx, int(route[i]), float(v[i]), float(hl[i]), cfg.reinsert_before,
-                                      route[others], s[others], v[others], hl[others])
-            if pos_i is None:
-                continue
+        i = 0 if t1 <= cfg.reinsert_until else n
+        while i < n:  # the waiting slots in order, each placed among its run's vehicles as they are by then
+            i, pos_i = reinsert_fn(idx, i, valid, run_of, route, s, v, hl, cfg.reinsert_before)
+            if i < 0:
+                break
             s[i], valid[i], a[i], w.t_slow[0, i] = pos_i, True, 0.0, 0.0
             v[i] = reinsert_speed(idx, int(route[i]), pos_i, float(hl[i]), float(v[i]))
             w.a_buf[0, :, i] = 0.0
             start_trip(int(i), t1)
             clear_slot(man, 0, int(i))
             changed[run_of[i]] = True
+            i += 1
         for k in np.nonzero(changed)[0]:
             refresh(tb, vp, w, 0, runs[k].blk.start, runs[k].blk.stop)
         record(step + 1, t1)
@@ -483,6 +490,11 @@ def note_collision(ta: int, tb: int, ca: bool, cb: bool, t_now: float, seen_pair
     colls["a"].append(key[0])
     colls["b"].append(key[1])
     colls["kind"].append(kind.value)
+
+
+def sends_nothing(plan: Plan) -> bool:
+    """The plan holds no constraint, priority pair or NC entry."""
+    return not (len(plan.constraints) or plan.priority.any() or plan.nc.any())
 
 
 def observed_state(idx: SceneIndex, mt, route: np.ndarray, s: np.ndarray, v: np.ndarray, a: np.ndarray,
