@@ -83,9 +83,7 @@ class Constraints:
 
     @staticmethod
     def empty() -> Constraints:
-        i = np.zeros(0, dtype=np.intp)
-        f = np.zeros(0)
-        return Constraints(i, i.copy(), i.copy(), f, f.copy(), f.copy())
+        return _NO_CONSTRAINTS  # (arrays of size 0 hold nothing to change: one instance serves every plan)
 
     def __len__(self) -> int:
         return len(self.vehicle)
@@ -94,6 +92,9 @@ class Constraints:
         """As a list of (vehicle, zone, s, t_min, t_max)."""
         return [(int(a), int(b), float(c), float(d), float(e))
                 for a, b, c, d, e in zip(self.vehicle, self.zone, self.s, self.t_min, self.t_max)]
+
+
+_NO_CONSTRAINTS = Constraints(*(np.zeros(0, dtype=d) for d in (np.intp, np.intp, np.intp, float, float, float)))
 
 
 @dataclass(frozen=True)
