@@ -357,8 +357,8 @@ def rollout_step(idx: SceneIndex, state: SceneState, route: np.ndarray, s0_route
     else:
         if learned:
             raise ValueError("rollout_step joins scenes with the IDM + rule driver only")
-        vp = batched_params([_vehicle_params(idx, tb, world, idm, gap, cav[b], route[b], state.length[b], ext[b])
-                             for b in scenes])
+        vp = _batched_params([_vehicle_params(idx, tb, world, idm, gap, cav[b], route[b], state.length[b], ext[b])
+                              for b in scenes])
     lrn = _learned_hdvs(idx, state, inter, driver if learned else None, ext, compiled)
     consts = step_consts(world, dt, v_floor=gap.v_floor_major)
     period = max(int(round(world.perception_period / dt)), 1)
@@ -527,6 +527,23 @@ def _vehicle_params(idx: SceneIndex, tb: StepTables, world: WorldModel, idm: IDM
         hit = (tb, vehicle_params(cav, world.cav, hdv, route, length, np.zeros(len(route), dtype=np.intp), s_leave, tb,
                                   external=ext))
         _VP[key] = hit
+    return hit[1]
+
+
+_JOINED: dict[tuple[int, ...], tuple[tuple[VehicleParams, ...], VehicleParams]] = {}
+
+
+def _batched_params(vps: list[VehicleParams]) -> VehicleParams:
+    """`batched_params` of the records vps (`_vehicle_params`' read-only records), the last few joins
+    remembered: the joined runs' records stay the same objects for as long as no vehicle enters or
+    leaves their scenes (about half of a batch's joined asks join what the ask before joined)."""
+    key = tuple(id(vp) for vp in vps)
+    hit = _JOINED.get(key)
+    if hit is None or any(a is not b for a, b in zip(hit[0], vps)):
+        if len(_JOINED) >= VP_CACHE:
+            _JOINED.pop(next(iter(_JOINED)))
+        hit = (tuple(vps), batched_params(vps))  # (the records kept: their ids stay theirs)
+        _JOINED[key] = hit
     return hit[1]
 
 
