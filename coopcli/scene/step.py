@@ -212,15 +212,18 @@ class StepWork(NamedTuple):
     """The step's work arrays (N,): front, rear, d_lead, v_judge, d_halt [m, m/s], jl, u (int),
     stuck, yields (bool); d_open (N, Z) [m]; the breaker's per group (at most N groups): g_best (int),
     g_wait [s], g_any (bool); the twins (`step_worlds`): order (B,) int the worlds in the order
-    stepped, dirty (N,) bool, dec (N,) int the vehicles deciding, the first world's decisions r_d_halt
-    [m], r_stuck, r_yields (N,) and its watched t_min comparisons r_thr (N, Z) [s] with r_st (N, Z) int
-    (0: none, 1: compared, 2: compared and logged). Their values carry nothing from one step to the next,
-    but for the twins' table of vehicles whose priority, nc or watched entries differ from the first
-    world's: pn_dirty (B, N) bool, valid for world b while pn_row[b] (B,) int is its maneuver row (-1:
-    not built) and pn_ref (3,) int holds the first world, its row and watch.on; it holds as long as
-    man.priority, man.nc and watch.watched are unchanged (a caller changing them allocates new work or
-    sets pn_row[:] = -1; t_min is compared anew every step); pn_hint (B,) int the slot where world b's
-    state differed from the first's last (compared first: any slot is a valid hint)."""
+    stepped, twin_of (B,) int the reference world whose twin world b is (-1: stepped in full), refs,
+    n_twins, at (B,) int the references, their twins' count and next place in order, key (B,) [m, m/s]
+    the sum of each world's s and v (equal states have equal sums: only those are compared), dirty (N,) bool,
+    dec (N,) int the vehicles deciding, a reference's decisions r_d_halt [m], r_stuck, r_yields (N,)
+    and its watched t_min comparisons r_thr (N, Z) [s] with r_st (N, Z) int (0: none, 1: compared, 2:
+    compared and logged). Their values carry nothing from one step to the next, but for the twins'
+    table of vehicles whose priority, nc or watched entries differ from their reference's:
+    pn_dirty (B, N) bool, valid for world b while pn_row[b] (B,) int is its maneuver row (-1: not
+    built) and pn_ref (B, 3) int holds its reference world, that world's row and watch.on; it holds as
+    long as man.priority, man.nc and watch.watched are unchanged (a caller changing them allocates new
+    work or sets pn_row[:] = -1; t_min is compared anew every step); pn_hint (B,) int the slot where
+    world b's state differed from another world's last (compared first: any slot is a valid hint)."""
 
     front: np.ndarray
     rear: np.ndarray
@@ -236,6 +239,11 @@ class StepWork(NamedTuple):
     g_wait: np.ndarray
     g_any: np.ndarray
     order: np.ndarray
+    twin_of: np.ndarray
+    refs: np.ndarray
+    n_twins: np.ndarray
+    at: np.ndarray
+    key: np.ndarray
     dirty: np.ndarray
     dec: np.ndarray
     r_d_halt: np.ndarray
@@ -257,10 +265,12 @@ def new_work(n: int, n_z: int, b_n: int) -> StepWork:
                     stuck=np.zeros(n, dtype=np.bool_), yields=np.zeros(n, dtype=np.bool_),
                     d_open=np.empty((n, n_z)), g_best=np.zeros(n, dtype=np.intp), g_wait=np.zeros(n),
                     g_any=np.zeros(n, dtype=np.bool_), order=np.zeros(b_n, dtype=np.intp),
+                    twin_of=np.zeros(b_n, dtype=np.intp), refs=np.zeros(b_n, dtype=np.intp),
+                    n_twins=np.zeros(b_n, dtype=np.intp), at=np.zeros(b_n, dtype=np.intp), key=np.zeros(b_n),
                     dirty=np.zeros(n, dtype=np.bool_), dec=np.zeros(n, dtype=np.intp), r_d_halt=np.empty(n),
                     r_stuck=np.zeros(n, dtype=np.bool_), r_yields=np.zeros(n, dtype=np.bool_), r_thr=np.empty((n, n_z)),
                     r_st=np.zeros((n, n_z), dtype=np.int8), pn_dirty=np.zeros((b_n, n), dtype=np.bool_),
-                    pn_row=np.full(b_n, -1, dtype=np.intp), pn_ref=np.full(3, -1, dtype=np.intp),
+                    pn_row=np.full(b_n, -1, dtype=np.intp), pn_ref=np.full((b_n, 3), -1, dtype=np.intp),
                     pn_hint=np.zeros(b_n, dtype=np.intp))
 
 
@@ -352,12 +362,15 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     worlds' rows indexed in place, never taken as views (bound or viewed per world, their reference
     counting cost ~20 % of a step).
 
-    Twins: a world whose state equals the first world's r0 at the start of the step (candidates that
-    differ in pairs whose vehicles are not yet near their zone: about half of a prediction's steps) is
-    stepped after r0 on r0's perception, and only its vehicles whose maneuver entries (priority, nc,
-    t_min, watched over their conflict entries and zones) differ from r0's decide anew; the others'
-    watched t_min decisions are logged as r0 made them. If those vehicles decide as in r0, the rest of
-    the step is r0's: the world takes r0's new state. Bit for bit what stepping it alone gives."""
+    Twins: a world whose state equals at the start of the step that of a world g stepped in full before
+    it, its reference (first the first world r0: candidates that differ in pairs whose vehicles are not
+    yet near their zone, about half of a prediction's steps; then the others in turn: candidates that
+    share the pairs in which they part from r0 stay twins of each other, a third of the rest on a
+    roundabout), is stepped right after g on g's perception, and only its vehicles whose maneuver
+    entries (priority, nc, t_min, watched over their conflict entries and zones) differ from g's
+    decide anew; the others' watched t_min decisions are logged as g made them. If those vehicles
+    decide as in g, the rest of the step is g's: the world takes g's new state. Bit for bit what
+    stepping it alone gives."""
     # the tables as locals (loads hoisted out of the loops)
     c_a_max_cav = c.a_max_cav
     c_a_reach_cav = c.a_reach_cav
@@ -449,78 +462,101 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     for j in range(n):
         any_cav = any_cav or vp_cav[j]
     # twins: the worlds whose state (every field of World but lead, which a step only writes) and pf
-    # are those of the first world r0 at the start of the step; stepped after r0 (order[1:n_tw + 1])
-    n_tw = 0
-    n_oth = 0
-    r0 = ix(worlds[0] if b_n else 0)
+    # are those of a reference world stepped before them at the start of the step; each reference is
+    # stepped in full, then its twins (order)
+    twin_of, refs, n_twins, at, key = work.twin_of, work.refs, work.n_twins, work.at, work.key
     pn_dirty, pn_row, pn_ref, pn_hint = work.pn_dirty, work.pn_row, work.pn_ref, work.pn_hint
-    for wb in range(1, b_n):
+    n_ref = 0
+    for wb in range(b_n):
         b = ix(worlds[wb])
-        same = True
-        for ii in range(-1, n):  # first the slot where b differed last (a world parted from r0 stays so)
-            i = ix(pn_hint[b] if ii < 0 else ii)
-            same = (_same(w_s[b, i], w_s[r0, i]) and _same(w_v[b, i], w_v[r0, i]) and _same(w_a[b, i], w_a[r0, i])
-                    and _same(w_t_slow[b, i], w_t_slow[r0, i]) and w_valid[b, i] == w_valid[r0, i]
-                    and w_yields[b, i] == w_yields[r0, i] and _same(w_t_wait[b, i], w_t_wait[r0, i])
-                    and w_release[b, i] == w_release[r0, i] and _same(w_release_until[b, i], w_release_until[r0, i])
-                    and w_region[b, i] == w_region[r0, i] and w_n_deadlocks[b, i] == w_n_deadlocks[r0, i]
-                    and _same(w_a_ext[b, i], w_a_ext[r0, i]) and _same(pf[b, i], pf[r0, i]))
-            for r in range(n_buf):
-                same = same and _same(w_a_buf[b, r, i], w_a_buf[r0, r, i])
-            if not same:
-                pn_hint[b] = i
+        twin_of[b] = -1
+        key_b = 0.0
+        for i in range(n):
+            key_b += w_s[b, i] + w_v[b, i]
+        key[b] = key_b
+        for q in range(n_ref):  # first r0 = worlds[0], then the other references in turn
+            rq = ix(refs[q])
+            if key_b != key[rq]:
+                continue  # (NaN: never the same, as in _same)
+            same = True
+            for ii in range(-1, n):  # first the slot where b differed last (a world parted from ref stays so)
+                i = ix(pn_hint[b] if ii < 0 else ii)
+                same = (_same(w_s[b, i], w_s[rq, i]) and _same(w_v[b, i], w_v[rq, i])
+                        and _same(w_a[b, i], w_a[rq, i]) and _same(w_t_slow[b, i], w_t_slow[rq, i])
+                        and w_valid[b, i] == w_valid[rq, i] and w_yields[b, i] == w_yields[rq, i]
+                        and _same(w_t_wait[b, i], w_t_wait[rq, i]) and w_release[b, i] == w_release[rq, i]
+                        and _same(w_release_until[b, i], w_release_until[rq, i]) and w_region[b, i] == w_region[rq, i]
+                        and w_n_deadlocks[b, i] == w_n_deadlocks[rq, i] and _same(w_a_ext[b, i], w_a_ext[rq, i])
+                        and _same(pf[b, i], pf[rq, i]))
+                for r in range(n_buf):
+                    same = same and _same(w_a_buf[b, r, i], w_a_buf[rq, r, i])
+                if not same:
+                    pn_hint[b] = i
+                    break
+            if same:
+                twin_of[b] = rq
+                n_twins[q] += 1
                 break
-        if same:
-            n_tw += 1
-            order[n_tw] = b
-        else:
-            order[b_n - 1 - n_oth] = b  # (the others in any order: the worlds of a step are independent)
-            n_oth += 1
-    order[0] = r0
-    m0 = ix(mrow[r0])
-    if n_tw and (pn_ref[0] != r0 or pn_ref[1] != m0 or pn_ref[2] != watch_on):  # the table is of another r0
-        for wb in range(pn_row.shape[0]):
-            pn_row[wb] = -1
-        pn_ref[0] = r0
-        pn_ref[1] = m0
-        pn_ref[2] = watch_on
+        if twin_of[b] < 0:
+            refs[n_ref] = b
+            n_twins[n_ref] = 0
+            n_ref += 1
+    # order: each reference, then its twins (a twin reads its reference's perception and kept decisions)
+    place = 0
+    for q in range(n_ref):
+        rg = ix(refs[q])
+        order[place] = rg
+        at[rg] = place + 1
+        place += 1 + n_twins[q]
+    for wb in range(b_n):
+        b = ix(worlds[wb])
+        rg = ix(twin_of[b]) if twin_of[b] >= 0 else b
+        if rg != b:
+            order[at[rg]] = b
+            at[rg] += 1
     for wo in range(b_n):
         b = ix(order[wo])
         m = ix(mrow[b])  # the world's maneuver row
-        twin = 0 < wo <= n_tw
-        keep = wo == 0 and n_tw > 0  # r0 keeps its decisions for its twins
+        twin = twin_of[b] >= 0
+        ref = ix(twin_of[b]) if twin else b  # the reference of a twin
+        keep = not twin and wo + 1 < b_n and twin_of[order[wo + 1]] == b  # kept for the twins stepped next
         n_dec = 0
         if twin:
             # a vehicle decides from the (equal) state and its own maneuver entries only: only those whose
-            # entries differ from r0's (dirty) decide anew, the others as in r0 (perception: r0's)
-            if pn_row[b] != m:  # its priority, nc and watched entries vs r0's: once per row (and r0)
+            # entries differ from ref's (dirty) decide anew, the others as in ref (perception: ref's)
+            mg = ix(mrow[ref])
+            if pn_row[b] != m or pn_ref[b, 0] != ref or pn_ref[b, 1] != mg or pn_ref[b, 2] != watch_on:
+                # its priority, nc and watched entries vs ref's: once per row (and ref, its row, watch.on)
                 for i in range(n):
                     ri = ix(route[i])
                     pn_i = False
                     if not (vp_external[i] and not vp_known[i]):
                         for q in range(tb_n_route_zones[ri]):
                             z = ix(tb_route_zones[ri, q])
-                            if watch_on and watch_watched[b, i, z] != watch_watched[r0, i, z]:
+                            if watch_on and watch_watched[b, i, z] != watch_watched[ref, i, z]:
                                 pn_i = True
                                 break
                             for e in range(vp_ent_lo[i, q], vp_ent_hi[i, q]):
                                 j = ix(vp_ent_j[i, ix(e)])
-                                if (man_nc[m, i, j] != man_nc[m0, i, j] or man_priority[m, i, j] != man_priority[m0, i, j]
-                                        or man_priority[m, j, i] != man_priority[m0, j, i]):
+                                if (man_nc[m, i, j] != man_nc[mg, i, j] or man_priority[m, i, j] != man_priority[mg, i, j]
+                                        or man_priority[m, j, i] != man_priority[mg, j, i]):
                                     pn_i = True
                                     break
                             if pn_i:
                                 break
                     pn_dirty[b, i] = pn_i
                 pn_row[b] = m
+                pn_ref[b, 0] = ref
+                pn_ref[b, 1] = mg
+                pn_ref[b, 2] = watch_on
             for i in range(n):
-                w_lead[b, i] = w_lead[r0, i]
+                w_lead[b, i] = w_lead[ref, i]
                 dirty_i = pn_dirty[b, i]
                 if not dirty_i and not (vp_external[i] and not vp_known[i]):
                     ri = ix(route[i])
                     for q in range(tb_n_route_zones[ri]):  # (t_min: changed between steps by the caller)
                         z = ix(tb_route_zones[ri, q])
-                        if man_t_min[m, i, z] != man_t_min[m0, i, z]:
+                        if man_t_min[m, i, z] != man_t_min[mg, i, z]:
                             dirty_i = True
                             break
                 dirty[i] = dirty_i
@@ -698,7 +734,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                                 e_w = ix(watch_entry[b, i, z])
                                 watch_thr[e_w, k] = thr
                                 watch_halt[e_w, k] = thr < tm
-                            if keep and watched:  # replayed for r0's twins
+                            if keep and watched:  # replayed for the reference's twins
                                 r_thr[i, z] = thr
                                 r_st[i, z] = 2 if logged else 1
                             if thr < tm:
@@ -730,14 +766,14 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 r_stuck[i] = stuck[i]
                 r_yields[i] = yields[i]
         if twin:
-            # the clean vehicles' watched t_min decisions as r0 logged them (lo, hi: b's own bounds)
+            # the clean vehicles' watched t_min decisions as ref logged them (lo, hi: b's own bounds)
             for i in range(n if watch_on else 0):
                 if dirty[i]:
                     continue
                 ri = ix(route[i])
                 for q in range(tb_n_route_zones[ri]):
                     z = ix(tb_route_zones[ri, q])
-                    st = r_st[i, z]  # (set only where watched in r0: clean, so in b too)
+                    st = r_st[i, z]  # (set only where watched in ref: clean, so in b too)
                     if st:
                         thr = r_thr[i, z]
                         tm = man_t_min[m, i, z]
@@ -753,20 +789,20 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             for di in range(n_dec):
                 i = ix(dec[di])
                 same = same and d_halt[i] == r_d_halt[i] and stuck[i] == r_stuck[i] and yields[i] == r_yields[i]
-            if same:  # every decision as in r0: so is the rest of the step
+            if same:  # every decision as in ref: so is the rest of the step
                 for i in range(n):
-                    w_s[b, i] = w_s[r0, i]
-                    w_v[b, i] = w_v[r0, i]
-                    w_a[b, i] = w_a[r0, i]
-                    w_t_slow[b, i] = w_t_slow[r0, i]
-                    w_valid[b, i] = w_valid[r0, i]
-                    w_yields[b, i] = w_yields[r0, i]
-                    w_t_wait[b, i] = w_t_wait[r0, i]
-                    w_release[b, i] = w_release[r0, i]
-                    w_release_until[b, i] = w_release_until[r0, i]
-                    w_n_deadlocks[b, i] = w_n_deadlocks[r0, i]
+                    w_s[b, i] = w_s[ref, i]
+                    w_v[b, i] = w_v[ref, i]
+                    w_a[b, i] = w_a[ref, i]
+                    w_t_slow[b, i] = w_t_slow[ref, i]
+                    w_valid[b, i] = w_valid[ref, i]
+                    w_yields[b, i] = w_yields[ref, i]
+                    w_t_wait[b, i] = w_t_wait[ref, i]
+                    w_release[b, i] = w_release[ref, i]
+                    w_release_until[b, i] = w_release_until[ref, i]
+                    w_n_deadlocks[b, i] = w_n_deadlocks[ref, i]
                     for r in range(n_buf):
-                        w_a_buf[b, r, i] = w_a_buf[r0, r, i]
+                        w_a_buf[b, r, i] = w_a_buf[ref, r, i]
                 continue
         for i in range(n):
             yields[i] = yields[i] and vp_known[i]

@@ -162,10 +162,12 @@ def test_an_external_vehicle_applies_its_given_acceleration_and_is_seen_by_the_o
     assert w.v[0, 1] < 1.0 and w.a[0, 1] != 0.5  # it braked for it, on its own command
 
 
-def _twins_and_alone(scene, seed):
+def _twins_and_alone(scene, seed, share=1):
     """Worlds of one state whose maneuver rows differ in a few entries, stepped together (as twins of the
-    first, `step_worlds`) and each alone: they must agree, t_min watch records included. Returns the
-    twin world-steps and those whose step parted the twin from the first world."""
+    first, or of another world stepped before them, `step_worlds`) and each alone: they must agree, t_min
+    watch records included. share: rows 2, 3, ... turn round the pairs of one CAV each, share rows in a
+    row the same CAV. Returns the twin world-steps, those whose step parted the twin from the first world
+    and the world-steps that are twins of a world other than the first only."""
     m, idx, tb = scene
     b_n, n_t = 6, 120
     vp, w1, man, c = _random_world(m, idx, tb, seed, b_n)
@@ -186,7 +188,7 @@ def _twins_and_alone(scene, seed):
         man.priority[r] = man.priority[1]
         man.nc[r] = man.nc[1]
         man.t_min[r] = man.t_min[1]
-        i = cavs[r % len(cavs)]
+        i = cavs[(r // share) % len(cavs)]
         man.priority[r, i, cavs], man.priority[r, cavs, i] = man.priority[1, cavs, i], man.priority[1, i, cavs]
         man.priority[r, i, i] = False
         man.t_min[r, i] = np.where(on_route[i] & (r > 2), 2.0 * r, -np.inf)
@@ -210,7 +212,7 @@ def _twins_and_alone(scene, seed):
     def same_state(b, r):  # world b's state is world r's (lead: only written by a step)
         return all(np.array_equal(x[b], x[r]) for f, x in zip(w1._fields, w1) if f != "lead")
 
-    twins = parted = 0
+    twins = parted = chained = 0
     held = cavs[seed % len(cavs)]
     for k in range(n_t):
         pf = np.repeat(np.exp(0.05 * rng.standard_normal((1, n))), b_n, axis=0)
@@ -224,6 +226,7 @@ def _twins_and_alone(scene, seed):
         # a t_min changed between steps (as `exact._hold_dynamic` does): a CAV held in world 0 for a while
         man.t_min[1, held] = np.where(on_route[held] & (20 <= k < 30), np.inf, -np.inf)
         twin = [b for b in sel[1:] if same_state(b, sel[0])]
+        chained += sum(any(same_state(b, q) for q in sel[1:p]) for p, b in enumerate(sel[1:], 1) if b not in twin)
         step_worlds(tb, vp, c, w1, man, mrow, pf, k * 0.1, k, sel, len(sel), work, watch1)
         twins += len(twin)
         parted += sum(not same_state(b, sel[0]) for b in twin)
@@ -234,12 +237,19 @@ def _twins_and_alone(scene, seed):
         for f in ("lo", "hi", "thr", "halt"):
             np.testing.assert_array_equal(getattr(watch1, f), getattr(watch2, f), err_msg=f"watch {f} at step {k}")
     assert np.any(np.isfinite(watch1.thr))  # t_min decisions were logged
-    return twins, parted
+    return twins, parted, chained
 
 
 def test_twin_worlds_step_as_each_alone(scene):
     counts = np.array([_twins_and_alone(scene, seed) for seed in range(3)])
     assert np.all(counts[:, 0] > 0) and counts[:, 1].sum() > 0  # twins were stepped, some parted from the first
+
+
+def test_worlds_parted_from_the_first_step_as_twins_of_each_other(scene):
+    """Rows that turn round the same CAV's pairs part from the first world together: the later world
+    is stepped as the earlier one's twin (its t_min differs), and as alone."""
+    counts = np.array([_twins_and_alone(scene, seed, share=2) for seed in range(3)])
+    assert counts[:, 2].sum() > 0  # twins of a world other than the first were stepped
 
 
 @pytest.mark.parametrize("name", ("main-road", "roundabout-4", "t-junction", "right-before-left"))  # (narrowing: no
