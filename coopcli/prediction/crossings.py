@@ -25,11 +25,39 @@ def first_crossings(line: np.ndarray, x: np.ndarray, shift: np.ndarray,
     for b in range(b_n):
         for i in range(n):
             sh = shift[i]
+            rising = True  # x non-decreasing (no NaN): x + sh is too, the samples before a line lead
+            for s in range(n_t1 - 1):
+                rising &= x[b, i, s] <= x[b, i, s + 1]
             for k in range(n_zr):
-                c, tt[b, i, k] = first_crossing(x, b, i, sh, line[i, k], t, dt)
+                if rising:
+                    c, tt[b, i, k] = _first_crossing_rising(x, b, i, sh, line[i, k], t, dt)
+                else:
+                    c, tt[b, i, k] = first_crossing(x, b, i, sh, line[i, k], t, dt)
                 e[b, i, k] = c
                 hit[b, i, k] = c < n_t1
     return e, tt, hit
+
+
+@njit(cache=True, inline="always")
+def _first_crossing_rising(x: np.ndarray, b: int, i: int, sh: float, line: float, t: np.ndarray,
+                           dt: float) -> tuple[int, float]:
+    """`first_crossing` where x[b, i] is non-decreasing: the count of samples before the line is the
+    first sample at or past it, found by bisection (the same comparison in the same dtype)."""
+    n_t1 = x.shape[2]
+    lo, hi = 0, n_t1  # x + sh < line before lo, not from hi on
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x[b, i, mid] + sh < line:
+            lo = mid + 1
+        else:
+            hi = mid
+    c = lo
+    if c == 0:
+        return c, 0.0
+    if c >= n_t1:
+        return c, np.inf
+    return c, crossing_time(np.float64(x[b, i, c - 1] + sh), np.float64(x[b, i, c] + sh), np.float64(line), t[c - 1],
+                            dt)
 
 
 @njit(cache=True, inline="always")

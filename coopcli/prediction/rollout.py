@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopcli.geometry.rectangles import hits_by_batch, pair_overlap_blocks
+from coopcli.geometry.rectangles import hits_by_batch, pair_overlap_blocks, rollout_overlaps
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLPAcc, MLPGap
@@ -43,7 +43,7 @@ from coopcli.scene.features import (
 )
 from coopcli.models.protocol import ALL_ACC_INPUTS, ALL_GAP_INPUTS, model_inputs
 from coopcli.scene.interactions import VALUE_DTYPE, Interactions, assumed_routes, build_interactions, pair_zones
-from coopcli.scene.index import SceneIndex
+from coopcli.scene.index import COLLISION_DS, SceneIndex
 from coopcli.scene.kinematics import ballistic
 from coopcli.scene.state import SceneState
 from coopcli.scene.world import EXIT_MARGIN, WorldModel, leave_at
@@ -354,7 +354,26 @@ def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.n
 
     Poses at the nearest 0.25 m sample of the route (SceneIndex.pose_nearest). A vehicle past its
     leave line (`scene.world.leave_at`, EXIT_MARGIN past its exit) has left the world, as the simulator
-    removes it there: its samples from then on overlap nobody."""
+    removes it there: its samples from then on overlap nobody. Compiled in one pass
+    (`rectangles.rollout_overlaps`; `_overlaps_numpy`: the reference)."""
+    x = np.ascontiguousarray(s_tnb.transpose(2, 1, 0))  # (B, N, T+1): the rollouts' own layout, no copy
+    gx, gy, _ = idx.collision_grid()
+    gc, gs = idx.collision_trig()
+    scale, half = x.dtype.type(1.0 / COLLISION_DS), x.dtype.type(0.5)  # numpy's arithmetic: in s's dtype
+    leave = idx.derived("_leave_at", lambda: _leave_lines(idx))
+    return rollout_overlaps(gx, gy, gc, gs, np.ascontiguousarray(route, dtype=np.intp), x, scale, half,
+                            np.asarray(state.length, dtype=np.float64), np.asarray(state.width, dtype=np.float64),
+                            np.asarray(state.valid, dtype=bool), leave[route], -(-OVERLAP_BLOCK // x.shape[0]))
+
+
+def _leave_lines(idx: SceneIndex) -> np.ndarray:
+    """(R,) [m] each route's leave line (`scene.world.leave_at`) for the collision check."""
+    s_exit = idx.s_exit if idx.s_exit is not None else idx.length
+    return leave_at(s_exit, idx.length, EXIT_MARGIN)
+
+
+def _overlaps_numpy(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.ndarray) -> np.ndarray:
+    """`_overlaps` as the composition of the grid poses, the prefilter and the hits (the reference)."""
     n_t1, n, b_n = s_tnb.shape
     # x, y, h (N, (T+1) * B): every vehicle at every sample of every candidate
     s_flat = s_tnb.transpose(1, 0, 2).reshape(n, -1)

@@ -131,6 +131,11 @@ class SceneIndex:
         each route's end by COLLISION_EXTEND."""
         return self.derived("_cgrid", self._collision_grid)
 
+    def collision_trig(self) -> tuple[np.ndarray, np.ndarray]:
+        """cos, sin (R, Mc) float32 of the collision grid's heading (cached): numpy's, element by element
+        what numpy gives for the headings of any gather of cells (so a compiled kernel reads them)."""
+        return self.derived("_ctrig", lambda: (np.cos(self.collision_grid()[2]), np.sin(self.collision_grid()[2])))
+
     def _collision_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n_r, m = self.grid_heading.shape
         mc = int(np.ceil((self.length.max() + COLLISION_EXTEND) / COLLISION_DS)) + 1
