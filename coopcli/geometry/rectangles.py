@@ -258,69 +258,74 @@ def _separated_at(x: np.ndarray, y: np.ndarray, ca: np.ndarray, sa: np.ndarray, 
     return out
 
 
+CHUNK = 16  # grid cells per chunk box of `chunk_boxes`
+
+
+def chunk_boxes(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """lo, hi (R, ceil(Mc / CHUNK)): the least and greatest value of each CHUNK consecutive cells of
+    each row of a grid g (R, Mc) (the last chunk: the cells left), in g's dtype."""
+    r, mc = g.shape
+    m = -(-mc // CHUNK) * CHUNK
+    p = np.concatenate([g, np.repeat(g[:, -1:], m - mc, axis=1)], axis=1).reshape(r, -1, CHUNK)
+    return np.ascontiguousarray(p.min(axis=2)), np.ascontiguousarray(p.max(axis=2))
+
+
 @njit(cache=True)
-def rollout_overlaps(gx: np.ndarray, gy: np.ndarray, gc: np.ndarray, gs: np.ndarray, route: np.ndarray, s: np.ndarray,
+def rollout_overlaps(gx: np.ndarray, gy: np.ndarray, gc: np.ndarray, gs: np.ndarray, cx_lo: np.ndarray,
+                     cx_hi: np.ndarray, cy_lo: np.ndarray, cy_hi: np.ndarray, route: np.ndarray, s: np.ndarray,
                      scale, half, length: np.ndarray, width: np.ndarray, valid: np.ndarray, s_max: np.ndarray,
                      steps: int) -> np.ndarray:
     """hit[b, i, j] (B, N, N) bool, symmetric: in rollout b the rectangles of valid vehicles i and j
     overlap at some sample where both are within their reach (s <= s_max (N,) [m]): the poses at the
     nearest grid cell int(s * scale + half) (at most the last; scale, half in the dtype of s) of
     route (N,) int on the grid gx, gy (R, Mc) float32 [m] with cos / sin of its heading gc, gs (numpy's,
-    per cell); s (B, N, T+1) [m]; length, width (N,) float64 [m]. In one pass, bit for bit the hits of
-    `SceneIndex.pose_nearest`, `pair_overlap_blocks` (blocks of `steps` steps) and `hits_by_batch`:
-    the same cells and the same arithmetic in the same dtypes. Only pairs whose boxes over the whole
-    horizon, then over a block of steps, come within the bounding circles are tested sample by sample;
-    a block's box is that of the grid cells between its least and greatest cell (the cell is monotone
-    in s), so it holds every sample's pose and no hit is lost."""
+    per cell) and the grid's `chunk_boxes` cx_lo .. cy_hi; s (B, N, T+1) [m]; length, width (N,)
+    float64 [m]. In one pass, bit for bit the hits of `SceneIndex.pose_nearest`, `pair_overlap_blocks`
+    and `hits_by_batch`: the same cells and the same arithmetic in the same dtypes. Only pairs whose
+    boxes over the whole horizon, then over a block of `steps` steps of one rollout, come within the
+    bounding circles are tested sample by sample; a block's box holds the chunks of the cells between
+    its least and greatest cell (the cell is monotone in s), so it holds every sample's pose and no
+    hit is lost."""
     b_n, n, n_t1 = s.shape
     mc = gx.shape[1]
     fx, fy, fc, fs = gx.ravel(), gy.ravel(), gc.ravel(), gs.ravel()
     n_k = (n_t1 + steps - 1) // steps
-    x_lo, x_hi = np.empty((n, n_k), dtype=gx.dtype), np.empty((n, n_k), dtype=gx.dtype)
-    y_lo, y_hi = np.empty((n, n_k), dtype=gy.dtype), np.empty((n, n_k), dtype=gy.dtype)
-    box = np.empty((n, 4), dtype=gx.dtype)  # over the whole horizon: x lo, x hi, y lo, y hi
-    s_lo, s_hi = np.empty(n_t1, dtype=s.dtype), np.empty(n_t1, dtype=s.dtype)
+    bx = np.empty((n, b_n, n_k, 4), dtype=gx.dtype)  # x lo, x hi, y lo, y hi per vehicle, rollout, block
+    box = np.empty((n, 4), dtype=gx.dtype)  # the same over the whole horizon
     for i in range(n):
         if not valid[i]:
             continue
-        r0 = route[i] * mc
-        # the least and greatest arc length per step over the rollouts, and whether one is NaN
-        s_lo[:] = s[0, i]
-        s_hi[:] = s[0, i]
-        nan = False
-        for b in range(1, b_n):
-            for k in range(n_t1):
-                v = s[b, i, k]
-                s_lo[k] = v if v < s_lo[k] else s_lo[k]
-                s_hi[k] = v if v > s_hi[k] else s_hi[k]
-                nan |= v != v
-        for k in range(n_t1):
-            nan |= s_lo[k] != s_lo[k]
-        for kb in range(n_k):
-            k0, k1 = kb * steps, min((kb + 1) * steps, n_t1)
-            lo_s, hi_s = s_lo[k0], s_hi[k0]
-            for k in range(k0 + 1, k1):
-                lo_s = s_lo[k] if s_lo[k] < lo_s else lo_s
-                hi_s = s_hi[k] if s_hi[k] > hi_s else hi_s
-            lo, hi = _cell(lo_s, scale, half, mc), _cell(hi_s, scale, half, mc)
-            if not nan and 0 <= lo <= hi:
-                lo, hi = lo + r0, hi + r0
-                xl = xh = fx[lo]
-                yl = yh = fy[lo]
-                for q in range(lo + 1, hi + 1):
-                    xl, xh = min(xl, fx[q]), max(xh, fx[q])
-                    yl, yh = min(yl, fy[q]), max(yh, fy[q])
-            else:  # a cell below 0 (s < 0, NaN) is read from the end of the flat grid: box the samples' own poses
-                q = _cell(s[0, i, k0], scale, half, mc) + r0
-                xl = xh = fx[q]
-                yl = yh = fy[q]
-                for b in range(b_n):
+        r = route[i]
+        r0 = r * mc
+        box[i, 0], box[i, 1], box[i, 2], box[i, 3] = np.inf, -np.inf, np.inf, -np.inf
+        for b in range(b_n):
+            for kb in range(n_k):
+                k0, k1 = kb * steps, min((kb + 1) * steps, n_t1)
+                lo_s = hi_s = s[b, i, k0]
+                nan = lo_s != lo_s
+                for k in range(k0 + 1, k1):
+                    v = s[b, i, k]
+                    lo_s = v if v < lo_s else lo_s
+                    hi_s = v if v > hi_s else hi_s
+                    nan |= v != v
+                lo, hi = _cell(lo_s, scale, half, mc), _cell(hi_s, scale, half, mc)
+                if not nan and 0 <= lo <= hi:
+                    c0, c1 = lo // CHUNK, hi // CHUNK
+                    xl, xh, yl, yh = cx_lo[r, c0], cx_hi[r, c0], cy_lo[r, c0], cy_hi[r, c0]
+                    for c in range(c0 + 1, c1 + 1):
+                        xl, xh = min(xl, cx_lo[r, c]), max(xh, cx_hi[r, c])
+                        yl, yh = min(yl, cy_lo[r, c]), max(yh, cy_hi[r, c])
+                else:  # a cell below 0 (s < 0, NaN) is read from the end of the flat grid: box the samples' own poses
+                    q = _cell(s[b, i, k0], scale, half, mc) + r0
+                    xl = xh = fx[q]
+                    yl = yh = fy[q]
                     for k in range(k0, k1):
                         q = _cell(s[b, i, k], scale, half, mc) + r0
                         xl, xh = min(xl, fx[q]), max(xh, fx[q])
                         yl, yh = min(yl, fy[q]), max(yh, fy[q])
-            x_lo[i, kb], x_hi[i, kb], y_lo[i, kb], y_hi[i, kb] = xl, xh, yl, yh
-        box[i] = x_lo[i].min(), x_hi[i].max(), y_lo[i].min(), y_hi[i].max()
+                bx[i, b, kb, 0], bx[i, b, kb, 1], bx[i, b, kb, 2], bx[i, b, kb, 3] = xl, xh, yl, yh
+                box[i, 0], box[i, 1] = min(box[i, 0], xl), max(box[i, 1], xh)
+                box[i, 2], box[i, 3] = min(box[i, 2], yl), max(box[i, 3], yh)
     out = np.zeros((b_n, n, n), dtype=np.bool_)
     for a in range(n):
         if not valid[a]:
@@ -336,12 +341,12 @@ def rollout_overlaps(gx: np.ndarray, gy: np.ndarray, gc: np.ndarray, gs: np.ndar
             if not _boxes_near(box[a, 0], box[a, 1], box[a, 2], box[a, 3], box[c, 0], box[c, 1], box[c, 2], box[c, 3],
                                r2):
                 continue
-            for kb in range(n_k):
-                if not _boxes_near(x_lo[a, kb], x_hi[a, kb], y_lo[a, kb], y_hi[a, kb], x_lo[c, kb], x_hi[c, kb],
-                                   y_lo[c, kb], y_hi[c, kb], r2):
-                    continue
-                for b in range(b_n):
+            for b in range(b_n):
+                for kb in range(n_k):
                     if out[b, a, c]:
+                        break
+                    if not _boxes_near(bx[a, b, kb, 0], bx[a, b, kb, 1], bx[a, b, kb, 2], bx[a, b, kb, 3],
+                                       bx[c, b, kb, 0], bx[c, b, kb, 1], bx[c, b, kb, 2], bx[c, b, kb, 3], r2):
                         continue
                     for k in range(kb * steps, min((kb + 1) * steps, n_t1)):
                         sa, sc = s[b, a, k], s[b, c, k]

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopcli.geometry.rectangles import hits_by_batch, pair_overlap_blocks, rollout_overlaps
+from coopcli.geometry.rectangles import chunk_boxes, hits_by_batch, pair_overlap_blocks, rollout_overlaps
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLPAcc, MLPGap
@@ -52,7 +52,8 @@ from coopcli.scene.world import EXIT_MARGIN, WorldModel, leave_at
 HORIZON = 12.0  # [s] prediction horizon (DESIGN.md)
 DT = 0.2  # [s] default prediction step (the simulator's planners predict at its dt: docs/prediction.md)
 KEEP_PREVIOUS_FOR = 1.0  # [s] the previous best set applies this long (DESIGN.md: delays)
-OVERLAP_BLOCK = 8  # samples per bounding-box block of the collision prefilter (speed only; hits are exact)
+OVERLAP_BLOCK = 8  # samples per bounding-box block of the reference collision prefilter (speed only; hits are exact)
+OVERLAP_STEPS = 16  # steps of one rollout per bounding box of the compiled collision prefilter (speed only)
 
 
 @dataclass(frozen=True)
@@ -360,10 +361,11 @@ def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.n
     gx, gy, _ = idx.collision_grid()
     gc, gs = idx.collision_trig()
     scale, half = x.dtype.type(1.0 / COLLISION_DS), x.dtype.type(0.5)  # numpy's arithmetic: in s's dtype
+    chunks = idx.derived("_collision_chunks", lambda: chunk_boxes(gx) + chunk_boxes(gy))
     leave = idx.derived("_leave_at", lambda: _leave_lines(idx))
-    return rollout_overlaps(gx, gy, gc, gs, np.ascontiguousarray(route, dtype=np.intp), x, scale, half,
+    return rollout_overlaps(gx, gy, gc, gs, *chunks, np.ascontiguousarray(route, dtype=np.intp), x, scale, half,
                             np.asarray(state.length, dtype=np.float64), np.asarray(state.width, dtype=np.float64),
-                            np.asarray(state.valid, dtype=bool), leave[route], -(-OVERLAP_BLOCK // x.shape[0]))
+                            np.asarray(state.valid, dtype=bool), leave[route], OVERLAP_STEPS)
 
 
 def _leave_lines(idx: SceneIndex) -> np.ndarray:

@@ -39,7 +39,7 @@ def test_the_one_pass_collision_check_is_the_reference(name):
     for case in range(24):
         st = random_state(m, idx, rng, int(rng.integers(2, 13)))
         b_n = int(rng.choice([1, 2, 3, 5, 8, 20]))
-        s = _rollouts(rng, st.s, b_n, int(rng.choice([2, 13, 61])), np.float32 if case % 3 == 0 else np.float64)
+        s = _rollouts(rng, st.s, b_n, int(rng.choice([2, 13, 61, 121])), np.float32 if case % 3 == 0 else np.float64)
         if case % 4 == 1:
             st = replace(st, valid=np.arange(st.n) % 3 != 1)
         if case % 5 == 2:
