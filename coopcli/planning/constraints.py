@@ -6,7 +6,12 @@ import numpy as np
 
 from coopcli.planning.problem import Constraints
 from coopcli.scene.cav import CAVParams, lost_priorities, rejected_candidates, revokes_commitment
-from coopcli.scene.constraints import constraint_rows, live_pair_zones, scene_pairs  # noqa: F401 (live_pair_zones: the planners')
+from coopcli.scene.constraints import (  # noqa: F401 (live_pair_zones: the planners')
+    constraint_rows,
+    live_pair_zones,
+    rejected_on_receipt,
+    scene_pairs,
+)
 from coopcli.scene.perception import map_tables, step_tables
 from coopcli.prediction.rollout import Prediction
 from coopcli.scene.index import SceneIndex
@@ -39,6 +44,24 @@ def rejected_sets(idx: SceneIndex, st: SceneState, sets: np.ndarray, pred: Predi
     latency): a constraint it cannot meet (`cav.rejected_candidates`) or a priority taken away that it
     can no longer give up (`cav.revokes_commitment` against the previous set), exactly the simulator's
     `receive_plan` on the predicted state. Only for predictions of the step engine (CAV-exact)."""
+    b_n = sets.shape[0]
+    if pred.t_min is None:
+        return np.zeros(b_n, dtype=bool)
+    k = min(k, pred.s.shape[2] - 1)
+    sp = scene_pairs(idx, st)
+    r = np.ascontiguousarray(st.route, dtype=np.intp)
+    mt = map_tables(idx)
+    has_prev = previous is not None
+    prev = np.asarray(previous, dtype=bool) if has_prev else np.zeros((st.n, st.n), dtype=bool)
+    return rejected_on_receipt(cp.b_reject, cp.a_max, cp.t_max_slack, k * dt, np.ascontiguousarray(sets, dtype=bool),
+                               sp.live, sp.zone, sp.target_i, sp.stop_j, pred.s, pred.v, k, 0.5 * st.length,
+                               step_tables(idx).v_cap, r, pred.t_min,
+                               pred.zone_exit_t, prev, has_prev, mt.own_stop, mt.own_target, sp.cz)
+
+
+def rejected_sets_numpy(idx: SceneIndex, st: SceneState, sets: np.ndarray, pred: Prediction, cp: CAVParams, k: int,
+                        dt: float, previous: np.ndarray | None) -> np.ndarray:
+    """`rejected_sets` as calls of the cav functions on numpy arrays (the reference)."""
     b_n = sets.shape[0]
     if pred.t_min is None:
         return np.zeros(b_n, dtype=bool)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopcli.compiled import njit
+from coopcli.scene.cav import _lost_jit, rejected_candidates
 from coopcli.scene.index import SceneIndex
 from coopcli.scene.perception import map_tables
 from coopcli.scene.state import SceneState
@@ -228,3 +229,27 @@ def t_min_of_exits_numpy(b: np.ndarray, i: np.ndarray, j: np.ndarray, z: np.ndar
     fin = np.isfinite(e)
     np.maximum.at(tm, (b[fin], j[fin], z[fin]), e[fin])
     return tm
+
+
+@njit(cache=True)
+def rejected_on_receipt(b_reject: float, a_max: float, t_max_slack: float, t: float, sets: np.ndarray,
+                        live: np.ndarray, zone: np.ndarray, target_i: np.ndarray, stop_j: np.ndarray,
+                        s_all: np.ndarray, v_all: np.ndarray, k: int, hl: np.ndarray, v_cap: np.ndarray,
+                        route: np.ndarray, t_min: np.ndarray, exit_t: np.ndarray, previous: np.ndarray,
+                        has_previous: bool, own_stop: np.ndarray, own_target: np.ndarray,
+                        cz: np.ndarray) -> np.ndarray:
+    """(B,) bool: a CAV rejects candidate b of sets (B, N, N) received at sample k of its rollouts
+    s_all, v_all (B, N, T+1) [m, m/s]: a row it cannot meet (`cav.rejected_candidates`; the pair rows
+    live, zone, target_i, stop_j of `ScenePairs`, v_cap (R,) [m/s] by route (N,) int, t_min, exit_t
+    (B, N, Z) [s]) or, with has_previous, a priority of previous (N, N) it can no longer give up that
+    the set drops (`cav.lost_priorities`, the routes' own lines own_stop / own_target (R, Z) [m], cz
+    (N, N, Z)). In one call, the same arithmetic as those on the states at receipt (half lengths hl
+    (N,) [m]; `planning.constraints.rejected_sets_numpy`: the reference)."""
+    s, v = s_all[:, :, k], v_all[:, :, k]
+    rej = rejected_candidates(b_reject, a_max, t_max_slack, t, sets, live, zone, target_i, stop_j, s, v, hl,
+                              v_cap[route], t_min, exit_t)
+    if has_previous:
+        lost = _lost_jit(b_reject, s + hl, s - hl, v, own_stop[route], own_target[route], cz, previous, sets)
+        for b in range(len(rej)):
+            rej[b] = rej[b] or lost[b].any()
+    return rej

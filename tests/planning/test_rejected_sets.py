@@ -84,3 +84,26 @@ def test_cannot_meet_by_hand():
     assert _one_row(front=4.0, rear=0.0, v=0.0, s_line=30.0, t_min=-np.inf, t_max=4.0)
     assert not _one_row(front=4.0, rear=0.0, v=0.0, s_line=30.0, t_min=-np.inf, t_max=5.2)  # slack 0.5 s
     assert not _one_row(front=34.0, rear=30.5, v=0.0, s_line=30.0, t_min=-np.inf, t_max=0.0)  # passed
+
+
+def test_the_one_call_is_the_reference_with_a_previous_set():
+    """`rejected_sets` (one compiled call) equals `rejected_sets_numpy` (the cav functions on numpy
+    arrays), with no previous set and with previous sets the candidates keep or drop pairs of."""
+    from coopcli.planning.constraints import rejected_sets_numpy
+
+    driver = Driver(IDM(), RuleGapAcceptance())
+    maps = {"crossing": S.crossing(), "roundabout": S.roundabout(), "t-junction": S.shipped("t-junction")}
+    index = {k: build_scene_index(m) for k, m in maps.items()}
+    n_rejected = 0
+    for name, seed, n, b in CASES[:18] + CASES[-1:]:
+        m, idx = maps[name], index[name]
+        rng = np.random.default_rng(seed)
+        st = random_state(m, idx, rng, n)
+        sets = random_sets(idx, st, rng, b)
+        pred = predict(idx, st, sets, driver, horizon=10.0)
+        for previous in (None, sets[0], sets[-1] | sets[0], rng.uniform(size=(st.n, st.n)) < 0.4):
+            got = rejected_sets(idx, st, sets, pred, CP, K, DT, previous)
+            want = rejected_sets_numpy(idx, st, sets, pred, CP, K, DT, previous)
+            assert got.dtype == want.dtype and np.array_equal(got, want), (name, seed)
+            n_rejected += int(got.sum())
+    assert n_rejected > 0
