@@ -256,3 +256,123 @@ def _separated_at(x: np.ndarray, y: np.ndarray, ca: np.ndarray, sa: np.ndarray, 
         out[p] = _separated_jit(x[j, k] - x[i, k], y[j, k] - y[i, k], ca[p], sa[p], cb[p], sb[p], hl[i], hw[i],
                                 hl[j], hw[j])
     return out
+
+
+CHUNK = 16  # grid cells per chunk box of `chunk_boxes`
+
+
+def chunk_boxes(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """lo, hi (R, ceil(Mc / CHUNK)): the least and greatest value of each CHUNK consecutive cells of
+    each row of a grid g (R, Mc) (the last chunk: the cells left), in g's dtype."""
+    r, mc = g.shape
+    m = -(-mc // CHUNK) * CHUNK
+    p = np.concatenate([g, np.repeat(g[:, -1:], m - mc, axis=1)], axis=1).reshape(r, -1, CHUNK)
+    return np.ascontiguousarray(p.min(axis=2)), np.ascontiguousarray(p.max(axis=2))
+
+
+@njit(cache=True)
+def rollout_overlaps(gx: np.ndarray, gy: np.ndarray, gc: np.ndarray, gs: np.ndarray, cx_lo: np.ndarray,
+                     cx_hi: np.ndarray, cy_lo: np.ndarray, cy_hi: np.ndarray, route: np.ndarray, s: np.ndarray,
+                     scale, half, length: np.ndarray, width: np.ndarray, valid: np.ndarray, s_max: np.ndarray,
+                     steps: int) -> np.ndarray:
+    """hit[b, i, j] (B, N, N) bool, symmetric: in rollout b the rectangles of valid vehicles i and j
+    overlap at some sample where both are within their reach (s <= s_max (N,) [m]): the poses at the
+    nearest grid cell int(s * scale + half) (at most the last; scale, half in the dtype of s) of
+    route (N,) int on the grid gx, gy (R, Mc) float32 [m] with cos / sin of its heading gc, gs (numpy's,
+    per cell) and the grid's `chunk_boxes` cx_lo .. cy_hi; s (B, N, T+1) [m]; length, width (N,)
+    float64 [m]. In one pass, bit for bit the hits of `SceneIndex.pose_nearest`, `pair_overlap_blocks`
+    and `hits_by_batch`: the same cells and the same arithmetic in the same dtypes. Only pairs whose
+    boxes over the whole horizon, then over a block of `steps` steps of one rollout, come within the
+    bounding circles are tested sample by sample; a block's box holds the chunks of the cells between
+    its least and greatest cell (the cell is monotone in s), so it holds every sample's pose and no
+    hit is lost."""
+    b_n, n, n_t1 = s.shape
+    mc = gx.shape[1]
+    fx, fy, fc, fs = gx.ravel(), gy.ravel(), gc.ravel(), gs.ravel()
+    n_k = (n_t1 + steps - 1) // steps
+    bx = np.empty((n, b_n, n_k, 4), dtype=gx.dtype)  # x lo, x hi, y lo, y hi per vehicle, rollout, block
+    box = np.empty((n, 4), dtype=gx.dtype)  # the same over the whole horizon
+    for i in range(n):
+        if not valid[i]:
+            continue
+        r = route[i]
+        r0 = r * mc
+        box[i, 0], box[i, 1], box[i, 2], box[i, 3] = np.inf, -np.inf, np.inf, -np.inf
+        for b in range(b_n):
+            for kb in range(n_k):
+                k0, k1 = kb * steps, min((kb + 1) * steps, n_t1)
+                lo_s = hi_s = s[b, i, k0]
+                nan = lo_s != lo_s
+                for k in range(k0 + 1, k1):
+                    v = s[b, i, k]
+                    lo_s = v if v < lo_s else lo_s
+                    hi_s = v if v > hi_s else hi_s
+                    nan |= v != v
+                lo, hi = _cell(lo_s, scale, half, mc), _cell(hi_s, scale, half, mc)
+                if not nan and 0 <= lo <= hi:
+                    c0, c1 = lo // CHUNK, hi // CHUNK
+                    xl, xh, yl, yh = cx_lo[r, c0], cx_hi[r, c0], cy_lo[r, c0], cy_hi[r, c0]
+                    for c in range(c0 + 1, c1 + 1):
+                        xl, xh = min(xl, cx_lo[r, c]), max(xh, cx_hi[r, c])
+                        yl, yh = min(yl, cy_lo[r, c]), max(yh, cy_hi[r, c])
+                else:  # a cell below 0 (s < 0, NaN) is read from the end of the flat grid: box the samples' own poses
+                    q = _cell(s[b, i, k0], scale, half, mc) + r0
+                    xl = xh = fx[q]
+                    yl = yh = fy[q]
+                    for k in range(k0, k1):
+                        q = _cell(s[b, i, k], scale, half, mc) + r0
+                        xl, xh = min(xl, fx[q]), max(xh, fx[q])
+                        yl, yh = min(yl, fy[q]), max(yh, fy[q])
+                bx[i, b, kb, 0], bx[i, b, kb, 1], bx[i, b, kb, 2], bx[i, b, kb, 3] = xl, xh, yl, yh
+                box[i, 0], box[i, 1] = min(box[i, 0], xl), max(box[i, 1], xh)
+                box[i, 2], box[i, 3] = min(box[i, 2], yl), max(box[i, 3], yh)
+    out = np.zeros((b_n, n, n), dtype=np.bool_)
+    for a in range(n):
+        if not valid[a]:
+            continue
+        ra = route[a] * mc
+        for c in range(a + 1, n):
+            if not valid[c]:
+                continue
+            rc = route[c] * mc
+            # `_pairs`: the squared sum of the bounding-circle radii, in the grid's dtype
+            d = 0.5 * np.hypot(length[a], width[a]) + 0.5 * np.hypot(length[c], width[c])
+            r2 = np.float32(d * d)
+            if not _boxes_near(box[a, 0], box[a, 1], box[a, 2], box[a, 3], box[c, 0], box[c, 1], box[c, 2], box[c, 3],
+                               r2):
+                continue
+            for b in range(b_n):
+                for kb in range(n_k):
+                    if out[b, a, c]:
+                        break
+                    if not _boxes_near(bx[a, b, kb, 0], bx[a, b, kb, 1], bx[a, b, kb, 2], bx[a, b, kb, 3],
+                                       bx[c, b, kb, 0], bx[c, b, kb, 1], bx[c, b, kb, 2], bx[c, b, kb, 3], r2):
+                        continue
+                    for k in range(kb * steps, min((kb + 1) * steps, n_t1)):
+                        sa, sc = s[b, a, k], s[b, c, k]
+                        if not (sa <= s_max[a] and sc <= s_max[c]):
+                            continue
+                        qa, qc = _cell(sa, scale, half, mc) + ra, _cell(sc, scale, half, mc) + rc
+                        dx = fx[qc] - fx[qa]
+                        dy = fy[qc] - fy[qa]
+                        if dx * dx + dy * dy <= r2 and not _separated_jit(
+                                dx, dy, fc[qa], fs[qa], fc[qc], fs[qc], 0.5 * length[a], 0.5 * width[a],
+                                0.5 * length[c], 0.5 * width[c]):
+                            out[b, a, c] = out[b, c, a] = True
+                            break
+    return out
+
+
+@njit(cache=True, inline="always")
+def _cell(s: float, scale, half, mc: int) -> int:
+    """The nearest grid cell of arc length s on a route of mc cells (`SceneIndex.pose_nearest`)."""
+    return min(int(s * scale + half), mc - 1)
+
+
+@njit(cache=True, inline="always")
+def _boxes_near(axl, axh, ayl, ayh, cxl, cxh, cyl, cyh, r2) -> bool:
+    """Two boxes (x lo / hi, y lo / hi) come within squared distance r2 (`_near_samples`' test)."""
+    gx = max(cxl - axh, axl - cxh)
+    gy = max(cyl - ayh, ayl - cyh)
+    # a gap below 0 counts as 0 (gx * 0 keeps the dtype)
+    return (gx * gx if gx > 0 else gx * 0) + (gy * gy if gy > 0 else gy * 0) <= r2

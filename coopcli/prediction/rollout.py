@@ -24,13 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coopcli.geometry.rectangles import hits_by_batch, pair_overlap_blocks
+from coopcli.geometry.rectangles import chunk_boxes, hits_by_batch, pair_overlap_blocks, rollout_overlaps
 from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLPAcc, MLPGap
 from coopcli.models.protocol import Driver, DriverModel
-from coopcli.prediction.crossings import first_crossings, zone_events
-from coopcli.prediction.cost import switching_cost, time_loss, weights
+from coopcli.prediction.crossings import first_crossings
+from coopcli.prediction.scores import rollout_scores
 from coopcli.scene.features import (
     acc_features,
     conflict_view,
@@ -43,7 +43,7 @@ from coopcli.scene.features import (
 )
 from coopcli.models.protocol import ALL_ACC_INPUTS, ALL_GAP_INPUTS, model_inputs
 from coopcli.scene.interactions import VALUE_DTYPE, Interactions, assumed_routes, build_interactions, pair_zones
-from coopcli.scene.index import SceneIndex
+from coopcli.scene.index import COLLISION_DS, SceneIndex
 from coopcli.scene.kinematics import ballistic
 from coopcli.scene.state import SceneState
 from coopcli.scene.world import EXIT_MARGIN, WorldModel, leave_at
@@ -52,7 +52,8 @@ from coopcli.scene.world import EXIT_MARGIN, WorldModel, leave_at
 HORIZON = 12.0  # [s] prediction horizon (DESIGN.md)
 DT = 0.2  # [s] default prediction step (the simulator's planners predict at its dt: docs/prediction.md)
 KEEP_PREVIOUS_FOR = 1.0  # [s] the previous best set applies this long (DESIGN.md: delays)
-OVERLAP_BLOCK = 8  # samples per bounding-box block of the collision prefilter (speed only; hits are exact)
+OVERLAP_BLOCK = 8  # samples per bounding-box block of the reference collision prefilter (speed only; hits are exact)
+OVERLAP_STEPS = 16  # steps of one rollout per bounding box of the compiled collision prefilter (speed only)
 
 
 @dataclass(frozen=True)
@@ -354,7 +355,27 @@ def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.n
 
     Poses at the nearest 0.25 m sample of the route (SceneIndex.pose_nearest). A vehicle past its
     leave line (`scene.world.leave_at`, EXIT_MARGIN past its exit) has left the world, as the simulator
-    removes it there: its samples from then on overlap nobody."""
+    removes it there: its samples from then on overlap nobody. Compiled in one pass
+    (`rectangles.rollout_overlaps`; `_overlaps_numpy`: the reference)."""
+    x = np.ascontiguousarray(s_tnb.transpose(2, 1, 0))  # (B, N, T+1): the rollouts' own layout, no copy
+    gx, gy, _ = idx.collision_grid()
+    gc, gs = idx.collision_trig()
+    scale, half = x.dtype.type(1.0 / COLLISION_DS), x.dtype.type(0.5)  # numpy's arithmetic: in s's dtype
+    chunks = idx.derived("_collision_chunks", lambda: chunk_boxes(gx) + chunk_boxes(gy))
+    leave = idx.derived("_leave_at", lambda: _leave_lines(idx))
+    return rollout_overlaps(gx, gy, gc, gs, *chunks, np.ascontiguousarray(route, dtype=np.intp), x, scale, half,
+                            np.asarray(state.length, dtype=np.float64), np.asarray(state.width, dtype=np.float64),
+                            np.asarray(state.valid, dtype=bool), leave[route], OVERLAP_STEPS)
+
+
+def _leave_lines(idx: SceneIndex) -> np.ndarray:
+    """(R,) [m] each route's leave line (`scene.world.leave_at`) for the collision check."""
+    s_exit = idx.s_exit if idx.s_exit is not None else idx.length
+    return leave_at(s_exit, idx.length, EXIT_MARGIN)
+
+
+def _overlaps_numpy(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.ndarray) -> np.ndarray:
+    """`_overlaps` as the composition of the grid poses, the prefilter and the hits (the reference)."""
     n_t1, n, b_n = s_tnb.shape
     # x, y, h (N, (T+1) * B): every vehicle at every sample of every candidate
     s_flat = s_tnb.transpose(1, 0, 2).reshape(n, -1)
@@ -392,15 +413,18 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndar
     stop, target = idx.derived(f"_zone_lines_{f.char}", lambda: _zone_lines(idx, f))
     # entry: the front reaches the stop line; exit: the rear is strictly past the target line;
     # the pair-zone step intervals [entry, exit) (pz, pv (N, N, Kp): `interactions.pair_zones`)
-    ev = zone_events(stop, target, s_tnb.transpose(2, 1, 0), (0.5 * state.length).astype(f), t, idx.rz_zone,
-                     idx.rz_valid, np.ascontiguousarray(route, dtype=np.intp), valid, pz, pv, cand, overlap, n_z)
-    entry_t, exit_t, entered, exited, on_zone, rank, zone_conflict, order, unfulfilled, collision, any_unf = ev
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    has_prev = previous_order is not None
+    prev = np.asarray(previous_order, dtype=bool) if has_prev else np.zeros((state.n, state.n), dtype=bool)
+    # v, v_max: `scored`'s C-contiguous float64 records; the cost's parts come with the zones (`scores`)
+    ev = rollout_scores(stop, target, s_tnb.transpose(2, 1, 0), (0.5 * state.length).astype(f), t, idx.rz_zone,
+                        idx.rz_valid, np.ascontiguousarray(route, dtype=np.intp), valid, pz, pv, cand, overlap, n_z,
+                        v, v_max, dt, np.asarray(state.t_slow, dtype=np.float64), prev, has_prev)
+    entry_t, exit_t, entered, exited, on_zone, rank, zone_conflict, order, unfulfilled, collision, any_unf = ev[:11]
+    integral, w, w_valid, switch = ev[11:]
+    loss = integral @ w_valid  # `cost.time_loss`: in numpy
     entry_t, exit_t, entered, exited = entry_t[..., :n_z], exit_t[..., :n_z], entered[..., :n_z], exited[..., :n_z]
     on_zone = on_zone[:, :n_z]
-    w = weights(state.t_slow)
-    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
-    loss = time_loss(v, v_max, w, dt, valid)
-    switch = switching_cost(order, previous_order)
     return Prediction(
         t=t, route=route, s=s, v=v, v_max=v_max, a=a,
         zone_entry_t=entry_t, zone_exit_t=exit_t, zone_entered=entered, zone_exited=exited, on_zone=on_zone,
