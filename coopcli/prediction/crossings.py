@@ -51,13 +51,7 @@ def _first_crossing_rising(x: np.ndarray, b: int, i: int, sh: float, line: float
             lo = mid + 1
         else:
             hi = mid
-    c = lo
-    if c == 0:
-        return c, 0.0
-    if c >= n_t1:
-        return c, np.inf
-    return c, crossing_time(np.float64(x[b, i, c - 1] + sh), np.float64(x[b, i, c] + sh), np.float64(line), t[c - 1],
-                            dt)
+    return _crossed_after(x, b, i, lo, sh, line, t, dt)
 
 
 @njit(cache=True, inline="always")
@@ -69,9 +63,16 @@ def first_crossing(x: np.ndarray, b: int, i: int, sh: float, line: float, t: np.
     for s in range(n_t1):
         if x[b, i, s] + sh < line:
             c += 1
+    return _crossed_after(x, b, i, c, sh, line, t, dt)
+
+
+@njit(cache=True, inline="always")
+def _crossed_after(x: np.ndarray, b: int, i: int, c: int, sh: float, line: float, t: np.ndarray,
+                   dt: float) -> tuple[int, float]:
+    """(c, the time [s] x[b, i] + sh reaches the line) for c samples before it: 0 / inf when already / never."""
     if c == 0:
         return c, 0.0
-    if c >= n_t1:
+    if c >= x.shape[2]:
         return c, np.inf
     return c, crossing_time(np.float64(x[b, i, c - 1] + sh), np.float64(x[b, i, c] + sh), np.float64(line), t[c - 1],
                             dt)
