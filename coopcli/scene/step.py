@@ -49,6 +49,7 @@ V_STAND = 0.1  # [m/s] a vehicle slower than this is standing (deadlock breaker)
 # A vehicle that braked hard for a zone can come to stand with its front a little past the stop
 # line; it has not entered the zone and must not start into it while another vehicle is in it
 # (before this, both of two vehicles just past their lines counted as inside and went: openDD rdb5).
+TWIN_REFS = 8  # references a world is compared with at most (B = 100 parted worlds: B^2 / 2 key compares a step)
 ENTRY_SLACK = 1.0  # [m] a standing front at most this far past a stop line is at the zone's entry
 
 _idm = njit(cache=True, inline="always")(idm_acceleration)
@@ -474,7 +475,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         for i in range(n):
             key_b += w_s[b, i] + w_v[b, i]
         key[b] = key_b
-        for q in range(n_ref):  # first r0 = worlds[0], then the other references in turn
+        for q in range(min(n_ref, TWIN_REFS)):  # first r0 = worlds[0], then the other references in turn
             rq = ix(refs[q])
             if key_b != key[rq]:
                 continue  # (NaN: never the same, as in _same)
