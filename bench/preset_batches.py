@@ -55,6 +55,12 @@ def main() -> int:
     for path, _ in batches:
         if not path.is_file():
             ap.error(f"no map file {path}")
+    from coopcli.experiments.runner import check_planners
+
+    try:
+        check_planners(tuple(p for _, planners in batches for p in planners))
+    except Exception as e:  # noqa: BLE001 - one line for an unknown planner
+        ap.error(str(e))
     note = pin(args.core)
     from coopcli.map.scenario_io import load_scenario
     from coopcli.simulation.config import SimConfig
@@ -62,7 +68,10 @@ def main() -> int:
 
     out: dict[str, float] = {}
     for path, planners in batches:
-        scenario = load_scenario(path)
+        try:
+            scenario = load_scenario(path)
+        except Exception as e:  # noqa: BLE001 - one line for a map that does not load
+            ap.error(f"cannot read map {path}: {e}")
         specs = [RunSpec(p, share, 0) for share in SHARES for p in planners][: args.runs]
         simulate_runs(scenario, specs[:2], SimConfig(duration=2.0, n_vehicles=10))  # warm-up
         best = float("inf")
