@@ -54,7 +54,8 @@ from coopcli.scene.perception import StepTables, step_tables
 from coopcli.scene.state import SceneState
 from coopcli.prediction.restart import Marks, is_mark, marks, resume, take
 from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, ix, new_work, new_world,
-                               no_watch, refresh_groups, refresh_regions, share_world, step_worlds, world_copies)
+                               no_watch, refresh_groups, refresh_regions, same_bits, share_world, step_worlds,
+                               world_copies)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
 from coopcli.scene.world import HDVValues, WorldModel, batched_params, leave_at, step_consts, vehicle_params
 
@@ -182,7 +183,7 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
     gone = np.zeros((b_n, n), dtype=np.bool_)
     left = np.zeros(n, dtype=np.bool_)
     m_grid = tb_grid_vmax.shape[1]
-    work = new_work(n, tb.target_u.shape[1], b_n)
+    work = new_work(n, tb.target_u.shape[1], b_n, True)  # (the loop below keeps StepWork.trust's promise)
     idle = no_watch()
     worlds = np.zeros(b_n, dtype=np.intp)  # the worlds stepped (worlds[:b_on], ascending)
     b_on = 0
@@ -246,6 +247,18 @@ def _roll(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man: Maneu
         step_worlds(tb, vp, c, w, man, mrow, pf, k * c.dt, k, worlds, b_step, work, watch if k >= n_keep else idle)
         if k < n_keep and b_on:
             share_world(w, worlds[0])
+            for wb in range(1, b_on):  # copies of the first world (StepWork.cp_ref)
+                work.cp_ref[worlds[wb]] = worlds[0]
+                work.cp_k[worlds[wb]] = k
+        for wb in range(b_on):
+            # a copy whose vehicles beyond the scene go on at another speed than its reference's is none
+            b = ix(worlds[wb])
+            if work.cp_k[b] == k:
+                g = ix(work.cp_ref[b])
+                for i in range(n):
+                    if gone[b, i] != gone[g, i] or (gone[b, i] and not same_bits(gone_v[b, i], gone_v[g, i])):
+                        work.cp_k[b] = -1
+                        break
         for wb in range(b_on):
             b = ix(worlds[wb])
             for i in range(n):

@@ -60,7 +60,7 @@ _can_stop = njit(cache=True, inline="always")(can_stop)
 
 
 @njit(cache=True, inline="always")
-def _same(x: float, y: float) -> bool:
+def same_bits(x: float, y: float) -> bool:
     """x and y are the same float, bit for bit (0.0 and -0.0 differ; NaN is never the same)."""
     return x == y and math.copysign(1.0, x) == math.copysign(1.0, y)
 
@@ -224,7 +224,12 @@ class StepWork(NamedTuple):
     built) and pn_ref (B, 3) int holds its reference world, that world's row and watch.on; it holds as
     long as man.priority, man.nc and watch.watched are unchanged (a caller changing them allocates new
     work or sets pn_row[:] = -1; t_min is compared anew every step); pn_hint (B,) int the slot where
-    world b's state differed from another world's last (compared first: any slot is a valid hint)."""
+    world b's state differed from another world's last (compared first: any slot is a valid hint).
+    Copies: cp_ref, cp_k (B,) int: world b took the new state of reference cp_ref[b] in the step of index
+    cp_k[b] (-1: none); with trust[0] (the caller's promise that between two steps it changes a copy's
+    state exactly as its reference's) such a world is that reference's twin again in the next step
+    without comparing their states; ref_q (B,) int a reference's place in refs, seen_k (B,) int the
+    step in which a world was last taken up (its reference is taken up before it)."""
 
     front: np.ndarray
     rear: np.ndarray
@@ -256,11 +261,17 @@ class StepWork(NamedTuple):
     pn_row: np.ndarray
     pn_ref: np.ndarray
     pn_hint: np.ndarray
+    cp_ref: np.ndarray
+    cp_k: np.ndarray
+    trust: np.ndarray
+    ref_q: np.ndarray
+    seen_k: np.ndarray
 
 
 @njit(cache=True)
-def new_work(n: int, n_z: int, b_n: int) -> StepWork:
-    """Work arrays of a step of B = b_n worlds of N vehicles on a map of n_z zones."""
+def new_work(n: int, n_z: int, b_n: int, trust_copies: bool = False) -> StepWork:
+    """Work arrays of a step of B = b_n worlds of N vehicles on a map of n_z zones; trust_copies: the
+    caller keeps the promise of `StepWork.trust` (a copy's state changes between steps as its reference's)."""
     return StepWork(front=np.empty(n), rear=np.empty(n), d_lead=np.empty(n), v_judge=np.empty(n),
                     d_halt=np.empty(n), jl=np.zeros(n, dtype=np.intp), u=np.zeros(n, dtype=np.intp),
                     stuck=np.zeros(n, dtype=np.bool_), yields=np.zeros(n, dtype=np.bool_),
@@ -272,7 +283,9 @@ def new_work(n: int, n_z: int, b_n: int) -> StepWork:
                     r_stuck=np.zeros(n, dtype=np.bool_), r_yields=np.zeros(n, dtype=np.bool_), r_thr=np.empty((n, n_z)),
                     r_st=np.zeros((n, n_z), dtype=np.int8), pn_dirty=np.zeros((b_n, n), dtype=np.bool_),
                     pn_row=np.full(b_n, -1, dtype=np.intp), pn_ref=np.full((b_n, 3), -1, dtype=np.intp),
-                    pn_hint=np.zeros(b_n, dtype=np.intp))
+                    pn_hint=np.zeros(b_n, dtype=np.intp), cp_ref=np.full(b_n, -1, dtype=np.intp),
+                    cp_k=np.full(b_n, -1, dtype=np.intp), trust=np.full(1, trust_copies),
+                    ref_q=np.zeros(b_n, dtype=np.intp), seen_k=np.full(b_n, -1, dtype=np.intp))
 
 
 def new_world(b_n: int, s: np.ndarray, v: np.ndarray, a: np.ndarray, valid: np.ndarray, n_buf: int = 1,
@@ -467,10 +480,21 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
     # stepped in full, then its twins (order)
     twin_of, refs, n_twins, at, key = work.twin_of, work.refs, work.n_twins, work.at, work.key
     pn_dirty, pn_row, pn_ref, pn_hint = work.pn_dirty, work.pn_row, work.pn_ref, work.pn_hint
+    cp_ref, cp_k, ref_q, seen_k = work.cp_ref, work.cp_k, work.ref_q, work.seen_k
+    trust = work.trust[0]
     n_ref = 0
     for wb in range(b_n):
         b = ix(worlds[wb])
         twin_of[b] = -1
+        seen_k[b] = k
+        g = cp_ref[b]
+        if trust and cp_k[b] == k - 1 and g >= 0 and seen_k[ix(g)] == k:
+            # it took g's new state in the last step, and the caller changed both alike since: equal
+            # states (g is taken up before it; g or g's reference is stepped in full now)
+            rq = ix(g) if twin_of[ix(g)] < 0 else ix(twin_of[ix(g)])
+            twin_of[b] = rq
+            n_twins[ix(ref_q[rq])] += 1
+            continue
         key_b = 0.0
         for i in range(n):
             key_b += w_s[b, i] + w_v[b, i]
@@ -478,19 +502,19 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
         for q in range(min(n_ref, TWIN_REFS)):  # first r0 = worlds[0], then the other references in turn
             rq = ix(refs[q])
             if key_b != key[rq]:
-                continue  # (NaN: never the same, as in _same)
+                continue  # (NaN: never the same, as in same_bits)
             same = True
             for ii in range(-1, n):  # first the slot where b differed last (a world parted from ref stays so)
                 i = ix(pn_hint[b] if ii < 0 else ii)
-                same = (_same(w_s[b, i], w_s[rq, i]) and _same(w_v[b, i], w_v[rq, i])
-                        and _same(w_a[b, i], w_a[rq, i]) and _same(w_t_slow[b, i], w_t_slow[rq, i])
+                same = (same_bits(w_s[b, i], w_s[rq, i]) and same_bits(w_v[b, i], w_v[rq, i])
+                        and same_bits(w_a[b, i], w_a[rq, i]) and same_bits(w_t_slow[b, i], w_t_slow[rq, i])
                         and w_valid[b, i] == w_valid[rq, i] and w_yields[b, i] == w_yields[rq, i]
-                        and _same(w_t_wait[b, i], w_t_wait[rq, i]) and w_release[b, i] == w_release[rq, i]
-                        and _same(w_release_until[b, i], w_release_until[rq, i]) and w_region[b, i] == w_region[rq, i]
-                        and w_n_deadlocks[b, i] == w_n_deadlocks[rq, i] and _same(w_a_ext[b, i], w_a_ext[rq, i])
-                        and _same(pf[b, i], pf[rq, i]))
+                        and same_bits(w_t_wait[b, i], w_t_wait[rq, i]) and w_release[b, i] == w_release[rq, i]
+                        and same_bits(w_release_until[b, i], w_release_until[rq, i]) and w_region[b, i] == w_region[rq, i]
+                        and w_n_deadlocks[b, i] == w_n_deadlocks[rq, i] and same_bits(w_a_ext[b, i], w_a_ext[rq, i])
+                        and same_bits(pf[b, i], pf[rq, i]))
                 for r in range(n_buf):
-                    same = same and _same(w_a_buf[b, r, i], w_a_buf[rq, r, i])
+                    same = same and same_bits(w_a_buf[b, r, i], w_a_buf[rq, r, i])
                 if not same:
                     pn_hint[b] = i
                     break
@@ -500,6 +524,7 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                 break
         if twin_of[b] < 0:
             refs[n_ref] = b
+            ref_q[b] = n_ref
             n_twins[n_ref] = 0
             n_ref += 1
     # order: each reference, then its twins (a twin reads its reference's perception and kept decisions)
@@ -804,6 +829,8 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
                     w_n_deadlocks[b, i] = w_n_deadlocks[ref, i]
                     for r in range(n_buf):
                         w_a_buf[b, r, i] = w_a_buf[ref, r, i]
+                cp_ref[b] = ref
+                cp_k[b] = k
                 continue
         for i in range(n):
             yields[i] = yields[i] and vp_known[i]

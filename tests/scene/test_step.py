@@ -162,12 +162,14 @@ def test_an_external_vehicle_applies_its_given_acceleration_and_is_seen_by_the_o
     assert w.v[0, 1] < 1.0 and w.a[0, 1] != 0.5  # it braked for it, on its own command
 
 
-def _twins_and_alone(scene, seed, share=1):
+def _twins_and_alone(scene, seed, share=1, trust=False):
     """Worlds of one state whose maneuver rows differ in a few entries, stepped together (as twins of the
     first, or of another world stepped before them, `step_worlds`) and each alone: they must agree, t_min
     watch records included. share: rows 2, 3, ... turn round the pairs of one CAV each, share rows in a
-    row the same CAV. Returns the twin world-steps, those whose step parted the twin from the first world
-    and the world-steps that are twins of a world other than the first only."""
+    row the same CAV. trust: the work trusts copies (`StepWork.trust`: a world that took its reference's
+    state is its twin in the next step uncompared; between steps this loop changes every world alike).
+    Returns the twin world-steps, those whose step parted the twin from the first world, the world-steps
+    that are twins of a world other than the first only, and the worlds a step made copies."""
     m, idx, tb = scene
     b_n, n_t = 6, 120
     vp, w1, man, c = _random_world(m, idx, tb, seed, b_n)
@@ -204,7 +206,8 @@ def _twins_and_alone(scene, seed, share=1):
 
     w2 = type(w1)(*(x.copy() for x in w1))
     watch1, watch2 = new_watch(), new_watch()
-    work = new_work(n, n_z, b_n)
+    work = new_work(n, n_z, b_n, trust)
+    alone = new_work(n, n_z, b_n) if trust else work  # (copies of w1's worlds are no copies in w2)
     mrow = np.arange(1, b_n + 1)
     for b in range(b_n):
         refresh_regions(tb, vp, w1, b)
@@ -212,7 +215,7 @@ def _twins_and_alone(scene, seed, share=1):
     def same_state(b, r):  # world b's state is world r's (lead: only written by a step)
         return all(np.array_equal(x[b], x[r]) for f, x in zip(w1._fields, w1) if f != "lead")
 
-    twins = parted = chained = 0
+    twins = parted = chained = copies = 0
     held = cavs[seed % len(cavs)]
     for k in range(n_t):
         pf = np.repeat(np.exp(0.05 * rng.standard_normal((1, n))), b_n, axis=0)
@@ -228,21 +231,29 @@ def _twins_and_alone(scene, seed, share=1):
         twin = [b for b in sel[1:] if same_state(b, sel[0])]
         chained += sum(any(same_state(b, q) for q in sel[1:p]) for p, b in enumerate(sel[1:], 1) if b not in twin)
         step_worlds(tb, vp, c, w1, man, mrow, pf, k * 0.1, k, sel, len(sel), work, watch1)
+        copies += int(np.sum(work.cp_k == k))
         twins += len(twin)
         parted += sum(not same_state(b, sel[0]) for b in twin)
         for b in sel:
-            step_worlds(tb, vp, c, w2, man, mrow, pf, k * 0.1, k, np.array([b]), 1, work, watch2)
+            step_worlds(tb, vp, c, w2, man, mrow, pf, k * 0.1, k, np.array([b]), 1, alone, watch2)
         for f in w1._fields:
             np.testing.assert_array_equal(getattr(w1, f), getattr(w2, f), err_msg=f"{f} at step {k}")
         for f in ("lo", "hi", "thr", "halt"):
             np.testing.assert_array_equal(getattr(watch1, f), getattr(watch2, f), err_msg=f"watch {f} at step {k}")
     assert np.any(np.isfinite(watch1.thr))  # t_min decisions were logged
-    return twins, parted, chained
+    return twins, parted, chained, copies
 
 
 def test_twin_worlds_step_as_each_alone(scene):
     counts = np.array([_twins_and_alone(scene, seed) for seed in range(3)])
     assert np.all(counts[:, 0] > 0) and counts[:, 1].sum() > 0  # twins were stepped, some parted from the first
+
+
+def test_copies_trusted_as_twins_step_as_each_alone(scene):
+    """A world that took its reference's new state is stepped as its twin in the next step without
+    comparing the two states (the caller promised to change both alike between steps): still as alone."""
+    counts = np.array([_twins_and_alone(scene, seed, share=share, trust=True) for seed in range(3) for share in (1, 2)])
+    assert counts[:, 3].sum() > 0 and counts[:, 1].sum() > 0  # copies were made (and trusted), some twins parted
 
 
 def test_worlds_parted_from_the_first_step_as_twins_of_each_other(scene):
