@@ -27,6 +27,12 @@ def time_loss(v: np.ndarray, v_max: np.ndarray, w: np.ndarray, dt: float, valid:
     C-contiguous float64 records: the integrals compiled (`loss_integrals`), else `loss_integrals_numpy`."""
     fast = all(x.dtype == np.float64 and x.flags.c_contiguous and x.ndim == 3 for x in (v, v_max))
     integral = (loss_integrals if fast and v.shape == v_max.shape else loss_integrals_numpy)(v, v_max, float(dt))
+    return weighted_loss(integral, w, valid)
+
+
+def weighted_loss(integral: np.ndarray, w: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """(B,) [s] the time loss of the loss integrals (B, N) [s] with weights w (N,), invalid vehicles
+    (valid (N,) False) weighing 0."""
     ww = w if valid is None else np.where(valid, w, 0.0)
     return integral @ ww
 

@@ -29,6 +29,7 @@ from coopcli.models.gap_acceptance import RuleGapAcceptance
 from coopcli.models.idm import IDM
 from coopcli.models.mlp import MLPAcc, MLPGap
 from coopcli.models.protocol import Driver, DriverModel
+from coopcli.prediction.cost import switching_cost, weighted_loss, weights
 from coopcli.prediction.crossings import first_crossings
 from coopcli.prediction.scores import rollout_scores
 from coopcli.scene.features import (
@@ -414,15 +415,14 @@ def _evaluate(idx: SceneIndex, state: SceneState, route: np.ndarray, pz: np.ndar
     # entry: the front reaches the stop line; exit: the rear is strictly past the target line;
     # the pair-zone step intervals [entry, exit) (pz, pv (N, N, Kp): `interactions.pair_zones`)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
-    has_prev = previous_order is not None
-    prev = np.asarray(previous_order, dtype=bool) if has_prev else np.zeros((state.n, state.n), dtype=bool)
-    # v, v_max: `scored`'s C-contiguous float64 records; the cost's parts come with the zones (`scores`)
+    # v, v_max: `scored`'s C-contiguous float64 records; their loss integrals come with the zones (`scores`)
     ev = rollout_scores(stop, target, s_tnb.transpose(2, 1, 0), (0.5 * state.length).astype(f), t, idx.rz_zone,
                         idx.rz_valid, np.ascontiguousarray(route, dtype=np.intp), valid, pz, pv, cand, overlap, n_z,
-                        v, v_max, dt, np.asarray(state.t_slow, dtype=np.float64), prev, has_prev)
+                        v, v_max, dt)
     entry_t, exit_t, entered, exited, on_zone, rank, zone_conflict, order, unfulfilled, collision, any_unf = ev[:11]
-    integral, w, w_valid, switch = ev[11:]
-    loss = integral @ w_valid  # `cost.time_loss`: in numpy
+    w = weights(state.t_slow)
+    loss = weighted_loss(ev[11], w, valid)
+    switch = switching_cost(order, None if previous_order is None else np.asarray(previous_order, dtype=bool))
     entry_t, exit_t, entered, exited = entry_t[..., :n_z], exit_t[..., :n_z], entered[..., :n_z], exited[..., :n_z]
     on_zone = on_zone[:, :n_z]
     return Prediction(

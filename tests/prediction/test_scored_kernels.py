@@ -91,9 +91,10 @@ def test_crossings_of_rising_rollouts_are_the_scan(dtype):
 
 
 @pytest.mark.parametrize("name", ["t-junction", "roundabout-4"])
-def test_the_scores_in_one_call_are_zone_events_and_the_cost(name):
-    """`scores.rollout_scores` returns `zone_events`' results and the time loss's integrals, weights and
-    switching cost of `cost` (with and without a previous order, an invalid vehicle), bit for bit."""
+def test_the_scores_in_one_call_are_zone_events_and_the_loss_integrals(name):
+    """`scores.rollout_scores` returns `zone_events`' results and the loss integrals of
+    `cost.loss_integrals_numpy` (an invalid vehicle among them), bit for bit; a Prediction's time loss
+    and switching cost are `cost`'s of its records (with and without a previous order)."""
     from coopcli.prediction.cost import loss_integrals_numpy, switching_cost, time_loss, weights
     from coopcli.prediction.crossings import zone_events
     from coopcli.prediction.rollout import _zone_lines, predict
@@ -111,25 +112,25 @@ def test_the_scores_in_one_call_are_zone_events_and_the_cost(name):
         st = random_state(m, idx, rng, int(rng.integers(2, 11)))
         st = replace(st, t_slow=rng.uniform(0.0, 30.0, st.n) * (rng.uniform(size=st.n) < 0.5))
         sets = random_sets(idx, st, rng, 5)
-        pred = predict(idx, st, sets, DRIVERS["idm"])
         valid = st.valid.copy()
         valid[-1] = case % 2 == 0
+        prev = rng.uniform(size=(st.n, st.n)) < 0.3
+        for previous in (prev, None):
+            pred = predict(idx, replace(st, valid=valid), sets, DRIVERS["idm"], previous_order=previous)
+            assert np.array_equal(pred.weights, weights(st.t_slow))
+            assert np.array_equal(pred.time_loss, time_loss(pred.v, pred.v_max, pred.weights, 0.2, valid))
+            assert np.array_equal(pred.switching_cost, switching_cost(pred.order, previous))
+            assert np.array_equal(pred.cost, pred.time_loss + pred.switching_cost)
         x = pred.s
         stop, target = _zone_lines(idx, x.dtype)
         overlap = rng.uniform(size=(len(sets), st.n, st.n)) < 0.02
         zargs = (stop, target, x, (0.5 * st.length).astype(x.dtype), pred.t, idx.rz_zone, idx.rz_valid, pred.route,
                  valid, *pair_zones(idx, st, pred.route), sets, overlap, idx.n_zones)
-        prev = rng.uniform(size=(st.n, st.n)) < 0.3
-        for previous in (prev, None):
-            got = rollout_scores(*zargs, pred.v, pred.v_max, 0.2, st.t_slow, prev if previous is not None else
-                                 np.zeros_like(prev), previous is not None)
-            want = zone_events(*zargs)
-            for g, w in zip(got[:11], want):
-                assert g.dtype == w.dtype and g.shape == w.shape and np.array_equal(g, w)
-            integral, w, w_valid, switch = got[11:]
-            assert np.array_equal(integral, loss_integrals_numpy(pred.v, pred.v_max, 0.2))
-            assert np.array_equal(w, weights(st.t_slow)) and np.array_equal(w_valid, np.where(valid, w, 0.0))
-            assert np.array_equal(integral @ w_valid, time_loss(pred.v, pred.v_max, w, 0.2, valid))
-            assert np.array_equal(switch, switching_cost(want[7], previous))
+        got = rollout_scores(*zargs, pred.v, pred.v_max, 0.2)
+        want = zone_events(*zargs)
+        assert len(got) == len(want) + 1
+        for g, w in zip(got[:11], want):
+            assert g.dtype == w.dtype and g.shape == w.shape and np.array_equal(g, w)
+        assert np.array_equal(got[11], loss_integrals_numpy(pred.v, pred.v_max, 0.2))
         switched += int(switching_cost(want[7], prev).sum())
     assert switched > 0
