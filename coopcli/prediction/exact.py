@@ -56,7 +56,7 @@ from coopcli.prediction.restart import Marks, is_mark, marks, resume, take
 from coopcli.scene.step import (Maneuver, StepConsts, TMinWatch, VehicleParams, World, ix, new_work, new_world,
                                no_watch, refresh_groups, refresh_regions, share_world, step_worlds, world_copies)
 from coopcli.scene.step_numpy import refresh_numpy, step_numpy
-from coopcli.scene.world import HDVValues, WorldModel, batched_params, leave_at, step_consts, vehicle_params
+from coopcli.scene.world import HDVValues, WorldModel, batched_params, leave_lines, step_consts, vehicle_params
 
 GONE = 1e9  # [m] where a learned HDV's command sees a vehicle that left the scene (past every line)
 MAX_PASSES = 4  # rollouts of a candidate at most (pass 1: held until the partner left; then t_min)
@@ -522,8 +522,7 @@ def _vehicle_params(idx: SceneIndex, tb: StepTables, world: WorldModel, idm: IDM
             _VP.pop(next(iter(_VP)))
         hdv = HDVValues(a=idm.a, b=idm.b, T=idm.T, s0=idm.s0, b_max=idm.b_max, stop_margin=idm.stop_margin,
                         speed_factor=1.0, t_c=gap.critical_gap, t_f=gap.follow_up, a_reach=gap.a_reach)
-        s_exit = idx.s_exit if idx.s_exit is not None else idx.length
-        s_leave = leave_at(s_exit[route], idx.length[route], world.exit_margin)
+        s_leave = leave_lines(idx, world.exit_margin)[route]
         hit = (tb, vehicle_params(cav, world.cav, hdv, route, length, np.zeros(len(route), dtype=np.intp), s_leave, tb,
                                   external=ext))
         _VP[key] = hit

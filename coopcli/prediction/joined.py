@@ -105,7 +105,8 @@ def _joined(idx: SceneIndex, calls: Sequence[PredictCall], driver: DriverModel, 
         r = route[blk]
         pz_zone, pz_valid = pair_zones(idx, c.state, r)
         out.append(scored(idx, c.state, r, pz_zone, pz_valid, np.asarray(c.sets, dtype=bool), t, s_o[:, blk, :k],
-                          v_o[:, blk, :k], vm_o[:, blk, :k], a_o[:, blk, :k], c.previous_order, t_used[:k, blk], True))
+                          v_o[:, blk, :k], vm_o[:, blk, :k], a_o[:, blk, :k], c.previous_order, t_used[:k, blk], True,
+                          world))
     return out
 
 

@@ -47,7 +47,7 @@ from coopcli.scene.interactions import VALUE_DTYPE, Interactions, assumed_routes
 from coopcli.scene.index import COLLISION_DS, SceneIndex
 from coopcli.scene.kinematics import ballistic
 from coopcli.scene.state import SceneState
-from coopcli.scene.world import EXIT_MARGIN, WorldModel, leave_at
+from coopcli.scene.world import WorldModel, leave_lines
 
 
 HORIZON = 12.0  # [s] prediction horizon (DESIGN.md)
@@ -133,7 +133,7 @@ def predict(
     previous_t_min (N, Z) [s] relative to now, previous_nc (N, N): the rest of that maneuver (step
     engine; default none / the state's NC lists); previous_order (N, N) bool: O(P*_{k-1}) for the
     switching cost (none: no switching cost). world: the CAVs' controller and the world's rules
-    (step engine; default WorldModel()).
+    (step engine), and where vehicles leave (the collision check; default WorldModel()).
     check_collisions: also test vehicle rectangles in 2D (zone co-occupancy is always checked).
     engine: "auto" (the driver's registered engine compiled: `DRIVER_ENGINES`; an unregistered
     driver is an error), "numba" (the same; an error when the compiled kernel cannot run it),
@@ -142,6 +142,7 @@ def predict(
     """
     if not (horizon > 0 and dt > 0 and keep_previous_for >= 0):
         raise ValueError("horizon and dt must be > 0, keep_previous_for >= 0")
+    world = world or WorldModel()
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     cand = np.asarray(candidate_sets, dtype=bool)
@@ -166,7 +167,7 @@ def predict(
 
         # with CAVs a learned driver moves the HDVs inside THE step: the CAVs by their controller
         s_out, v_out, vmax_out, a_out, t_min_used = rollout_step(
-            idx, state, route, s0, inter, driver, cand, prev, previous_t_min, previous_nc, world or WorldModel(),
+            idx, state, route, s0, inter, driver, cand, prev, previous_t_min, previous_nc, world,
             n_t, n_keep, dt, compiled=engine != "numpy", learned=learned)
     else:
         f32 = VALUE_DTYPE
@@ -198,21 +199,25 @@ def predict(
                 idx, state, inter, driver, s0, v0, hl, length, front_shift,
                 held_cand, ask_cand, held_prev, ask_prev, n_t, n_keep, dt)
     return scored(idx, state, route, pz_zone, pz_valid, cand, np.arange(n_t + 1) * dt, s_out, v_out, vmax_out, a_out,
-                  previous_order, t_min_used, check_collisions)
+                  previous_order, t_min_used, check_collisions, world)
 
 
 def scored(idx: SceneIndex, state: SceneState, route: np.ndarray, pz_zone: np.ndarray, pz_valid: np.ndarray,
            cand: np.ndarray, t: np.ndarray, s_out: np.ndarray, v_out: np.ndarray, vmax_out: np.ndarray,
            a_out: np.ndarray, previous_order: np.ndarray | None, t_min_used: np.ndarray | None,
-           check_collisions: bool) -> Prediction:
+           check_collisions: bool, world: WorldModel) -> Prediction:
     """The Prediction of rollouts s, v, v_max (T+1, N, B), a (T, N, B) of the B candidates cand (B, N, N):
-    collisions (2D when check_collisions), zone events, order, costs and feasibility."""
+    collisions (2D when check_collisions; vehicles leave at world.exit_margin), zone events, order,
+    costs and feasibility."""
     b_n, n = cand.shape[0], state.n
 
     def bnt(x: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(x.transpose(2, 1, 0), dtype=np.float64)
 
-    overlap = _overlaps(idx, state, route, s_out) if check_collisions else np.zeros((b_n, n, n), dtype=bool)
+    if check_collisions:
+        overlap = _overlaps(idx, state, route, s_out, world.exit_margin)
+    else:
+        overlap = np.zeros((b_n, n, n), dtype=bool)
     return _evaluate(idx, state, route, pz_zone, pz_valid, cand, t, bnt(s_out), bnt(v_out), bnt(vmax_out), bnt(a_out),
                      previous_order, overlap, s_out, t_min_used)
 
@@ -351,31 +356,27 @@ def _rollout_numpy(idx: SceneIndex, state: SceneState, inter: Interactions, driv
     return s_out, v_out, vmax_out, a_out
 
 
-def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.ndarray) -> np.ndarray:
+def _overlaps(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.ndarray,
+              exit_margin: float) -> np.ndarray:
     """overlap[b, i, j]: the rectangles of i and j overlap at some sample; s_tnb (T+1, N, B).
 
     Poses at the nearest 0.25 m sample of the route (SceneIndex.pose_nearest). A vehicle past its
-    leave line (`scene.world.leave_at`, EXIT_MARGIN past its exit) has left the world, as the simulator
-    removes it there: its samples from then on overlap nobody. Compiled in one pass
+    leave line (`scene.world.leave_lines` at exit_margin [m], the roll's) has left the world, as the
+    simulator removes it there: its samples from then on overlap nobody. Compiled in one pass
     (`rectangles.rollout_overlaps`; `_overlaps_numpy`: the reference)."""
     x = np.ascontiguousarray(s_tnb.transpose(2, 1, 0))  # (B, N, T+1): the rollouts' own layout, no copy
     gx, gy, _ = idx.collision_grid()
     gc, gs = idx.collision_trig()
     scale, half = x.dtype.type(1.0 / COLLISION_DS), x.dtype.type(0.5)  # numpy's arithmetic: in s's dtype
     chunks = idx.derived("_collision_chunks", lambda: chunk_boxes(gx) + chunk_boxes(gy))
-    leave = idx.derived("_leave_at", lambda: _leave_lines(idx))
+    leave = leave_lines(idx, exit_margin)
     return rollout_overlaps(gx, gy, gc, gs, *chunks, np.ascontiguousarray(route, dtype=np.intp), x, scale, half,
                             np.asarray(state.length, dtype=np.float64), np.asarray(state.width, dtype=np.float64),
                             np.asarray(state.valid, dtype=bool), leave[route], OVERLAP_STEPS)
 
 
-def _leave_lines(idx: SceneIndex) -> np.ndarray:
-    """(R,) [m] each route's leave line (`scene.world.leave_at`) for the collision check."""
-    s_exit = idx.s_exit if idx.s_exit is not None else idx.length
-    return leave_at(s_exit, idx.length, EXIT_MARGIN)
-
-
-def _overlaps_numpy(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.ndarray) -> np.ndarray:
+def _overlaps_numpy(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb: np.ndarray,
+                    exit_margin: float) -> np.ndarray:
     """`_overlaps` as the composition of the grid poses, the prefilter and the hits (the reference)."""
     n_t1, n, b_n = s_tnb.shape
     # x, y, h (N, (T+1) * B): every vehicle at every sample of every candidate
@@ -384,8 +385,7 @@ def _overlaps_numpy(idx: SceneIndex, state: SceneState, route: np.ndarray, s_tnb
     # blocks of at least OVERLAP_BLOCK samples: the candidates of one step, or of a few steps when B is small
     block = b_n * -(-OVERLAP_BLOCK // b_n)
     p, ll, ia, ib = pair_overlap_blocks(x, y, h, state.length, state.width, state.valid, block)
-    s_exit = idx.s_exit if idx.s_exit is not None else idx.length
-    return hits_by_batch(p, ll, ia, ib, s_flat, leave_at(s_exit[route], idx.length[route], EXIT_MARGIN), b_n, n)
+    return hits_by_batch(p, ll, ia, ib, s_flat, leave_lines(idx, exit_margin)[route], b_n, n)
 
 
 def _crossings(line: np.ndarray, x: np.ndarray, t: np.ndarray,

@@ -16,6 +16,7 @@ import numpy as np
 
 from coopcli.compiled import njit
 from coopcli.scene.cav import CAVParams
+from coopcli.scene.index import SceneIndex
 from coopcli.scene.perception import StepTables
 from coopcli.scene.state import SLOW_SPEED
 from coopcli.scene.step import Maneuver, StepConsts, VehicleParams
@@ -198,6 +199,20 @@ def leave_at(sx: np.ndarray, route_len: np.ndarray, exit_margin: float) -> np.nd
     up to the scene edge): then the vehicle leaves once past the border, never before it (the trip
     would not count as completed)."""
     return np.maximum(np.minimum(sx + exit_margin, route_len - 0.5), sx)
+
+
+def leave_lines(idx: SceneIndex, exit_margin: float) -> np.ndarray:
+    """(R,) [m] each route's leave line (`leave_at` of its exit border, of its end where the index
+    has no borders) at exit_margin [m]: where the simulator removes a vehicle, the roll lets it
+    leave and the collision check stops seeing it. Cached on the index per margin; read-only."""
+    return idx.derived(f"_leave_lines_{float(exit_margin).hex()}", lambda: _leave_lines(idx, float(exit_margin)))
+
+
+def _leave_lines(idx: SceneIndex, exit_margin: float) -> np.ndarray:
+    s_exit = idx.s_exit if idx.s_exit is not None else idx.length
+    out = leave_at(s_exit, idx.length, exit_margin)
+    out.flags.writeable = False  # shared by every caller of the index
+    return out
 
 
 def empty_maneuver(m: int, n: int, n_z: int) -> Maneuver:

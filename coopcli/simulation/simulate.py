@@ -33,7 +33,7 @@ from coopcli.scene.world import (
     clear_slot,
     empty_maneuver,
     batched_params,
-    leave_at,
+    leave_lines,
     step_consts,
     t_min_table,
     vehicle_params,
@@ -217,7 +217,6 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
     cp, hp = cfg.cav, cfg.hdv
     s_entry = np.array([r.s_entry for r in scenario.routes])
     s_exit = np.array([r.s_exit for r in scenario.routes])
-    route_len = idx.length
     drawn: dict[int, SimScenario] = {}  # a seed's scenario, drawn once for all its runs (planners x shares)
 
     def scenario_of(sp: RunSpec) -> SimScenario:
@@ -237,7 +236,7 @@ def simulate_runs(scenario: ScenarioMap, specs: Sequence[RunSpec], config: SimCo
         run = _Run(sp, sc, cfg, blk, glog.block(blk))
         runs.append(run)
         vps.append(sim_vehicle_params(run.cav, cfg, sc.drivers, sc.route, sc.length,
-                                      leave_at(s_exit[sc.route], route_len[sc.route], cfg.exit_margin), tb))
+                                      leave_lines(idx, cfg.exit_margin)[sc.route], tb))
         lo += sc.n
     vp = batched_params(vps)
     run_of = vp.group  # the run of each slot

@@ -16,7 +16,7 @@ from coopcli.models.protocol import ACC_FEATURE_NAMES, GAP_FEATURE_NAMES, Driver
 from coopcli.prediction.rollout import NumpyCommands, predict
 from coopcli.scene.index import build_scene_index
 from coopcli.scene.interactions import build_interactions
-from coopcli.scene.world import EXIT_MARGIN, leave_at
+from coopcli.scene.world import EXIT_MARGIN, leave_lines
 
 from . import scenes as S
 from .random_scenes import random_sets, random_state
@@ -59,8 +59,7 @@ def test_hdvs_apply_the_learned_command_in_the_predicted_state(name):
         cmd = NumpyCommands(idx, inter, LEARNED, hl, st.length.astype(np.float32), st.valid,
                             np.rint(hl / idx.ds).astype(np.intp))
         ask = (inter.c_j_prio & ~inter.c_nc).reshape(-1, st.n, 1)
-        s_exit = idx.s_exit if idx.s_exit is not None else idx.length
-        in_scene = p.s <= leave_at(s_exit[p.route], idx.length[p.route], EXIT_MARGIN)[None, :, None]  # (B, N, T+1)
+        in_scene = p.s <= leave_lines(idx, EXIT_MARGIN)[p.route][None, :, None]  # (B, N, T+1)
         for k in range(len(p.t) - 1):
             # (N, B); a vehicle that left the scene is seen by nobody (far past every line)
             s_k = np.where(in_scene[:, :, k], p.s[:, :, k], 1e9).T.astype(np.float32)

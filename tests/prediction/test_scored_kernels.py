@@ -30,8 +30,8 @@ def _rollouts(rng: np.random.Generator, s0: np.ndarray, b_n: int, n_t1: int, dty
 @pytest.mark.parametrize("name", MAPS)
 def test_the_one_pass_collision_check_is_the_reference(name):
     """Dense random scenes (hits at many samples), one to twenty candidates, float64 and float32,
-    both layouts, vehicles left out (invalid), past their leave line, and samples before the grid's
-    start (a cell below 0, read from the end of the flat grid) or NaN."""
+    both layouts, vehicles left out (invalid), past their leave line (exit margins 0, 5 and 20 m),
+    and samples before the grid's start (a cell below 0, read from the end of the flat grid) or NaN."""
     m = S.shipped(name)
     idx = build_scene_index(m)
     rng = np.random.default_rng(11)
@@ -50,7 +50,8 @@ def test_the_one_pass_collision_check_is_the_reference(name):
             s[-1, -1, 0] = np.nan
         if case % 2:
             s = np.ascontiguousarray(s)
-        got, want = _overlaps(idx, st, st.route, s), _overlaps_numpy(idx, st, st.route, s)
+        margin = float(rng.choice([0.0, 5.0, 20.0]))  # the world's exit margin: where vehicles leave
+        got, want = _overlaps(idx, st, st.route, s, margin), _overlaps_numpy(idx, st, st.route, s, margin)
         assert got.dtype == want.dtype and got.shape == want.shape and np.array_equal(got, want)
         n_hits += int(want.sum())
     assert n_hits > 20

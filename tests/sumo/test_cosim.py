@@ -135,7 +135,7 @@ def test_a_rejected_plan_keeps_the_maneuver_in_force(scene, monkeypatch):
     from coopcli.simulation.config import SimConfig
     from coopcli.simulation.sumo import cosim
 
-    assert cosim.receive_plan is simulate.receive_plan and cosim.leave_at is simulate.leave_at
+    assert cosim.receive_plan is simulate.receive_plan and cosim.leave_lines is simulate.leave_lines
     stub = _HoldThenUnreachable()
     monkeypatch.setattr(cosim, "make_planner", lambda name, cfg: stub)
     seen = []  # (t [s], t_min (N, Z) [s]) the CAV motion planner acted on at each step

@@ -19,7 +19,7 @@ drivers and CAV ranking), spawned and reinserted through `vehicle.add` at the ma
 positions. Zone passages, trips, collisions (2D rectangles of the SUMO poses) and t_min
 violations are recorded as in the native simulator, so `coopcli.metrics` is unchanged. The rules
 both loops share are the native functions, not copies: receiving a plan (`receive_plan`: rejection,
-a rejected plan keeps the maneuver in force), the trip end (`leave_at`), reinsertion
+a rejected plan keeps the maneuver in force), the trip end (`leave_lines`), reinsertion
 (`reinsert_position`, `reinsert_speed`) and entry at insertion (`entered_at_insertion`). SUMO's
 own addition: a vehicle SUMO ends at its route's end has left the scene (its trip ends).
 """
@@ -45,7 +45,7 @@ from coopcli.simulation.run import SimRun
 from coopcli.simulation.scenario_sampling import SimScenario, reinsert_position, reinsert_speed, sample_scenario
 from coopcli.simulation.simulate import (
     entered_at_insertion,
-    leave_at,
+    leave_lines,
     observed_state,
     plan_cycle,
     receive_plan,
@@ -235,12 +235,11 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
     pf = np.ones((1, n))
     s_entry = np.array([r.s_entry for r in scenario.routes])
     s_exit = np.array([r.s_exit for r in scenario.routes])
-    route_len = idx.length
 
     route = sc.route.copy()
     # THE step drives the CAVs (SUMO the HDVs: their own decisions are not used, nor known to the
     # deadlock breaker); no reaction lag, desired speed = the limit (the HDVs' outputs are discarded)
-    vp = sim_vehicle_params(cav, cfg, dr, route, length, leave_at(s_exit[route], route_len[route], cfg.exit_margin), tb)
+    vp = sim_vehicle_params(cav, cfg, dr, route, length, leave_lines(idx, cfg.exit_margin)[route], tb)
     vp = vp._replace(lag=np.zeros(n, dtype=np.intp), speed_factor=np.ones(n), known=cav.copy())
     consts = sim_step_consts(cfg)
     mrow = np.zeros(1, dtype=np.intp)
@@ -381,7 +380,7 @@ def simulate_run_sumo(scenario: ScenarioMap, planner: str, cav_share: float, see
             for i in np.nonzero(both & (s_old < sx) & (s >= sx))[0]:
                 trips["t_end"][trip[i]] = t + dt * (sx[i] - s_old[i]) / max(s[i] - s_old[i], 1e-9)
             # trip ends (past the exit margin, or arrived at the end of the SUMO route) and reinsertion
-            gone = valid & (s > leave_at(sx, route_len[route], cfg.exit_margin))
+            gone = valid & (s > leave_lines(idx, cfg.exit_margin)[route])
             arrived = valid_old & ~valid & np.array([x is not None for x in vids])
             # SUMO ends a route when the front reaches its end: on a route ending at its exit border the
             # centre never got past the border (leave_at), yet the vehicle left the scene there. Its trip
