@@ -221,13 +221,19 @@ def reinsert_position(idx: SceneIndex, r: int, v: float, hl: float, before: floa
     A route that starts less than `before` before its first zone (maps drawn only a few tens of
     metres around a real junction, e.g. inD bendplatz) reinserts at its start: without this its
     vehicles were never reinserted and the scene emptied after one trip each. Give such a
-    vehicle at most `reinsert_speed` (it must be able to stop before the zone)."""
-    s = max(first_stop(idx)[r] - before - hl, hl)
-    while s >= hl:
-        if gap_ok(idx, r, s, v, hl, routes, ss, vs, hls):
-            return float(s)
-        s -= step
-    return None
+    vehicle at most `reinsert_speed` (it must be able to stop before the zone).
+    The search is `_fit`'s (the simulator's scan runs it too): here on slot 0 of a slot array
+    whose other slots are the others (route, centre, speed, half length (K,)), valid, of one group."""
+    k = len(routes)
+    valid = np.arange(k + 1) > 0
+    slot_route = np.concatenate([[r], np.asarray(routes, dtype=np.intp)]).astype(np.intp)
+    slot_s = np.concatenate([[0.0], np.asarray(ss, dtype=np.float64)])  # slot 0's own centre is not read
+    slot_v = np.concatenate([[float(v)], np.asarray(vs, dtype=np.float64)])
+    slot_hl = np.concatenate([[float(hl)], np.asarray(hls, dtype=np.float64)])
+    fits, pos = _fit(0, valid, np.zeros(k + 1, dtype=np.intp), slot_route, slot_s, slot_v, slot_hl, first_stop(idx),
+                     float(before), float(step), idx.sh_valid, idx.sh_lo, idx.sh_hi, idx.sh_off, float(SPAWN_S0),
+                     float(SPAWN_HEADWAY))
+    return float(pos) if fits else None
 
 
 def next_reinsertion(idx: SceneIndex, i0: int, valid: np.ndarray, group: np.ndarray, route: np.ndarray, s: np.ndarray,
@@ -235,7 +241,7 @@ def next_reinsertion(idx: SceneIndex, i0: int, valid: np.ndarray, group: np.ndar
     """The first empty slot i >= i0 that `reinsert_position` places, among the valid slots of its own
     group (run), and its centre s [m]; (-1, 0.0) if none. Slots (N,): valid, group (int, ascending),
     route, s, v [m/s], hl [m]. Compiled: the simulator scans every waiting slot in every step
-    (`next_reinsertion_numpy` is the reference)."""
+    (`next_reinsertion_numpy` is the reference of the scan)."""
     i, pos = _next_fit(int(i0), valid, np.asarray(group, dtype=np.intp), np.asarray(route, dtype=np.intp), s, v, hl,
                        first_stop(idx), float(before), float(step), idx.sh_valid, idx.sh_lo, idx.sh_hi, idx.sh_off,
                        float(SPAWN_S0), float(SPAWN_HEADWAY))
@@ -246,31 +252,45 @@ def next_reinsertion(idx: SceneIndex, i0: int, valid: np.ndarray, group: np.ndar
 def _next_fit(i0: int, valid: np.ndarray, group: np.ndarray, route: np.ndarray, s: np.ndarray, v: np.ndarray,
               hl: np.ndarray, stop0: np.ndarray, before: float, step: float, sh_valid: np.ndarray, sh_lo: np.ndarray,
               sh_hi: np.ndarray, sh_off: np.ndarray, s0: float, headway: float) -> tuple[int, float]:
-    n = valid.shape[0]
-    for i in range(i0, n):
+    for i in range(i0, valid.shape[0]):
         if valid[i]:
             continue
-        r = route[i]
-        x = stop0[r] - before - hl[i]
-        if hl[i] > x:  # (Python's max(x, hl): x unless hl is larger)
-            x = hl[i]
-        while x >= hl[i]:
-            bad = False
-            for j in range(n):
-                if valid[j] and group[j] == group[i] and _too_close(sh_valid[r], sh_lo[r], sh_hi[r], sh_off[r], x, v[i],
-                                                                    hl[i], route[j], s[j], v[j], hl[j], s0, headway):
-                    bad = True
-                    break
-            if not bad:
-                return i, x
-            x -= step
+        fits, x = _fit(i, valid, group, route, s, v, hl, stop0, before, step, sh_valid, sh_lo, sh_hi, sh_off, s0,
+                       headway)
+        if fits:
+            return i, x
     return -1, 0.0
+
+
+@njit(cache=True)
+def _fit(i: int, valid: np.ndarray, group: np.ndarray, route: np.ndarray, s: np.ndarray, v: np.ndarray,
+         hl: np.ndarray, stop0: np.ndarray, before: float, step: float, sh_valid: np.ndarray, sh_lo: np.ndarray,
+         sh_hi: np.ndarray, sh_off: np.ndarray, s0: float, headway: float) -> tuple[bool, float]:
+    """THE reinsertion search of slot i among the valid slots j of its group (`reinsert_position`): the
+    centre from max(stop0[route[i]] - before - hl[i], hl[i]) back in `step` [m] while some j is too close
+    (`_too_close`); (True, that centre [m]) or (False, 0.0) when it would pass hl[i]."""
+    r = route[i]
+    x = stop0[r] - before - hl[i]
+    if hl[i] > x:  # (Python's max(x, hl): x unless hl is larger)
+        x = hl[i]
+    while x >= hl[i]:
+        bad = False
+        for j in range(valid.shape[0]):
+            if valid[j] and group[j] == group[i] and _too_close(sh_valid[r], sh_lo[r], sh_hi[r], sh_off[r], x, v[i],
+                                                                hl[i], route[j], s[j], v[j], hl[j], s0, headway):
+                bad = True
+                break
+        if not bad:
+            return True, x
+        x -= step
+    return False, 0.0
 
 
 def next_reinsertion_numpy(idx: SceneIndex, i0: int, valid: np.ndarray, group: np.ndarray, route: np.ndarray,
                            s: np.ndarray, v: np.ndarray, hl: np.ndarray, before: float,
                            step: float = 1.0) -> tuple[int, float]:
-    """`next_reinsertion` by `reinsert_position` slot by slot (the reference)."""
+    """`next_reinsertion` by `reinsert_position` slot by slot (the reference of the scan: which empty
+    slot is placed first, and which slots are its others; the search is the one `_fit`)."""
     for i in np.nonzero(~valid[i0:])[0] + i0:
         others = valid & (group == group[i])
         pos = reinsert_position(idx, int(route[i]), float(v[i]), float(hl[i]), before, route[others], s[others],
