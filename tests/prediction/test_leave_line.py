@@ -49,3 +49,22 @@ def test_the_collision_check_stops_seeing_a_vehicle_at_the_worlds_leave_line():
             got = _overlaps(idx, st, st.route, s, margin)
             assert np.array_equal(got, _overlaps_numpy(idx, st, st.route, s, margin))
             assert got[0, 0, 1] == (len(s) == 2)
+
+
+def test_joined_predictions_leave_at_the_worlds_line_too():
+    """`predict_joined` scores each call with its world: at exit_margin 0 the scenes above, rolled
+    together, are the predictions alone (no collision)."""
+    from coopcli.prediction.joined import PredictCall, predict_joined
+    from coopcli.prediction.priority_sets import from_pairs
+    from coopcli.prediction.rollout import predict
+    from tests.prediction.test_joined import IDM_RULE, assert_same
+
+    m = S.shipped("t-junction")
+    idx = build_scene_index(m)
+    r = m.route_index()[ROUTE]
+    world = WorldModel(exit_margin=0.0)
+    calls = [PredictCall(make_state([r, r], [s_slow, s_fast], [v_slow, v_fast], len(m.routes)), from_pairs([[]], 2))
+             for s_slow, v_slow, s_fast, v_fast in [(135.0, 0.5, 120.0, 10.0), (135.5, 0.0, 115.0, 13.0)]]
+    for c, p in zip(calls, predict_joined(idx, calls, IDM_RULE, world=world)):
+        assert_same(predict(idx, c.state, c.sets, IDM_RULE, world=world), p)
+        assert not p.collision.any()
