@@ -19,7 +19,7 @@ from coopcli.planning.constraints import (
     with_committed,
 )
 from coopcli.planning.problem import Constraints, Plan, Planner, PlannerConfig, PlanningProblem
-from coopcli.prediction.cost import predicted_stops, time_loss
+from coopcli.prediction.cost import predicted_stops, switching_cost, time_loss, weights
 from coopcli.prediction.joined import PredictCall, predict_joined
 from coopcli.prediction.rollout import Prediction
 from coopcli.scene.state import SceneState
@@ -62,7 +62,7 @@ def plan_cost(pred: Prediction, problem: PlanningProblem, config: PlannerConfig,
     `stop_penalty` per vehicle predicted to stop (below 1 km/h) within the horizon; pred: a
     prediction of the problem's scene (its vehicles valid as there)."""
     st = problem.state
-    w = 1.0 + st.t_slow / config.weight_time
+    w = weights(st.t_slow, config.weight_time)
     if np.array_equal(w, pred.weights):  # the weights the prediction's own time loss has (weight_time 10 s)
         loss = pred.time_loss.copy()
     else:
@@ -71,7 +71,7 @@ def plan_cost(pred: Prediction, problem: PlanningProblem, config: PlannerConfig,
         loss = loss + config.stop_penalty * predicted_stops(pred.v, st.valid)
     if previous_order is None:
         return loss
-    return loss + config.switching_cost * np.sum(pred.order & ~previous_order[None], axis=(1, 2))
+    return loss + switching_cost(pred.order, previous_order, config.switching_cost)
 
 
 @dataclass(frozen=True)

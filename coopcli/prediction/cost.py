@@ -17,9 +17,9 @@ SWITCH_COST = 1.0  # [s] per ordered pair of the new order that is not in the pr
 STOP_SPEED = 1.0 / 3.6  # [m/s] a predicted speed below this is a stop (the stopped-vehicles metric's bound)
 
 
-def weights(t_slow: np.ndarray) -> np.ndarray:
-    """Waiting-time weights w_i = 1 + t_slow_i / 10 s, (N,)."""
-    return 1.0 + np.asarray(t_slow, dtype=float) / T_SLOW_SCALE
+def weights(t_slow: np.ndarray, scale: float = T_SLOW_SCALE) -> np.ndarray:
+    """Waiting-time weights w_i = 1 + t_slow_i / scale (10 s), (N,)."""
+    return 1.0 + np.asarray(t_slow, dtype=float) / scale
 
 
 def time_loss(v: np.ndarray, v_max: np.ndarray, w: np.ndarray, dt: float, valid: np.ndarray | None = None) -> np.ndarray:
@@ -37,11 +37,11 @@ def weighted_loss(integral: np.ndarray, w: np.ndarray, valid: np.ndarray | None 
     return integral @ ww
 
 
-def switching_cost(order: np.ndarray, previous_order: np.ndarray | None) -> np.ndarray:
-    """(B,) [s]: 1 s per ordered pair (i, j) in order[b] (B, N, N) missing from previous_order (N, N)."""
+def switching_cost(order: np.ndarray, previous_order: np.ndarray | None, per_pair: float = SWITCH_COST) -> np.ndarray:
+    """(B,) [s]: per_pair (1 s) per ordered pair (i, j) in order[b] (B, N, N) missing from previous_order (N, N)."""
     if previous_order is None:
         return np.zeros(order.shape[0])
-    return SWITCH_COST * np.sum(order & ~previous_order[None], axis=(1, 2)).astype(float)
+    return per_pair * np.sum(order & ~previous_order[None], axis=(1, 2)).astype(float)
 
 
 def predicted_stops(v: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:

@@ -228,8 +228,10 @@ class StepWork(NamedTuple):
     Copies: cp_ref, cp_k (B,) int: world b took the new state of reference cp_ref[b] in the step of index
     cp_k[b] (-1: none); with trust[0] (the caller's promise that between two steps it changes a copy's
     state exactly as its reference's) such a world is that reference's twin again in the next step
-    without comparing their states; ref_q (B,) int a reference's place in refs, seen_k (B,) int the
-    step in which a world was last taken up (its reference is taken up before it)."""
+    without comparing their states, where that reference (or the one it is a twin of) is among the
+    first TWIN_REFS (twins of the others cost more than they save: B100_N40 fixed_point 76 -> 85-95 ms);
+    ref_q (B,) int a reference's place in refs, seen_k (B,) int the step in which a world was last
+    taken up (its reference is taken up before it)."""
 
     front: np.ndarray
     rear: np.ndarray
@@ -492,9 +494,10 @@ def step_worlds(tb: StepTables, vp: VehicleParams, c: StepConsts, w: World, man:
             # it took g's new state in the last step, and the caller changed both alike since: equal
             # states (g is taken up before it; g or g's reference is stepped in full now)
             rq = ix(g) if twin_of[ix(g)] < 0 else ix(twin_of[ix(g)])
-            twin_of[b] = rq
-            n_twins[ix(ref_q[rq])] += 1
-            continue
+            if ref_q[rq] < TWIN_REFS:
+                twin_of[b] = rq
+                n_twins[ix(ref_q[rq])] += 1
+                continue
         key_b = 0.0
         for i in range(n):
             key_b += w_s[b, i] + w_v[b, i]
