@@ -330,12 +330,17 @@ def refresh_regions(tb: StepTables, vp: VehicleParams, w: World, b: int) -> None
 
 @njit(cache=True, inline="always")
 def refresh_slots(tb: StepTables, vp: VehicleParams, w: World, b: int, lo: int, hi: int) -> None:
-    """`refresh_regions` of the slots lo..hi-1 only (one run of several in a world)."""
+    """`refresh_regions` of the slots lo..hi-1 only (one run of several in a world). The region is
+    2 k + at, k the first breakpoint of the route not below s (ascending breakpoints); the search
+    starts at the k of the region in force where the breakpoint before it is below s (vehicles move
+    forward: mostly no breakpoint to pass; any region value is a valid start so checked)."""
     for j in range(lo, hi):
         r = vp.route[j]
         s = w.s[b, j]
         nb = tb.n_bp[r]
-        k = 0
+        k = w.region[b, j] // 2
+        if k > nb or (k > 0 and not tb.bp[r, k - 1] < s):
+            k = 0
         while k < nb and tb.bp[r, k] < s:
             k += 1
         at = 1 if (k < nb and tb.bp[r, k] == s) else 0

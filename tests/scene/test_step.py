@@ -72,6 +72,34 @@ def _random_world(m, idx, tb, seed: int, b_n: int):
     return vp, w, man, consts
 
 
+def test_regions_from_any_region_in_force_are_found_from_scratch(scene):
+    """The compiled search starts at the region in force; whatever that holds (a vehicle moved back by a
+    reinsertion, another route's region, values past the table, a position exactly at a breakpoint, NaN),
+    the region is the one the numpy reference finds from the first breakpoint."""
+    m, idx, tb = scene
+    vp, w1, _, _ = _random_world(m, idx, tb, 0, 6)
+    rng = np.random.default_rng(7)
+    n, m_bp = w1.s.shape[1], tb.bp.shape[1]
+    for trial in range(40):
+        w1.s[:] = rng.uniform(-20, 1.2 * float(np.max(idx.length)), w1.s.shape)
+        on_bp = rng.uniform(size=n) < 0.3  # exactly at one of the route's breakpoints (`at`)
+        for i in np.nonzero(on_bp & (tb.n_bp[vp.route] > 0))[0]:
+            w1.s[trial % 6, i] = tb.bp[vp.route[i], rng.integers(0, tb.n_bp[vp.route[i]])]
+        w1.s[rng.uniform(size=w1.s.shape) < 0.03] = np.nan
+        w1.region[:] = rng.integers(0, 2 * m_bp + 4, w1.region.shape)
+        w2 = type(w1)(*(x.copy() for x in w1))
+        for b in range(w1.s.shape[0]):
+            refresh_regions(tb, vp, w1, b)
+            refresh_numpy(tb, vp, w2, b)
+        np.testing.assert_array_equal(w1.region, w2.region)
+        w1.s[:] += rng.uniform(0, 8, w1.s.shape)  # moved on from a region in force: found on from there
+        w2 = type(w1)(*(x.copy() for x in w1))
+        for b in range(w1.s.shape[0]):
+            refresh_regions(tb, vp, w1, b)
+            refresh_numpy(tb, vp, w2, b)
+        np.testing.assert_array_equal(w1.region, w2.region)
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_kernel_equals_the_numpy_reference(scene, seed):
     m, idx, tb = scene
